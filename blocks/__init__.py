@@ -1,0 +1,1 @@
+"""fmuloop block library: the block contract and one module per block family."""

@@ -1,0 +1,224 @@
+"""The block contract shared by every block in the library.
+
+A block is a causal dynamical system with continuous state ``x`` (possibly empty), inputs ``u``
+and outputs ``y``. It declares, at class level (or per instance in ``__init__`` when the ports
+depend on parameters, as for ``mux`` or ``fmu``):
+
+* ``in_ports`` / ``out_ports``: ``{name: Port(shape, unit)}``; a shape is an int, a parameter
+  symbol (``"n"`` is resolved from ``self.n``) or a tuple of those (matrices allowed);
+* ``states``: ``{name: shape}`` of continuous states;
+* ``feedthrough``: ``{output: (inputs read by output(),...)}``; outputs not listed read none;
+* ``sample_period``: ``None`` for a continuous block, or a period for a sampled block whose
+  ``output`` is evaluated only at sample hits (held in between) and whose ``update`` runs after
+  all outputs at a hit.
+
+The runtime methods receive tuples of preallocated numpy views (one per declared port/state, in
+declaration order) and fill them in place:
+
+* ``output(t, x, u, y)`` and ``derivative(t, x, u, dx)`` are pure: they must not mutate ``self``;
+* ``update(t, x, u)`` (sampled blocks only) changes held discrete state;
+* ``start(t0, rng)`` resets held state and returns initial continuous states (missing: zeros);
+* ``stop()`` releases resources (always called, also after a failure).
+
+Blocks with events (model-exchange FMUs) set ``n_event_indicators`` and implement
+``event_indicators``, ``handle_event``, ``next_event_time`` and ``step_completed``.
+
+Blocks know nothing of YAML or of other blocks: the runner builds them from the diagram.
+"""
+from __future__ import annotations
+
+import inspect
+import re
+from typing import Any, ClassVar
+
+import numpy as np
+
+from fmuloop.runner.errors import ParameterError
+
+REGISTRY: dict[str, type["Block"]] = {}
+
+ShapeSpec = int | str | tuple
+
+
+class Port:
+    """Declaration of one port: its shape (ints or parameter symbols), SI unit and whether it may
+    be left unconnected (an optional input then reads zeros)."""
+
+    __slots__ = ("shape", "unit", "doc", "optional")
+
+    def __init__(self, shape: ShapeSpec = 1, unit: str = "", doc: str = "", optional: bool = False):
+        self.shape = shape
+        self.unit = unit
+        self.doc = doc
+        self.optional = optional
+
+    def __repr__(self) -> str:
+        return f"Port({self.shape!r}, {self.unit!r})"
+
+
+def _snake(name: str) -> str:
+    s = re.sub(r"(?<=[a-z0-9])([A-Z])", r"_\1", name)
+    s = re.sub(r"(?<=[A-Z])([A-Z][a-z])", r"_\1", s)
+    return s.lower()
+
+
+class Block:
+    """Base class of all blocks; subclasses register under ``type_name`` (default: snake case of
+    the class name), which is the YAML ``type:``."""
+
+    type_name: ClassVar[str] = ""
+    in_ports: ClassVar[dict[str, Port]] = {}
+    out_ports: ClassVar[dict[str, Port]] = {}
+    states: ClassVar[dict[str, ShapeSpec]] = {}
+    feedthrough: ClassVar[dict[str, tuple[str, ...]]] = {}
+    sample_period: float | None = None
+    n_event_indicators: int = 0
+    #: set by the runner: the instance name in the diagram (used in error messages)
+    name: str = "?"
+
+    def __init_subclass__(cls, abstract: bool = False, **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        if abstract:
+            return
+        if not cls.__dict__.get("type_name"):
+            cls.type_name = _snake(cls.__name__)
+        for out, ins in cls.feedthrough.items():
+            if out not in cls.out_ports and cls.out_ports:
+                raise TypeError(f"{cls.__name__}.feedthrough names unknown output {out!r}")
+            if isinstance(ins, str):
+                raise TypeError(f"{cls.__name__}.feedthrough[{out!r}] must be a tuple, not a str")
+            for i in ins:
+                if i not in cls.in_ports and cls.in_ports:
+                    raise TypeError(f"{cls.__name__}.feedthrough[{out!r}] names unknown input {i!r}")
+        if cls.type_name in REGISTRY and REGISTRY[cls.type_name] is not cls:
+            raise TypeError(f"block type {cls.type_name!r} registered twice "
+                            f"({REGISTRY[cls.type_name].__module__} and {cls.__module__})")
+        REGISTRY[cls.type_name] = cls
+
+    # ----------------------------------------------------------------- shapes
+    def shape(self, spec: ShapeSpec) -> tuple[int, ...]:
+        """Resolve a shape spec against this instance's attributes."""
+        if not isinstance(spec, tuple):
+            spec = (spec,)
+        out = []
+        for s in spec:
+            v = getattr(self, s) if isinstance(s, str) else s
+            out.append(int(v))
+        return tuple(out)
+
+    def in_shapes(self) -> dict[str, tuple[int, ...]]:
+        return {k: self.shape(p.shape) for k, p in self.in_ports.items()}
+
+    def out_shapes(self) -> dict[str, tuple[int, ...]]:
+        return {k: self.shape(p.shape) for k, p in self.out_ports.items()}
+
+    def state_shapes(self) -> dict[str, tuple[int, ...]]:
+        return {k: self.shape(s) for k, s in self.states.items()}
+
+    # --------------------------------------------------------------- runtime
+    def start(self, t0: float, rng: np.random.Generator) -> dict[str, Any] | None:
+        """Reset held state; return initial continuous states by name (missing: zeros)."""
+        return None
+
+    def output(self, t, x, u, y) -> None:
+        """Fill the output views ``y`` from time, state views ``x`` and input views ``u``."""
+
+    def derivative(self, t, x, u, dx) -> None:
+        """Fill the state-derivative views ``dx``."""
+
+    def update(self, t, x, u) -> None:
+        """Sampled blocks: advance held state at a sample hit (after all outputs)."""
+
+    def stop(self) -> None:
+        """Release resources; called once at the end of every run, also after a failure."""
+
+    # events (model-exchange FMUs)
+    def event_indicators(self, t, x, u, z) -> None:
+        """Fill ``z`` with the event indicators (a sign change is a state event)."""
+
+    def handle_event(self, t, x, u) -> None:
+        """Handle an event at ``t``; may reset the continuous state views ``x`` in place."""
+
+    def next_event_time(self) -> float:
+        """Time of the next time event (``inf`` if none)."""
+        return float("inf")
+
+    def step_completed(self, t, x, u) -> bool:
+        """Called after each accepted step; True requests an event at ``t``."""
+        return False
+
+    # --------------------------------------------------------------- helpers
+    @classmethod
+    def parameters(cls) -> dict[str, inspect.Parameter]:
+        """Keyword-only constructor parameters (the YAML ``params:`` keys)."""
+        sig = inspect.signature(cls.__init__)
+        return {k: p for k, p in sig.parameters.items()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+    def param_error(self, param: str, msg: str) -> ParameterError:
+        return ParameterError(self.name, param, msg)
+
+    def evaluate(self, t: float, x: dict | None = None, u: dict | None = None):
+        """Run ``output`` and ``derivative`` once in isolation (for tests): returns
+        ``(y, dx)`` as dicts of fresh arrays, checking shapes of what is passed in."""
+        xs, us = [], []
+        for k, shp in self.state_shapes().items():
+            v = np.zeros(shp) if x is None or k not in x else np.array(x[k], dtype=float)
+            if v.shape != shp:
+                raise ValueError(f"state {k!r} has shape {v.shape}, expected {shp}")
+            xs.append(v)
+        for k, shp in self.in_shapes().items():
+            v = np.zeros(shp) if u is None or k not in u else np.array(u[k], dtype=float)
+            if v.shape != shp:
+                raise ValueError(f"input {k!r} has shape {v.shape}, expected {shp}")
+            us.append(v)
+        ys = tuple(np.zeros(s) for s in self.out_shapes().values())
+        dxs = tuple(np.zeros(s) for s in self.state_shapes().values())
+        self.output(t, tuple(xs), tuple(us), ys)
+        self.derivative(t, tuple(xs), tuple(us), dxs)
+        return dict(zip(self.out_ports, ys)), dict(zip(self.states, dxs))
+
+
+# ------------------------------------------------------------------ parameter helpers
+def as_array(block: Block, param: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """Normalise a parameter to ``shape``: a scalar broadcasts, a vector of length n becomes the
+    diagonal when a square (n, n) matrix is expected, otherwise the shape must match."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        if len(shape) == 2 and shape[0] == shape[1]:
+            return a * np.eye(shape[0])
+        return np.full(shape, float(a))
+    if len(shape) == 2 and shape[0] == shape[1] and a.shape == (shape[0],):
+        return np.diag(a)
+    if a.shape != shape:
+        raise block.param_error(param, f"has shape {a.shape}, expected {shape} "
+                                       "(or a scalar / diagonal)")
+    if not np.all(np.isfinite(a)):
+        raise block.param_error(param, "must be finite")
+    return a
+
+
+def as_gain_vector(block: Block, param: str, value, n: int) -> np.ndarray:
+    """A per-component gain: scalar, length-n vector, or a diagonal (n, n) matrix (whose
+    diagonal is taken; off-diagonal entries are refused)."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 2:
+        if a.shape != (n, n) or np.any(a != np.diag(np.diag(a))):
+            raise block.param_error(param, f"must be a scalar, a length-{n} vector or a "
+                                           f"diagonal {n}x{n} matrix, got shape {a.shape}")
+        a = np.diag(a).copy()
+    a = as_array(block, param, a, (n,))
+    return a
+
+
+def require_positive(block: Block, param: str, a, strict: bool = True) -> None:
+    a = np.asarray(a)
+    bad = (a <= 0) if strict else (a < 0)
+    if np.any(bad):
+        raise block.param_error(param, "must be positive" if strict else "must be non-negative")
+
+
+def require_hurwitz(block: Block, param: str, A: np.ndarray) -> None:
+    ev = np.linalg.eigvals(A)
+    if np.any(ev.real >= 0):
+        raise block.param_error(param, f"must be Hurwitz; eigenvalues {np.round(ev, 4).tolist()}")

@@ -1,0 +1,101 @@
+"""Neural-network pieces shared by the DNN identifier, observers and controllers.
+
+* ``sigma(xi)`` = [1, s(xi_1) ... s(xi_L)]: activation with a bias row (size L+1);
+* ``sigma_jac(xi)`` = d sigma / d xi, the (L+1) x L Jacobian whose first row is zero;
+* ``SmoothProjection``: the smooth projection proj(.) of refs [88], [89] onto a Frobenius-norm
+  ball, used in (3-11), (4-18), (5-9), (6-11) to keep weight estimates bounded.
+
+All functions write into preallocated arrays (``out=``) so blocks can call them per step without
+allocating.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+ACTIVATIONS = ("sigmoid", "tanh")
+
+
+class Activation:
+    """sigma(xi) with a bias row and its Jacobian, for ``kind`` in ``ACTIVATIONS``.
+
+    Scratch arrays of size L are kept so ``__call__`` and ``jac`` allocate nothing."""
+
+    def __init__(self, L: int, kind: str = "sigmoid"):
+        if kind not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {kind!r}")
+        self.L, self.kind = L, kind
+        self._s = np.empty(L)
+
+    def __call__(self, xi: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """out[0] = 1, out[1:] = s(xi)."""
+        out[0] = 1.0
+        s = out[1:]
+        if self.kind == "sigmoid":
+            np.negative(xi, out=s)
+            np.exp(s, out=s)
+            s += 1.0
+            np.reciprocal(s, out=s)
+        else:
+            np.tanh(xi, out=s)
+        return out
+
+    def jac_diag(self, xi: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The non-zero part of sigma'(xi): ds_i/dxi_i, length L (the Jacobian is
+        [0; diag(out)])."""
+        s = self._s
+        if self.kind == "sigmoid":
+            np.negative(xi, out=s)
+            np.exp(s, out=s)
+            s += 1.0
+            np.reciprocal(s, out=s)
+            np.subtract(1.0, s, out=out)
+            out *= s
+        else:
+            np.tanh(xi, out=s)
+            np.multiply(s, s, out=out)
+            np.subtract(1.0, out, out=out)
+        return out
+
+    def jac(self, xi: np.ndarray) -> np.ndarray:
+        """The full (L+1) x L Jacobian (allocates; for tests and readability)."""
+        d = np.empty(self.L)
+        self.jac_diag(xi, d)
+        return np.vstack([np.zeros(self.L), np.diag(d)])
+
+
+class SmoothProjection:
+    """Smooth projection onto the Frobenius ball ||W|| <= bound (+ boundary layer ``eps``).
+
+    With P(W) = (||W||^2 - bound^2) / (eps^2 + 2 eps bound), the update rate ``tau`` is returned
+    unchanged while P <= 0 or the rate points inwards (<W, tau> <= 0); otherwise its outward
+    component is removed in proportion min(P, 1):
+
+        proj(tau) = tau - min(P, 1) <W, tau> / ||W||^2 W.
+
+    Hence ||W(t)|| <= bound + eps for all t if ||W(0)|| <= bound, and the map is Lipschitz (smooth
+    in W), as refs [88], [89] require. ``bound=None`` switches projection off (identity).
+    """
+
+    def __init__(self, bound: float | None, eps: float | None = None):
+        if bound is not None and bound <= 0:
+            raise ValueError("projection bound must be positive")
+        self.bound = bound
+        self.eps = (0.1 * bound if eps is None else eps) if bound is not None else 0.0
+        if bound is not None:
+            self._den = self.eps ** 2 + 2.0 * self.eps * bound
+            self._b2 = bound * bound
+
+    def __call__(self, W: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Project the rate ``tau`` (same shape as ``W``) in place and return it."""
+        if self.bound is None:
+            return tau
+        w2 = float(np.vdot(W, W))
+        P = (w2 - self._b2) / self._den
+        if P <= 0.0:
+            return tau
+        wt = float(np.vdot(W, tau))
+        if wt <= 0.0:
+            return tau
+        c = (P if P < 1.0 else 1.0) * wt / w2
+        tau -= c * W
+        return tau

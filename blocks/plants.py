@@ -1,0 +1,100 @@
+"""Plant models: the two-link revolute robot of (3-43), (4-41)/(4-42) and (6-52)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import Block, Port, as_array, as_gain_vector, require_positive
+
+
+def robot_mass_matrix(q2: float, p1: float, p2: float, p3: float):
+    """M(q) entries (m11, m12, m22) of (3-43)."""
+    c2 = math.cos(q2)
+    return p1 + 2.0 * p3 * c2, p2 + p3 * c2, p2
+
+
+class TwoLinkRobot(Block):
+    """Two-link revolute robot  M(q) q'' + Vm(q, q') q' + Fd q' + Fs(q') + tau_d = u.
+
+    Equations
+    ---------
+    (3-43), (4-41)/(4-42), (6-52):
+    M = [[p1 + 2 p3 c2, p2 + p3 c2], [p2 + p3 c2, p2]],
+    Vm = [[-p3 s2 q2', -p3 s2 (q1' + q2')], [p3 s2 q1', 0]],
+    Fd = diag(fd), Fs(q') = diag(fs) tanh(q').
+
+    Ports
+    -----
+    u : (2,) Nm, joint torques.  tau_d : (2,) Nm, disturbance (optional, zero if unconnected).
+    x : (4,) [q; q'] (rad, rad/s).  q : (2,) rad.  dq : (2,) rad/s.
+
+    States
+    ------
+    q : (2,) rad.  dq : (2,) rad/s.
+
+    Parameters
+    ----------
+    p1, p2, p3 : kg m^2, positive (3.473, 0.196, 0.242).
+    fd : (2,) N m s, dynamic friction diagonal (5.3, 1.1).
+    fs : (2,) N m, static friction diagonal (0 = off; chapters 4-5 use 8.45, 2.35).
+    q0, dq0 : (2,) initial positions / velocities.
+
+    Choices
+    -------
+    Static friction is smoothed as fs*tanh(q') exactly as printed in 4.6 (``params.fs``); the
+    disturbance enters on the left-hand side as in (3-43) (``tau_d`` port).
+    """
+
+    in_ports = {"u": Port(2, "N*m"), "tau_d": Port(2, "N*m", optional=True)}
+    out_ports = {"x": Port(4, "rad|rad/s"), "q": Port(2, "rad"), "dq": Port(2, "rad/s")}
+    states = {"q": 2, "dq": 2}
+    feedthrough = {}
+
+    def __init__(self, *, p1: float = 3.473, p2: float = 0.196, p3: float = 0.242,
+                 fd=(5.3, 1.1), fs=(0.0, 0.0), q0=(0.0, 0.0), dq0=(0.0, 0.0)):
+        for k, v in (("p1", p1), ("p2", p2), ("p3", p3)):
+            require_positive(self, k, v)
+        if p1 * p2 - p2 * p2 - p3 * p3 <= 0:
+            raise self.param_error("p1", "with p2, p3 makes M(q) singular for some q "
+                                         "(need p1 p2 - p2^2 - p3^2 > 0)")
+        self.p1, self.p2, self.p3 = float(p1), float(p2), float(p3)
+        self.fd = as_gain_vector(self, "fd", fd, 2)
+        self.fs = as_gain_vector(self, "fs", fs, 2)
+        require_positive(self, "fd", self.fd, strict=False)
+        require_positive(self, "fs", self.fs, strict=False)
+        self.q0 = as_array(self, "q0", q0, (2,))
+        self.dq0 = as_array(self, "dq0", dq0, (2,))
+        self._fd1, self._fd2 = float(self.fd[0]), float(self.fd[1])
+        self._fs1, self._fs2 = float(self.fs[0]), float(self.fs[1])
+
+    def start(self, t0, rng):
+        return {"q": self.q0, "dq": self.dq0}
+
+    def output(self, t, x, u, y):
+        q, dq = x
+        yx, yq, ydq = y
+        yx[:2] = q
+        yx[2:] = dq
+        yq[:] = q
+        ydq[:] = dq
+
+    def derivative(self, t, x, u, dx):
+        q, dq = x
+        uu, td = u
+        dq1, dq2 = float(dq[0]), float(dq[1])
+        p1, p2, p3 = self.p1, self.p2, self.p3
+        q2 = float(q[1])
+        s2, c2 = math.sin(q2), math.cos(q2)
+        m11, m12, m22 = p1 + 2.0 * p3 * c2, p2 + p3 * c2, p2
+        # rhs = u - tau_d - Vm q' - Fd q' - Fs tanh(q')
+        r1 = (float(uu[0]) - float(td[0]) + p3 * s2 * dq2 * dq1 + p3 * s2 * (dq1 + dq2) * dq2
+              - self._fd1 * dq1 - self._fs1 * math.tanh(dq1))
+        r2 = (float(uu[1]) - float(td[1]) - p3 * s2 * dq1 * dq1
+              - self._fd2 * dq2 - self._fs2 * math.tanh(dq2))
+        det = m11 * m22 - m12 * m12
+        dqv, ddq = dx
+        dqv[0] = dq1
+        dqv[1] = dq2
+        ddq[0] = (m22 * r1 - m12 * r2) / det
+        ddq[1] = (m11 * r2 - m12 * r1) / det

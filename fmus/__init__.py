@@ -1,0 +1,1 @@
+"""fmuloop FMU adapter (fmpy), bundled FMU sources and their build command."""

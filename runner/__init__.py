@@ -1,0 +1,1 @@
+"""fmuloop runner: diagram schema and loader, scheduler, master algorithm, results, CLI."""

@@ -1,0 +1,74 @@
+"""One error tree for everything a user can get wrong or a run can hit.
+
+A message says where, then what is wrong, then what was expected. The CLI prints a
+``FmuloopError`` as its message and exits 1; anything else is a bug and keeps its traceback.
+"""
+from __future__ import annotations
+
+
+class FmuloopError(Exception):
+    """Base of all user-facing errors."""
+
+
+class DiagramError(FmuloopError, ValueError):
+    """A problem in a diagram file, located by file and line where known."""
+
+    def __init__(self, msg: str, file: str | None = None, line: int | None = None,
+                 where: str | None = None):
+        self.file, self.line, self.where, self.msg = file, line, where, msg
+        loc = ""
+        if file:
+            loc = f"{file}:{line}: " if line else f"{file}: "
+        if where:
+            loc += f"{where}: "
+        super().__init__(loc + msg)
+
+
+class ParameterError(FmuloopError, ValueError):
+    """A block parameter with a bad value, naming block and parameter."""
+
+    def __init__(self, block: str, param: str, msg: str):
+        self.block, self.param, self.msg = block, param, msg
+        super().__init__(f"block {block!r}: parameter {param!r} {msg}")
+
+
+class WiringError(FmuloopError, ValueError):
+    """A bad connection: unknown block/port, shape mismatch, doubly driven or unconnected input."""
+
+
+class AlgebraicLoopError(WiringError):
+    """A cycle of direct feedthrough; ``cycle`` lists the port names along it."""
+
+    def __init__(self, cycle: list[str]):
+        self.cycle = cycle
+        super().__init__("algebraic loop (direct feedthrough cycle): " + " -> ".join(cycle)
+                         + "; break it with a block without feedthrough (e.g. a state or a "
+                           "sampled block)")
+
+
+class NonFiniteError(FmuloopError, ArithmeticError):
+    """A state or signal became NaN/Inf."""
+
+    def __init__(self, block: str, what: str, t: float):
+        self.block, self.what, self.t = block, what, t
+        super().__init__(f"simulation diverged at t = {t:.6g} s: block {block!r} {what} is "
+                         "not finite (NaN or Inf); results up to the previous step were kept. "
+                         "Try a smaller step, other gains or a different solver")
+
+
+class SolverError(FmuloopError, RuntimeError):
+    """The integrator failed or was configured wrongly."""
+
+
+class FMUError(FmuloopError, RuntimeError):
+    """An FMU that cannot be loaded or whose call failed."""
+
+    def __init__(self, fmu: str, msg: str, function: str | None = None,
+                 status: str | None = None, t: float | None = None):
+        self.fmu, self.function, self.status, self.t = fmu, function, status, t
+        parts = [f"FMU {fmu!r}"]
+        if function:
+            parts.append(f"{function}" + (f" returned {status}" if status else ""))
+        if t is not None:
+            parts.append(f"at t = {t:.6g} s")
+        super().__init__(": ".join([", ".join(parts), msg]) if msg else ", ".join(parts))
