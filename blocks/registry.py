@@ -1,0 +1,38 @@
+"""The block registry: importing the family modules registers their classes by ``type_name``."""
+from __future__ import annotations
+
+import importlib
+
+from .base import REGISTRY, Block
+
+#: family modules, imported on first use so ``import fmuloop.blocks`` stays cheap
+FAMILIES = (
+    "fmuloop.blocks.plants",
+    "fmuloop.blocks.sources",
+    "fmuloop.blocks.mathops",
+    "fmuloop.blocks.linear",
+    "fmuloop.blocks.sinks",
+    "fmuloop.blocks.controllers",
+    "fmuloop.blocks.identifiers",
+    "fmuloop.blocks.filters",
+    "fmuloop.blocks.observers",
+    "fmuloop.blocks.estimators",
+    "fmuloop.blocks.noise",
+    "fmuloop.fmus.block",
+)
+
+_loaded = False
+
+
+def all_block_types() -> dict[str, type[Block]]:
+    """Every registered block type by its YAML ``type:`` name."""
+    global _loaded
+    if not _loaded:
+        for mod in FAMILIES:
+            try:
+                importlib.import_module(mod)
+            except ModuleNotFoundError as err:
+                if err.name != mod:
+                    raise
+        _loaded = True
+    return dict(REGISTRY)

@@ -1,0 +1,201 @@
+"""The Python API: load a diagram, build its blocks and plan, run it, collect results.
+
+    from fmuloop.runner.api import load_diagram, run_diagram
+    d = load_diagram("diagrams/pd_robot.yaml", overrides=["simulation.stop_time=2"])
+    res = run_diagram(d, out_dir="out")
+    res.t, res.signals["plant.x"], res.metrics["q_final"]
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fmuloop.blocks.base import Block
+from fmuloop.blocks.registry import all_block_types
+
+from .errors import DiagramError, FmuloopError, ParameterError
+from .graph import Plan, Wire, build_plan, check_sample_periods
+from .loader import LineMap, apply_override, load_yaml, read_diagram_file
+from .ports import PortRef, parse_connection, parse_ref
+from .schema import DiagramSpec, validate_spec
+
+#: block-level keys (beside type/params) that FMU blocks accept
+FMU_KEYS = ("path", "kind", "inputs", "outputs", "start", "step")
+
+
+@dataclass
+class Diagram:
+    """A validated diagram: its spec, the resolved raw tree, and where it came from."""
+
+    spec: DiagramSpec
+    data: dict
+    lines: LineMap
+    file: str | None
+    base_dir: Path
+
+    @property
+    def name(self) -> str:
+        return Path(self.file).stem if self.file else "diagram"
+
+
+def load_diagram(source: str | Path | dict, overrides: list[str] | tuple = ()) -> Diagram:
+    """Read (a file path or an already-parsed dict), apply ``--set`` overrides, validate."""
+    if isinstance(source, dict):
+        data, lm = copy.deepcopy(source), LineMap(None)
+        file, base = None, Path.cwd()
+    else:
+        data, lm = read_diagram_file(source)
+        file, base = str(source), Path(source).resolve().parent
+    for ov in overrides:
+        if not isinstance(data, dict):
+            break
+        apply_override(data, ov, lm)
+    spec = validate_spec(data, lm)
+    return Diagram(spec, data, lm, file, base)
+
+
+def load_text(text: str, file: str = "<text>", overrides=()) -> Diagram:
+    data, lm = load_yaml(text, file)
+    for ov in overrides:
+        apply_override(data, ov, lm)
+    return Diagram(validate_spec(data, lm), data, lm, file, Path.cwd())
+
+
+# ------------------------------------------------------------------ building
+def _wants_raw(p: inspect.Parameter) -> bool:
+    ann = str(p.annotation)
+    return "str" in ann or "dict" in ann or "bool" in ann
+
+
+def make_block(d: Diagram, name: str) -> Block:
+    """Construct block ``name`` from its spec; errors name file, line, block and parameter."""
+    from .expr import parse_value
+
+    lm, bs = d.lines, d.spec.blocks[name]
+    types = all_block_types()
+    if "." in name:
+        raise lm.error(("blocks", name), f"block name {name!r} must not contain '.'")
+    cls = types.get(bs.type)
+    if cls is None:
+        close = difflib.get_close_matches(bs.type, types, n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else \
+            f"; known types: {', '.join(sorted(types))}"
+        raise lm.error(("blocks", name, "type"), f"unknown block type {bs.type!r}{hint}",
+                       f"block {name!r}")
+    sig = {k: p for k, p in cls.parameters().items() if k not in ("base_dir", "name")}
+    given: dict[str, tuple[Any, tuple]] = {
+        k: (v, ("blocks", name, "params", k)) for k, v in bs.params.items()}
+    extra = dict(bs.model_extra or {})
+    for k, v in extra.items():
+        if bs.type == "fmu" and k in FMU_KEYS:
+            given[k] = (v, ("blocks", name, k))
+        else:
+            allowed = "type, params" + (", " + ", ".join(FMU_KEYS) if bs.type == "fmu" else "")
+            raise lm.error(("blocks", name, k), f"unknown key {k!r} (a block takes {allowed})",
+                           f"block {name!r}")
+    kwargs = {}
+    for k, (v, path) in given.items():
+        if k not in sig:
+            close = difflib.get_close_matches(k, sig, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise lm.error(path, f"unknown parameter {k!r} for block type {bs.type!r}{hint}; "
+                                 f"parameters: {', '.join(sig) or 'none'}", f"block {name!r}")
+        kwargs[k] = v if _wants_raw(sig[k]) else parse_value(v, f"{name}.{k}", file=lm.file,
+                                                             line=lm.line(path))
+    missing = [k for k, p in sig.items() if p.default is inspect.Parameter.empty
+               and k not in kwargs]
+    if missing:
+        raise lm.error(("blocks", name), f"missing required parameter(s) {', '.join(missing)} "
+                                         f"for block type {bs.type!r}", f"block {name!r}")
+    params = cls.parameters()
+    if "base_dir" in params:
+        kwargs["base_dir"] = str(d.base_dir)
+    if "name" in params:
+        kwargs["name"] = name
+    try:
+        blk = cls.__new__(cls)
+        blk.name = name
+        blk.__init__(**kwargs)
+    except ParameterError as err:
+        path = ("blocks", name, "params", err.param)
+        if err.param in FMU_KEYS:
+            path = ("blocks", name, err.param)
+        raise DiagramError(err.msg, lm.file, lm.line(path),
+                           f"block {name!r} parameter {err.param!r}") from err
+    except FmuloopError as err:
+        raise DiagramError(str(err), lm.file, lm.line(("blocks", name)),
+                           f"block {name!r}") from err
+    except (ValueError, TypeError) as err:
+        raise DiagramError(f"bad parameters for {bs.type!r}: {err}", lm.file,
+                           lm.line(("blocks", name)), f"block {name!r}") from err
+    if getattr(blk, "inherit_sample_period", False) and blk.sample_period is None:
+        blk.sample_period = d.spec.simulation.step
+    return blk
+
+
+def parse_wires(d: Diagram) -> list[Wire]:
+    wires = []
+    for i, text in enumerate(d.spec.connections):
+        path = ("connections", i)
+        try:
+            src, dst = parse_connection(text)
+        except ValueError as err:
+            raise d.lines.error(path, str(err)) from err
+        wires.append(Wire(src, dst, text, path))
+    return wires
+
+
+def build(d: Diagram) -> tuple[dict[str, Block], Plan]:
+    """Construct all blocks and compile the plan. On failure, blocks already constructed are
+    stopped (an FMU frees its instance)."""
+    blocks: dict[str, Block] = {}
+    try:
+        for name in d.spec.blocks:
+            blocks[name] = make_block(d, name)
+        plan = build_plan(blocks, parse_wires(d), d.lines)
+        check_sample_periods(plan, d.spec.simulation.step, d.file)
+    except BaseException:
+        for b in blocks.values():
+            try:
+                b.stop()
+            except Exception:
+                pass
+        raise
+    return blocks, plan
+
+
+def resolve_ref(d: Diagram, plan: Plan, text: str, path: tuple) -> PortRef:
+    """Parse a signal reference and check it names an existing output (slice)."""
+    try:
+        ref = parse_ref(text)
+        if ref.block not in d.spec.blocks:
+            raise ValueError(f"unknown block {ref.block!r}")
+        plan.signal_view(ref)
+    except ValueError as err:
+        raise d.lines.error(path, f"{text!r}: {err}") from err
+    return ref
+
+
+@dataclass
+class RunResult:
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    out_dir: Path | None = None
+    files: list[Path] = field(default_factory=list)
+    wall_time: float = 0.0
+    steps: int = 0
+
+
+def run_diagram(d: Diagram, out_dir: str | Path | None = None, progress: bool = False,
+                plots: bool = True) -> RunResult:
+    """Build and run ``d``; write results to ``out_dir`` (if given) and return them."""
+    from .session import RunSession
+
+    return RunSession(d, out_dir, progress=progress, plots=plots).run()

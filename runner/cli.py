@@ -1,0 +1,167 @@
+"""The ``fmuloop`` command line.
+
+    fmuloop run DIAGRAM [--out DIR] [--set KEY=VALUE ...] [--no-plots]
+    fmuloop validate DIAGRAM [--set KEY=VALUE ...]
+    fmuloop graph DIAGRAM -o FILE.png
+    fmuloop schema [-o FILE.json]
+    fmuloop blocks
+    fmuloop fmu info FILE.fmu
+    fmuloop fmu build NAME|DIR [-o OUT] [--fmi 2|3|all]
+
+Exit codes: 0 ok, 1 a user error (one message, no traceback), 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import FmuloopError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fmuloop", description="Block-diagram co-simulation of "
+                                "DNN observers and controllers, with FMU plants.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    def diagram_cmd(name, help_):
+        c = sub.add_parser(name, help=help_)
+        c.add_argument("diagram", help="diagram YAML file")
+        c.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a value, addressing the YAML tree "
+                       "from its root (repeatable), e.g. blocks.plant.params.p1=3.5")
+        return c
+
+    r = diagram_cmd("run", "run a diagram and write signals, metrics and plots")
+    r.add_argument("--out", "-o", help="output folder (default: results/<diagram name>)")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    diagram_cmd("validate", "check a diagram without running it")
+    g = diagram_cmd("graph", "draw the block diagram as a PNG")
+    g.add_argument("-o", "--output", required=True, help="PNG file to write")
+    s = sub.add_parser("schema", help="print the diagram JSON Schema")
+    s.add_argument("-o", "--output", help="write to this file instead of stdout")
+    sub.add_parser("blocks", help="list the block types")
+    f = sub.add_parser("fmu", help="FMU tools")
+    fsub = f.add_subparsers(dest="fmu_cmd", required=True)
+    fi = fsub.add_parser("info", help="describe an FMU: version, kinds, ports, parameters")
+    fi.add_argument("file")
+    fb = fsub.add_parser("build", help="build a bundled FMU from C source")
+    fb.add_argument("name", help="model name (e.g. two_link_robot), 'pythonfmu', or a source "
+                                 "folder")
+    fb.add_argument("-o", "--out", help="output folder (default: build/fmus)")
+    fb.add_argument("--fmi", default="all", choices=["2", "3", "all"], help="FMI version")
+    return p
+
+
+def _run(a) -> int:
+    from .api import load_diagram, run_diagram
+    from .metrics import format_metrics_table, format_tables
+
+    d = load_diagram(a.diagram, a.overrides)
+    out = Path(a.out) if a.out else Path("results") / d.name
+    res = run_diagram(d, out_dir=out, progress=not a.no_progress, plots=not a.no_plots)
+    print(f"{d.file}: {res.steps} steps to t = {res.t[-1]:g} s in {res.wall_time:.2f} s "
+          f"({1e6 * res.wall_time / max(res.steps, 1):.1f} us/step)")
+    if res.metrics:
+        print(format_metrics_table(res.metrics))
+    if d.spec.tables:
+        print(format_tables([t.model_dump() for t in d.spec.tables], res.metrics))
+    print(f"results written to {out}/")
+    return 0
+
+
+def _validate(a) -> int:
+    from .api import build, load_diagram
+
+    d = load_diagram(a.diagram, a.overrides)
+    blocks, plan = build(d)
+    try:
+        order = " -> ".join(s.name for s in plan.slots)
+        print(f"{d.file}: ok ({len(blocks)} blocks, {len(d.spec.connections)} connections, "
+              f"{plan.X.size} continuous states, {plan.sig.size} signal elements)")
+        print(f"evaluation order: {order}")
+    finally:
+        for b in blocks.values():
+            b.stop()
+    return 0
+
+
+def _graph(a) -> int:
+    from .api import build, load_diagram
+    from .drawing import draw_diagram
+
+    d = load_diagram(a.diagram, a.overrides)
+    blocks, plan = build(d)
+    try:
+        desc = {n: (d.spec.blocks[n].type, list(b.in_ports), list(b.out_ports))
+                for n, b in blocks.items()}
+        from .api import parse_wires
+        wires = [(w.src.block, w.src.port, w.dst.block, w.dst.port,
+                  "" if w.src.whole else str(w.src).split(".", 1)[1]) for w in parse_wires(d)]
+        draw_diagram(desc, wires, Path(a.output))
+    finally:
+        for b in blocks.values():
+            b.stop()
+    print(f"wrote {a.output}")
+    return 0
+
+
+def _schema(a) -> int:
+    from .schema import json_schema
+
+    text = json.dumps(json_schema(), indent=2)
+    if a.output:
+        from .results import write_text_atomic
+        write_text_atomic(a.output, text + "\n")
+        print(f"wrote {a.output}")
+    else:
+        print(text)
+    return 0
+
+
+def _blocks(a) -> int:
+    import inspect
+
+    from fmuloop.blocks.registry import all_block_types
+
+    for name, cls in sorted(all_block_types().items()):
+        doc = (inspect.getdoc(cls) or "").split("\n")[0]
+        print(f"{name:24s} {doc}")
+    return 0
+
+
+def _fmu(a) -> int:
+    if a.fmu_cmd == "info":
+        from fmuloop.fmus.info import describe
+        print(describe(a.file))
+        return 0
+    from fmuloop.fmus.build import build, build_pythonfmu
+    if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):
+        paths = [build_pythonfmu(a.out)]
+    else:
+        paths = build(a.name, a.out, fmi_version=a.fmi)
+    for p in paths:
+        print(f"built {p}")
+    return 0
+
+
+COMMANDS = {"run": _run, "validate": _validate, "graph": _graph, "schema": _schema,
+            "blocks": _blocks, "fmu": _fmu}
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = _parser().parse_args(argv)
+    try:
+        return COMMANDS[a.cmd](a)
+    except FmuloopError as err:
+        print(f"fmuloop: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("fmuloop: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,249 @@
+"""Compile a wired diagram once into a flat execution plan.
+
+* every output port is a view into one float64 signal buffer ``sig``; an input is a view of the
+  (slice of the) output that drives it, so wiring costs nothing per step;
+* continuous states live in one vector ``X`` (derivatives in ``DX``), each block gets views;
+* blocks are ordered by per-port direct feedthrough (Kahn's algorithm); a cycle raises
+  ``AlgebraicLoopError`` naming the ports along it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fmuloop.blocks.base import Block
+
+from .errors import AlgebraicLoopError, DiagramError, WiringError
+from .loader import LineMap
+from .ports import PortRef
+
+
+@dataclass
+class Wire:
+    src: PortRef
+    dst: PortRef
+    text: str
+    path: tuple  # path in the YAML tree, for the line number
+
+
+@dataclass
+class Slot:
+    """One block with the views it is called with."""
+
+    name: str
+    blk: Block
+    x: tuple
+    u: tuple
+    y: tuple
+    dx: tuple
+    sampled: bool = False
+    period_steps: int = 0
+    z: np.ndarray | None = None
+
+
+@dataclass
+class Plan:
+    slots: list[Slot]                      # in evaluation (feedthrough) order
+    sig: np.ndarray
+    X: np.ndarray
+    DX: np.ndarray
+    out_index: dict[tuple[str, str], tuple[int, tuple[int, ...]]]
+    state_index: dict[tuple[str, str], tuple[int, tuple[int, ...]]]
+    in_source: dict[tuple[str, str], str] = field(default_factory=dict)
+
+    def signal_view(self, ref: PortRef) -> np.ndarray:
+        """Flat view of (a slice of) an output port; ``ValueError`` if unknown/out of range."""
+        key = (ref.block, ref.port)
+        if key not in self.out_index:
+            raise ValueError(f"{ref.block}.{ref.port} is not an output port")
+        off, shp = self.out_index[key]
+        a, b = ref.bounds(math.prod(shp))
+        return self.sig[off + a: off + b]
+
+    def signal_columns(self, ref: PortRef) -> list[str]:
+        """Column names ``block.port[i]`` of the flattened elements the reference covers."""
+        off, shp = self.out_index[(ref.block, ref.port)]
+        a, b = ref.bounds(math.prod(shp))
+        return [f"{ref.block}.{ref.port}[{i}]" for i in range(a, b)]
+
+    def locate_state(self, i: int) -> tuple[str, str, int]:
+        """(block, state, element) of index ``i`` of ``X``."""
+        for (blk, st), (off, shp) in self.state_index.items():
+            if off <= i < off + math.prod(shp):
+                return blk, st, i - off
+        return "?", "?", i
+
+    def locate_signal(self, i: int) -> tuple[str, str, int]:
+        for (blk, port), (off, shp) in self.out_index.items():
+            if off <= i < off + math.prod(shp):
+                return blk, port, i - off
+        return "?", "?", i
+
+
+def _check_shape(name: str, what: str, shp: tuple) -> None:
+    if len(shp) == 0 or any(s <= 0 for s in shp):
+        raise WiringError(f"block {name!r}: {what} has invalid shape {shp}")
+
+
+def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan:
+    """Allocate buffers, resolve every wire to a view, and order the blocks."""
+    # --- shapes and buffers
+    ins, outs, sts = {}, {}, {}
+    for name, blk in blocks.items():
+        ins[name], outs[name], sts[name] = blk.in_shapes(), blk.out_shapes(), blk.state_shapes()
+        for k, s in outs[name].items():
+            _check_shape(name, f"output {k!r}", s)
+        for k, s in ins[name].items():
+            _check_shape(name, f"input {k!r}", s)
+    out_index, off = {}, 0
+    for name in blocks:
+        for port, shp in outs[name].items():
+            out_index[(name, port)] = (off, shp)
+            off += math.prod(shp)
+    sig = np.zeros(off)
+    state_index, off = {}, 0
+    for name in blocks:
+        for st, shp in sts[name].items():
+            state_index[(name, st)] = (off, shp)
+            off += math.prod(shp)
+    X, DX = np.zeros(off), np.zeros(off)
+
+    # --- wires -> input views
+    drivers: dict[tuple[str, str], Wire] = {}
+    for w in wires:
+        for ref, side in ((w.src, "source"), (w.dst, "destination")):
+            if ref.block not in blocks:
+                raise lm.error(w.path, f"unknown block {ref.block!r} (blocks: "
+                                       f"{', '.join(blocks)})", repr(w.text))
+        if w.src.port not in outs[w.src.block]:
+            hint = " (it is an input: wires go output -> input)" \
+                if w.src.port in ins[w.src.block] else ""
+            raise lm.error(w.path, f"{w.src.block!r} has no output port {w.src.port!r}{hint}; "
+                                   f"outputs: {', '.join(outs[w.src.block]) or 'none'}",
+                           repr(w.text))
+        if w.dst.port not in ins[w.dst.block]:
+            hint = " (it is an output: wires go output -> input)" \
+                if w.dst.port in outs[w.dst.block] else ""
+            raise lm.error(w.path, f"{w.dst.block!r} has no input port {w.dst.port!r}{hint}; "
+                                   f"inputs: {', '.join(ins[w.dst.block]) or 'none'}",
+                           repr(w.text))
+        if not w.dst.whole:
+            raise lm.error(w.path, f"{w.dst} : a destination must be a whole input port; "
+                                   "gather signals with a 'mux' block", repr(w.text))
+        key = (w.dst.block, w.dst.port)
+        if key in drivers:
+            first = drivers[key]
+            raise lm.error(w.path, f"input {w.dst.block}.{w.dst.port} is driven twice: by "
+                                   f"{first.src} (line {lm.line(first.path)}) and by {w.src}",
+                           repr(w.text))
+        drivers[key] = w
+
+    slots_by_name: dict[str, Slot] = {}
+    in_source = {}
+    for name, blk in blocks.items():
+        u = []
+        for port, shp in ins[name].items():
+            w = drivers.get((name, port))
+            if w is None:
+                spec = blk.in_ports[port]
+                if not getattr(spec, "optional", False):
+                    raise lm.error(("blocks", name), f"input {name}.{port} {shp} is not "
+                                                     "connected; add a connection "
+                                                     f"'<block>.<port> -> {name}.{port}'",
+                                   f"block {name!r}")
+                u.append(np.zeros(shp))
+                continue
+            soff, sshp = out_index[(w.src.block, w.src.port)]
+            try:
+                a, b = w.src.bounds(math.prod(sshp))
+            except ValueError as err:
+                raise lm.error(w.path, str(err), repr(w.text)) from err
+            if b - a != math.prod(shp):
+                raise lm.error(w.path, f"shape mismatch: {w.src} carries {b - a} element(s) "
+                                       f"(shape {sshp if w.src.whole else (b - a,)}), "
+                                       f"{name}.{port} expects shape {shp}", repr(w.text))
+            if w.src.whole and len(sshp) > 1 and sshp != shp:
+                raise lm.error(w.path, f"shape mismatch: {w.src} has shape {sshp}, "
+                                       f"{name}.{port} expects {shp}", repr(w.text))
+            u.append(sig[soff + a: soff + b].reshape(shp))
+            in_source[(name, port)] = str(w.src)
+        y = tuple(sig[o: o + math.prod(s)].reshape(s)
+                  for (o, s) in (out_index[(name, p)] for p in outs[name]))
+        x = tuple(X[o: o + math.prod(s)].reshape(s)
+                  for (o, s) in (state_index[(name, k)] for k in sts[name]))
+        dx = tuple(DX[o: o + math.prod(s)].reshape(s)
+                   for (o, s) in (state_index[(name, k)] for k in sts[name]))
+        z = np.zeros(blk.n_event_indicators) if blk.n_event_indicators else None
+        slots_by_name[name] = Slot(name, blk, x, tuple(u), y, dx,
+                                   sampled=blk.sample_period is not None, z=z)
+
+    order = schedule(blocks, drivers)
+    return Plan([slots_by_name[n] for n in order], sig, X, DX, out_index, state_index, in_source)
+
+
+def schedule(blocks: dict[str, Block], drivers: dict[tuple[str, str], Wire]) -> list[str]:
+    """Order blocks so every feedthrough input is computed before the block reads it."""
+    edges: dict[str, list[tuple[str, str]]] = {n: [] for n in blocks}   # src -> [(dst, label)]
+    indeg = {n: 0 for n in blocks}
+    for (dst, port), w in drivers.items():
+        blk = blocks[dst]
+        reads = [o for o, ins in blk.feedthrough.items() if port in ins]
+        if not reads:
+            continue
+        edges[w.src.block].append((dst, f"{w.src} -> {dst}.{port} ~> {dst}.{reads[0]}"))
+        indeg[dst] += 1
+    ready = [n for n in blocks if indeg[n] == 0]
+    order = []
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for dst, _ in edges[n]:
+            indeg[dst] -= 1
+            if indeg[dst] == 0:
+                ready.append(dst)
+    if len(order) == len(blocks):
+        return order
+    raise AlgebraicLoopError(_find_cycle({n for n in blocks if indeg[n] > 0}, edges))
+
+
+def _find_cycle(nodes: set[str], edges: dict[str, list[tuple[str, str]]]) -> list[str]:
+    """One cycle among ``nodes`` as port names: src.out -> dst.in ~> dst.out -> ..."""
+    start = sorted(nodes)[0]
+    path, labels, seen = [start], [], {start: 0}
+    while True:
+        cur = path[-1]
+        nxt = next((d, lab) for d, lab in edges[cur] if d in nodes)
+        if nxt[0] in seen:
+            i = seen[nxt[0]]
+            labels.append(nxt[1])
+            labels = labels[i:]
+            break
+        seen[nxt[0]] = len(path)
+        path.append(nxt[0])
+        labels.append(nxt[1])
+    ports: list[str] = []
+    for lab in labels:
+        src, rest = lab.split(" -> ")
+        dst_in, dst_out = rest.split(" ~> ")
+        if not ports:
+            ports.append(src)
+        ports += [dst_in, dst_out]
+    ports[-1] = ports[0] if ports[-1].split("[")[0] == ports[0].split("[")[0] else ports[-1]
+    return ports
+
+
+def check_sample_periods(plan: Plan, h: float, file: str | None) -> None:
+    """Sampled blocks must hit on the fixed step grid: period = m * step, m >= 1 integer."""
+    for s in plan.slots:
+        if not s.sampled:
+            continue
+        Ts = float(s.blk.sample_period)
+        if not (Ts > 0 and math.isfinite(Ts)):
+            raise DiagramError(f"block {s.name!r}: sample period {Ts} must be positive", file)
+        m = round(Ts / h)
+        if m < 1 or abs(m * h - Ts) > 1e-9 * max(Ts, h):
+            raise DiagramError(f"block {s.name!r}: sample period {Ts:g} s is not a whole "
+                               f"multiple of simulation.step {h:g} s", file)
+        s.period_steps = m

@@ -1,0 +1,303 @@
+"""The master algorithm: executes a compiled ``Plan`` on a time grid.
+
+Semantics (like Simulink/Scicos):
+
+* the continuous states of all blocks (native and model-exchange FMUs) form one ODE, integrated
+  by the chosen solver; inside each solver stage the continuous blocks' outputs are evaluated in
+  feedthrough order, then their derivatives;
+* at grid point ``t_n = t0 + n h`` all outputs are evaluated (sampled blocks whose sample hit is
+  ``n % m == 0`` included, others held), the signals are recorded, then the hitting sampled
+  blocks (and co-simulation FMUs) ``update``;
+* time events, state events (sign changes of event indicators, located by bisection on the
+  step) and step events of model-exchange FMUs are handled inside the step;
+* after every step one finiteness check of states and signals; a NaN/Inf stops the run with a
+  ``NonFiniteError`` naming the block, the state or port and the time; what was recorded is kept.
+
+The per-step path holds only precomputed tuples of bound methods and views.
+"""
+from __future__ import annotations
+
+import math
+import time
+import zlib
+from typing import Callable
+
+import numpy as np
+
+from fmuloop.blocks.base import Block
+
+from .errors import FmuloopError, NonFiniteError, SolverError
+from .graph import Plan
+from .solvers.registry import make_solver
+
+_MAX_PATTERN = 20000
+
+
+def block_rng(seed: int, name: str) -> np.random.Generator:
+    """Independent, repeatable random stream per block: seeded by (diagram seed, block name)."""
+    return np.random.default_rng([int(seed) & 0xFFFFFFFF, zlib.crc32(name.encode())])
+
+
+class Interrupted(FmuloopError):
+    """The run was interrupted (Ctrl-C); results up to ``t`` were written."""
+
+
+class Master:
+    """Runs ``plan`` from ``t0`` to ``t1`` with step ``h``; calls ``on_record(n, t)`` at every
+    grid point after the outputs are valid."""
+
+    def __init__(self, plan: Plan, *, t0: float, t1: float, h: float, solver: str, seed: int,
+                 on_record: Callable[[int, float], None], solver_options: dict | None = None,
+                 progress: Callable[[float], None] | None = None):
+        self.plan, self.t0, self.t1, self.h = plan, float(t0), float(t1), float(h)
+        self.N = int(round((self.t1 - self.t0) / self.h))
+        if abs(self.N * self.h - (self.t1 - self.t0)) > 1e-9 * max(1.0, self.t1):
+            raise SolverError(f"stop_time - start_time = {self.t1 - self.t0:g} s is not a whole "
+                              f"number of steps of {self.h:g} s")
+        self.seed = seed
+        self.on_record = on_record
+        self.progress = progress
+        self.t = self.t0
+        self.n = 0
+        cont = [s for s in plan.slots if not s.sampled]
+        self._cont_out = tuple((s.blk.output, s.x, s.u, s.y) for s in cont)
+        self._derivs = tuple((s.blk.derivative, s.x, s.u, s.dx) for s in plan.slots
+                             if s.x and not s.sampled)
+        self._events = [s for s in plan.slots if s.blk.n_event_indicators > 0
+                        or type(s.blk).next_event_time is not _base_next_event
+                        or type(s.blk).step_completed is not _base_step_completed]
+        self._zero_cross = [s for s in self._events if s.z is not None]
+        self._build_passes()
+        opts = dict(solver_options or {})
+        opts.setdefault("t_final", self.t1)
+        self.solver = make_solver(solver, plan.X, plan.DX, self._eval_derivs,
+                                  self._eval_stage, **opts)
+        self._x_save = np.empty(plan.X.size)
+
+    # ------------------------------------------------------------------ passes
+    def _build_passes(self) -> None:
+        sampled = [s for s in self.plan.slots if s.sampled]
+        L = 1
+        for s in sampled:
+            L = L * s.period_steps // math.gcd(L, s.period_steps)
+        if L > _MAX_PATTERN:
+            raise SolverError(f"sample periods need a hit pattern of {L} steps; choose periods "
+                              "with a smaller common multiple")
+        self._L = L
+        passes, updates = [], []
+        for k in range(L):
+            hit = {id(s) for s in sampled if k % s.period_steps == 0}
+            passes.append(tuple((s.blk.output, s.x, s.u, s.y) for s in self.plan.slots
+                                if not s.sampled or id(s) in hit))
+            updates.append(tuple((s.blk.update, s.x, s.u) for s in self.plan.slots
+                                 if s.sampled and id(s) in hit))
+        self._passes, self._updates = tuple(passes), tuple(updates)
+        self._has_sampled = bool(sampled)
+
+    def _eval_derivs(self, t: float) -> None:
+        for f, x, u, dx in self._derivs:
+            f(t, x, u, dx)
+
+    def _eval_stage(self, t: float) -> None:
+        for f, x, u, y in self._cont_out:
+            f(t, x, u, y)
+        for f, x, u, dx in self._derivs:
+            f(t, x, u, dx)
+
+    def _eval_outputs(self, t: float) -> None:
+        for f, x, u, y in self._cont_out:
+            f(t, x, u, y)
+
+    # ------------------------------------------------------------------ setup
+    def start(self) -> None:
+        """Start every block and load initial states into ``X``."""
+        plan = self.plan
+        for s in plan.slots:
+            s.blk.name = s.name
+            init = s.blk.start(self.t0, block_rng(self.seed, s.name)) or {}
+            names = list(s.blk.states)
+            for k, v in init.items():
+                if k not in names:
+                    raise FmuloopError(f"block {s.name!r}: start() returned unknown state {k!r}")
+                view = s.x[names.index(k)]
+                a = np.asarray(v, dtype=float)
+                if a.shape != view.shape:
+                    if a.size != view.size:
+                        raise FmuloopError(f"block {s.name!r}: initial {k} has shape {a.shape}, "
+                                           f"expected {view.shape}")
+                    a = a.reshape(view.shape)
+                view[...] = a
+
+    def stop(self) -> None:
+        first = None
+        for s in self.plan.slots:
+            try:
+                s.blk.stop()
+            except Exception as err:  # keep stopping the others, report the first
+                first = first or err
+        if first is not None:
+            raise first
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> None:
+        plan, h, t0, N = self.plan, self.h, self.t0, self.N
+        passes, updates, L = self._passes, self._updates, self._L
+        solver, on_record = self.solver, self.on_record
+        X, sig = plan.X, plan.sig
+        has_events, has_sampled = bool(self._events), self._has_sampled
+        isfinite = math.isfinite
+        progress = self.progress
+        tick = max(1, N // 200)
+        if has_events:
+            self._eval_outputs(t0)
+            self._update_indicators(t0)
+        n = 0
+        while True:
+            t = t0 + n * h
+            self.t, self.n = t, n
+            for f, x, u, y in passes[n % L]:
+                f(t, x, u, y)
+            if not isfinite(sig.sum()):
+                self._raise_nonfinite(t, signals=True)
+            on_record(n, t)
+            if n == N:
+                break
+            if has_sampled:
+                ups = updates[n % L]
+                if ups:
+                    for f, x, u in ups:
+                        f(t, x, u)
+                    solver.made_jump()
+                    if has_events:
+                        self._eval_outputs(t)
+                        self._update_indicators(t)
+            if has_events:
+                self._advance_with_events(t, h)
+            else:
+                solver.step(t, h, True)
+            if not isfinite(X.sum()):
+                self._raise_nonfinite(t + h, signals=False)
+            n += 1
+            if progress is not None and n % tick == 0:
+                progress(t + h)
+
+    # ------------------------------------------------------------------ events
+    def _update_indicators(self, t: float) -> None:
+        for s in self._zero_cross:
+            s.blk.event_indicators(t, s.x, s.u, s.z)
+
+    def _indicators_now(self, t: float) -> list[np.ndarray]:
+        self._eval_outputs(t)
+        out = []
+        for s in self._zero_cross:
+            z = np.empty_like(s.z)
+            s.blk.event_indicators(t, s.x, s.u, z)
+            out.append(z)
+        return out
+
+    def _crossed(self, znew: list[np.ndarray]) -> bool:
+        for s, z in zip(self._zero_cross, znew):
+            z0 = s.z
+            if np.any((z0 * z < 0) | ((z0 != 0) & (z == 0))):
+                return True
+        return False
+
+    def _handle_event(self, t: float) -> None:
+        self._eval_outputs(t)
+        for s in self._events:
+            s.blk.handle_event(t, s.x, s.u)
+        self.solver.made_jump()
+        self._eval_outputs(t)
+        self._update_indicators(t)
+
+    def _advance_with_events(self, t: float, h: float) -> None:
+        """Advance from t to t + h, stopping at time, state and step events on the way."""
+        X, xs, solver = self.plan.X, self._x_save, self.solver
+        t_end = t + h
+        eps = 1e-12 * max(1.0, abs(t_end))
+        valid = True
+        while t < t_end - eps:
+            te = min(s.blk.next_event_time() for s in self._events)
+            timed = te < t_end - eps
+            t_to = te if timed else t_end
+            if t_to <= t + eps and timed:
+                self._handle_event(t)
+                valid = True
+                continue
+            xs[:] = X
+            solver.step(t, t_to - t, valid)
+            znew = self._indicators_now(t_to) if self._zero_cross else []
+            if znew and self._crossed(znew):
+                lo, hi = t, t_to
+                for _ in range(200):
+                    if hi - lo <= 1e-12 * max(1.0, abs(hi)):
+                        break
+                    mid = 0.5 * (lo + hi)
+                    X[:] = xs
+                    solver.made_jump()
+                    solver.step(t, mid - t, False)
+                    if self._crossed(self._indicators_now(mid)):
+                        hi = mid
+                    else:
+                        lo = mid
+                X[:] = xs
+                solver.made_jump()
+                solver.step(t, hi - t, False)
+                t = hi
+                self._handle_event(t)
+            else:
+                t = t_to
+                if timed:
+                    self._handle_event(t)
+                else:
+                    self._eval_outputs(t)
+                    self._update_indicators(t)
+            need = False
+            for s in self._events:
+                need |= bool(s.blk.step_completed(t, s.x, s.u))
+            if need:
+                self._handle_event(t)
+            valid = False
+        # leave the outputs to the next grid pass
+
+    # ------------------------------------------------------------------ failures
+    def _raise_nonfinite(self, t: float, signals: bool) -> None:
+        plan = self.plan
+        if not signals:
+            bad = np.flatnonzero(~np.isfinite(plan.X))
+            blk, st, i = plan.locate_state(int(bad[0]))
+            raise NonFiniteError(blk, f"state {st}[{i}]", t)
+        bad = np.flatnonzero(~np.isfinite(plan.sig))
+        blk, port, i = plan.locate_signal(int(bad[0]))
+        raise NonFiniteError(blk, f"output {port}[{i}]", t)
+
+
+_base_next_event = Block.next_event_time
+_base_step_completed = Block.step_completed
+
+
+class Progress:
+    """A tqdm bar that appears only when the run will take more than ~2 s."""
+
+    def __init__(self, t0: float, t1: float, enabled: bool = True):
+        self.t0, self.t1, self.enabled = t0, t1, enabled
+        self.start = time.perf_counter()
+        self.bar = None
+
+    def __call__(self, t: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            el = time.perf_counter() - self.start
+            frac = (t - self.t0) / (self.t1 - self.t0)
+            if el < 0.5 or frac <= 0 or el / frac < 2.0:
+                return
+            from tqdm import tqdm
+            self.bar = tqdm(total=round(self.t1 - self.t0, 9), unit="s(sim)", leave=False,
+                            bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+        self.bar.n = round(t - self.t0, 9)
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -1,0 +1,162 @@
+"""One run of a diagram: build, record, integrate, publish results.
+
+``RunSession`` composes the ``Plan`` (graph.py), the ``Master`` (master.py), the ``Recorder``
+(results.py) and the ``Metrics`` (metrics.py). Whatever happens, blocks are stopped (FMU
+instances freed) and every published file is complete: signals up to the last good step, the
+metrics over what was run, the resolved diagram and the versions that made it.
+"""
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .api import Diagram, RunResult, build, resolve_ref
+from .errors import FmuloopError
+from .master import Interrupted, Master, Progress
+from .metrics import MetricSpec, Metrics, check_window
+from .results import Recorder, write_json_atomic, write_text_atomic
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("fmuloop", "numpy", "scipy", "fmpy", "pydantic", "sympy", "matplotlib"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+class RunSession:
+    def __init__(self, d: Diagram, out_dir=None, progress: bool = False, plots: bool = True):
+        self.d = d
+        self.out = Path(out_dir) if out_dir is not None else None
+        self.progress = progress
+        self.plots = plots
+
+    # -------------------------------------------------------------- preparation
+    def _log_columns(self, plan):
+        cols, views, seen = [], [], set()
+        for i, text in enumerate(self.d.spec.log):
+            ref = resolve_ref(self.d, plan, text, ("log", i))
+            for c, k in zip(plan.signal_columns(ref), range(plan.signal_view(ref).size)):
+                if c in seen:
+                    continue
+                seen.add(c)
+                cols.append(c)
+                views.append(plan.signal_view(ref)[k:k + 1])
+        return cols, views
+
+    def _metrics(self, plan):
+        sim = self.d.spec.simulation
+        specs = []
+        for name, m in self.d.spec.metrics.items():
+            path = ("metrics", name)
+            sig = plan.signal_view(resolve_ref(self.d, plan, m.signal, path + ("signal",)))
+            ref = None
+            if m.reference is not None:
+                ref = plan.signal_view(resolve_ref(self.d, plan, m.reference,
+                                                   path + ("reference",)))
+                if ref.size != sig.size:
+                    raise self.d.lines.error(path + ("reference",),
+                                             f"reference {m.reference!r} has {ref.size} "
+                                             f"elements, signal {m.signal!r} has {sig.size}",
+                                             f"metric {name!r}")
+            if m.window is not None:
+                try:
+                    check_window(m.window, sim.stop_time)
+                except FmuloopError as err:
+                    raise self.d.lines.error(path + ("window",), str(err),
+                                             f"metric {name!r}") from err
+            specs.append(MetricSpec(name=name, kind=m.kind, window=m.window, scale=m.scale,
+                                    signal=sig, reference=ref))
+        return Metrics(specs)
+
+    def _check_plots(self, columns):
+        from .plots import check_plots
+        try:
+            check_plots([p.model_dump() for p in self.d.spec.plots], columns)
+        except FmuloopError as err:
+            raise self.d.lines.error(("plots",), str(err)) from err
+
+    # -------------------------------------------------------------- run
+    def run(self) -> RunResult:
+        d, sim = self.d, self.d.spec.simulation
+        blocks, plan = build(d)
+        rec = None
+        prog = None
+        try:
+            cols, views = self._log_columns(plan)
+            metrics = self._metrics(plan)
+            if self.plots and self.out is not None:
+                self._check_plots(cols)
+            if self.out is not None:
+                self.out.mkdir(parents=True, exist_ok=True)
+                self._write_resolved()
+            rec = Recorder(self.out, cols, views, log_interval=sim.log_interval, fmt=sim.format)
+            mrec, rrec = metrics.record, rec.record
+
+            def on_record(n, t):
+                rrec(n, t)
+                mrec(t)
+
+            prog = Progress(sim.start_time, sim.stop_time, enabled=self.progress)
+            master = Master(plan, t0=sim.start_time, t1=sim.stop_time, h=sim.step,
+                            solver=sim.solver, seed=sim.seed, on_record=on_record,
+                            solver_options={"rtol": sim.rtol, "atol": sim.atol,
+                                            "max_step": sim.max_step},
+                            progress=prog if self.progress else None)
+            wall = time.perf_counter()
+            ok = False
+            failure: BaseException | None = None
+            try:
+                master.start()
+                master.run()
+                ok = True
+            except KeyboardInterrupt as err:
+                failure = Interrupted(f"interrupted at t = {master.t:.6g} s; results up to "
+                                      "there were written")
+                failure.__cause__ = err
+            except BaseException as err:
+                failure = err
+            finally:
+                wall = time.perf_counter() - wall
+                prog.close()
+                try:
+                    master.stop()
+                except BaseException as err:
+                    failure = failure or err
+            rec.close(ok=ok)
+            mvals = metrics.results()
+            files = []
+            if self.out is not None:
+                files.append(write_json_atomic(self.out / "metrics.json", mvals))
+                info = {"status": "ok" if ok else f"failed: {failure}",
+                        "t_end": master.t, "steps": master.n, "wall_time_s": wall,
+                        "versions": versions(), "diagram": d.file}
+                files.append(write_json_atomic(self.out / "run.json", info))
+            if failure is not None:
+                if isinstance(failure, FmuloopError) and self.out is not None:
+                    failure.args = (str(failure) + f" [partial results in {self.out}]",)
+                raise failure
+            t, signals = rec.arrays()
+            if self.plots and self.out is not None and d.spec.plots:
+                from .plots import make_plots
+                files += make_plots([p.model_dump() for p in d.spec.plots], t, signals, self.out)
+            return RunResult(t, signals, mvals, self.out, files, wall, master.n)
+        finally:
+            if rec is not None and not rec.closed:
+                rec.close(ok=False)
+
+    def _write_resolved(self) -> None:
+        d = self.d
+        text = (f"# resolved diagram of {d.file or '<dict>'} (after --set overrides)\n"
+                + yaml.safe_dump(d.data, sort_keys=False))
+        write_text_atomic(self.out / "diagram.resolved.yaml", text)
