@@ -62,15 +62,17 @@ class StateSpace(Block):
         return {"x": self.x0}
 
     def output(self, t, x, u, y):
-        np.dot(self.C, x[0], out=y[0])
+        yy = y[0]
+        np.dot(self.C, x[0], out=yy)
         if self.feedthrough:
             np.dot(self.D, u[0], out=self._ty)
-            y[0] += self._ty
+            yy += self._ty
 
     def derivative(self, t, x, u, dx):
-        np.dot(self.A, x[0], out=dx[0])
+        d = dx[0]
+        np.dot(self.A, x[0], out=d)
         np.dot(self.B, u[0], out=self._tmp)
-        dx[0] += self._tmp
+        d += self._tmp
 
 
 class DiscreteStateSpace(Block):
@@ -120,9 +122,10 @@ class DiscreteStateSpace(Block):
         return None
 
     def output(self, t, x, u, y):
-        np.dot(self.C, self.xk, out=y[0])
+        yy = y[0]
+        np.dot(self.C, self.xk, out=yy)
         if self.feedthrough:
-            y[0] += self.D @ u[0]
+            yy += self.D @ u[0]
 
     def update(self, t, x, u):
         np.dot(self.A, self.xk, out=self._next)

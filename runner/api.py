@@ -57,14 +57,29 @@ def load_diagram(source: str | Path | dict, overrides: list[str] | tuple = ()) -
             break
         apply_override(data, ov, lm)
     spec = validate_spec(data, lm)
+    _check_simulation(spec, lm)
     return Diagram(spec, data, lm, file, base)
+
+
+def _check_simulation(spec: DiagramSpec, lm: LineMap) -> None:
+    sim = spec.simulation
+    span = sim.stop_time - sim.start_time
+    if span <= 0:
+        raise lm.error(("simulation", "stop_time"), f"stop_time {sim.stop_time:g} must be "
+                       f"after start_time {sim.start_time:g}", "simulation.stop_time")
+    n = round(span / sim.step)
+    if n < 1 or abs(n * sim.step - span) > 1e-9 * max(1.0, span):
+        raise lm.error(("simulation", "stop_time"), f"stop_time - start_time = {span:g} s is "
+                       f"not a whole number of steps of {sim.step:g} s", "simulation.stop_time")
 
 
 def load_text(text: str, file: str = "<text>", overrides=()) -> Diagram:
     data, lm = load_yaml(text, file)
     for ov in overrides:
         apply_override(data, ov, lm)
-    return Diagram(validate_spec(data, lm), data, lm, file, Path.cwd())
+    spec = validate_spec(data, lm)
+    _check_simulation(spec, lm)
+    return Diagram(spec, data, lm, file, Path.cwd())
 
 
 # ------------------------------------------------------------------ building

@@ -63,11 +63,14 @@ class PanelSpec(_Strict):
     reference: Optional[list[str]] = None
     kind: Literal["time", "spectrum"] = "time"
     ylabel: str = ""
+    xlabel: Optional[str] = None
     title: str = ""
     labels: Optional[list[str]] = None
     window: Optional[tuple[float, float]] = None
     scale: float = 1.0
-    logy: bool = False
+    yscale: Optional[Literal["linear", "log"]] = Field(None, description="default linear "
+                                                       "(time), log (spectrum)")
+    fmax: Optional[PositiveFloat] = Field(None, description="spectrum: highest frequency (Hz)")
 
 
 class PlotSpec(_Strict):

@@ -40,6 +40,7 @@ class RunSession:
         self.out = Path(out_dir) if out_dir is not None else None
         self.progress = progress
         self.plots = plots
+        self.notes: list[str] = []
 
     # -------------------------------------------------------------- preparation
     def _log_columns(self, plan):
@@ -70,11 +71,21 @@ class RunSession:
                                              f"elements, signal {m.signal!r} has {sig.size}",
                                              f"metric {name!r}")
             if m.window is not None:
+                # a window past the end of a shortened run (--set simulation.stop_time=2) is
+                # clipped, and one that starts after the end gives null; say so once
                 try:
-                    check_window(m.window, sim.stop_time)
+                    check_window((m.window[0], min(m.window[1], sim.stop_time))
+                                 if m.window[0] <= sim.stop_time else m.window, sim.stop_time)
                 except FmuloopError as err:
-                    raise self.d.lines.error(path + ("window",), str(err),
-                                             f"metric {name!r}") from err
+                    if not (0 <= m.window[0] <= m.window[1]):
+                        raise self.d.lines.error(path + ("window",), str(err),
+                                                 f"metric {name!r}") from err
+                if m.window[1] > sim.stop_time:
+                    self.notes.append(f"metric {name!r}: window [{m.window[0]:g}, "
+                                      f"{m.window[1]:g}] s extends past stop_time "
+                                      f"{sim.stop_time:g} s"
+                                      + ("; it is clipped" if m.window[0] <= sim.stop_time
+                                         else "; its value is null"))
             specs.append(MetricSpec(name=name, kind=m.kind, window=m.window, scale=m.scale,
                                     signal=sig, reference=ref))
         return Metrics(specs)
@@ -82,7 +93,7 @@ class RunSession:
     def _check_plots(self, columns):
         from .plots import check_plots
         try:
-            check_plots([p.model_dump() for p in self.d.spec.plots], columns)
+            check_plots([p.model_dump(exclude_none=True) for p in self.d.spec.plots], columns)
         except FmuloopError as err:
             raise self.d.lines.error(("plots",), str(err)) from err
 
@@ -100,6 +111,8 @@ class RunSession:
             if self.out is not None:
                 self.out.mkdir(parents=True, exist_ok=True)
                 self._write_resolved()
+            for note in self.notes:
+                print(f"fmuloop: note: {note}", file=sys.stderr)
             rec = Recorder(self.out, cols, views, log_interval=sim.log_interval, fmt=sim.format)
             mrec, rrec = metrics.record, rec.record
 
@@ -149,7 +162,7 @@ class RunSession:
             t, signals = rec.arrays()
             if self.plots and self.out is not None and d.spec.plots:
                 from .plots import make_plots
-                files += make_plots([p.model_dump() for p in d.spec.plots], t, signals, self.out)
+                files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t, signals, self.out)
             return RunResult(t, signals, mvals, self.out, files, wall, master.n)
         finally:
             if rec is not None and not rec.closed:

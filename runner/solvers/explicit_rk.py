@@ -22,12 +22,14 @@ class ExplicitRK(Solver):
         n, s = X.size, len(self.B)
         self.x0 = np.empty(n)
         self.K = np.empty((s, n))
-        self.tmp = np.empty(n)
+        self._coef = np.empty(s)
+        # rows of A with their non-zero entries; single-entry rows (RK4) cost two numpy calls
         self._rows = [[(j, a) for j, a in enumerate(row) if a != 0.0] for row in self.A]
-        self._b = [(j, b) for j, b in enumerate(self.B) if b != 0.0]
+        self._B = np.asarray(self.B, dtype=float)
+        self._A = [np.asarray(row + (0.0,) * (s - len(row)), dtype=float) for row in self.A]
 
     def _step_impl(self, t, h, outputs_valid):
-        X, DX, K, x0, tmp = self.X, self.DX, self.K, self.x0, self.tmp
+        X, DX, K, x0 = self.X, self.DX, self.K, self.x0
         if X.size == 0:
             return
         x0[:] = X
@@ -37,13 +39,19 @@ class ExplicitRK(Solver):
             self.eval_stage(t)
         K[0] = DX
         for i in range(1, len(self.B)):
-            X[:] = x0
-            for j, a in self._rows[i]:
-                np.multiply(K[j], a * h, out=tmp)
-                X += tmp
+            row = self._rows[i]
+            if len(row) == 1:
+                j, a = row[0]
+                np.multiply(K[j], a * h, out=X)
+            else:
+                np.multiply(self._A[i], h, out=self._coef)
+                np.dot(self._coef, K, out=X)
+            X += x0
             self.eval_stage(t + self.C[i] * h)
             K[i] = DX
-        X[:] = x0
-        for j, b in self._b:
-            np.multiply(K[j], b * h, out=tmp)
-            X += tmp
+        if len(self.B) == 1:
+            np.multiply(K[0], h, out=X)
+        else:
+            np.multiply(self._B, h, out=self._coef)
+            np.dot(self._coef, K, out=X)
+        X += x0

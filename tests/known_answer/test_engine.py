@@ -20,7 +20,8 @@ def run_plan(diagram: dict, log: str):
     view = plan.signal_view(parse_ref(log))
     rows = []
     m = Master(plan, t0=sim.start_time, t1=sim.stop_time, h=sim.step, solver=sim.solver,
-               seed=sim.seed, on_record=lambda n, t: rows.append((t, *view)))
+               seed=sim.seed, on_record=lambda n, t: rows.append((t, *view)),
+               solver_options={"rtol": sim.rtol, "atol": sim.atol})
     m.start()
     try:
         m.run()
@@ -117,7 +118,7 @@ def test_feedthrough_free_loop_is_ordered_and_correct():
 def test_divergence_names_block_state_and_time():
     d = {"simulation": {"stop_time": 10.0, "step": 0.1, "solver": "euler"},
          "blocks": {"sys": {"type": "state_space",
-                            "params": {"A": [[3000.0]], "B": [[0.0]], "x0": [1.0]}},
+                            "params": {"A": [[30000.0]], "B": [[0.0]], "x0": [1.0]}},
                     "zero": {"type": "constant", "params": {"value": [0.0]}}},
          "connections": ["zero.y -> sys.u"]}
     with pytest.raises(NonFiniteError) as ei:
