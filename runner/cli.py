@@ -152,9 +152,14 @@ COMMANDS = {"run": _run, "validate": _validate, "graph": _graph, "schema": _sche
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .master import Interrupted
+
     a = _parser().parse_args(argv)
     try:
         return COMMANDS[a.cmd](a)
+    except Interrupted as err:
+        print(f"fmuloop: {err}", file=sys.stderr)
+        return 130
     except FmuloopError as err:
         print(f"fmuloop: error: {err}", file=sys.stderr)
         return 1

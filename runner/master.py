@@ -294,6 +294,7 @@ class Progress:
                 return
             from tqdm import tqdm
             self.bar = tqdm(total=round(self.t1 - self.t0, 9), unit="s(sim)", leave=False,
+                            disable=None,
                             bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
         self.bar.n = round(t - self.t0, 9)
         self.bar.refresh()

@@ -1,0 +1,133 @@
+"""`fmuloop run` as a user runs it: files written, overrides, interruption, divergence."""
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from .test_bad_input import GOOD
+
+CMD = [sys.executable, "-m", "fmuloop.runner"]
+
+DIAGRAM = GOOD.replace("log: [plant.q]", """log: [plant.q, ref.q, ctrl.u]
+metrics:
+  q_final: {kind: final, signal: plant.q}
+  rms_e: {kind: rms, signal: plant.q, reference: ref.q}
+  u_peak: {kind: max_abs, signal: ctrl.u, window: [0, 0.05]}
+plots:
+  - file: tracking.png
+    title: Tracking
+    panels:
+      - {signals: ["plant.q[0]"], reference: ["ref.q[0]"], ylabel: "e1 (rad)"}
+      - {signals: ["ctrl.u"], ylabel: "u (Nm)"}
+""")
+
+
+def write(tmp_path, text=DIAGRAM):
+    f = tmp_path / "d.yaml"
+    f.write_text(text)
+    return f
+
+
+def read_csv(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def test_run_writes_all_results(tmp_path):
+    f = write(tmp_path)
+    out = tmp_path / "out"
+    p = subprocess.run(CMD + ["run", str(f), "--out", str(out)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    header, data = read_csv(out / "signals.csv")
+    assert header == ["t", "plant.q[0]", "plant.q[1]", "ref.q[0]", "ref.q[1]", "ctrl.u[0]",
+                      "ctrl.u[1]"]
+    assert data.shape == (101, 7)
+    assert data[-1, 0] == pytest.approx(0.1)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["q_final"] == pytest.approx(list(data[-1, 1:3]), rel=1e-8)
+    e = data[:, 1:3] - data[:, 3:5]
+    assert m["rms_e"] == pytest.approx(list(np.sqrt(np.mean(e ** 2, axis=0))), rel=1e-6)
+    assert (out / "tracking.png").stat().st_size > 1000
+    assert "q_final" in p.stdout and "rms_e" in p.stdout
+    resolved = (out / "diagram.resolved.yaml").read_text()
+    assert "two_link_robot" in resolved
+    run = json.loads((out / "run.json").read_text())
+    assert run["status"] == "ok" and "numpy" in run["versions"]
+    assert not list(out.glob("*.part")) and not list(out.glob(".*tmp*"))
+
+
+def test_overrides_address_the_tree_from_its_root(tmp_path):
+    f = write(tmp_path)
+    out = tmp_path / "out"
+    p = subprocess.run(CMD + ["run", str(f), "--out", str(out), "--no-plots",
+                              "--set", "simulation.stop_time=0.05",
+                              "--set", "blocks.plant.params.p1=3.5",
+                              "--set", "simulation.log_interval=5"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    header, data = read_csv(out / "signals.csv")
+    assert data.shape[0] == 11 and data[-1, 0] == pytest.approx(0.05)
+    assert "p1: 3.5" in (out / "diagram.resolved.yaml").read_text()
+
+
+def test_interrupted_run_leaves_complete_files(tmp_path):
+    f = write(tmp_path, DIAGRAM.replace("stop_time: 0.1", "stop_time: 500"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(CMD + ["run", str(f), "--out", str(out), "--no-plots"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (out / "diagram.resolved.yaml").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    header, data = read_csv(out / "signals.csv")       # every row complete
+    assert data.shape[1] == len(header) and 10 < data.shape[0] < 500001
+    assert np.all(np.diff(data[:, 0]) > 0)
+    json.loads((out / "metrics.json").read_text())
+    assert json.loads((out / "run.json").read_text())["status"].startswith("failed")
+
+
+def test_diverging_run_keeps_results_and_names_the_culprit(tmp_path):
+    text = DIAGRAM.replace("kp: 20, kd: 10", "kp: 20, kd: 1.0e5")
+    f = write(tmp_path, text)
+    out = tmp_path / "out"
+    p = subprocess.run(CMD + ["run", str(f), "--out", str(out), "--no-plots"],
+                       capture_output=True, text=True)
+    assert p.returncode == 1 and "Traceback" not in p.stderr
+    assert "diverged" in p.stderr and "plant" in p.stderr and "t = " in p.stderr
+    header, data = read_csv(out / "signals.csv")
+    assert data.shape[0] >= 2 and np.all(np.isfinite(data))
+
+
+def test_schema_and_blocks_commands(tmp_path):
+    p = subprocess.run(CMD + ["schema"], capture_output=True, text=True)
+    assert p.returncode == 0
+    schema = json.loads(p.stdout)
+    assert {"simulation", "blocks", "connections", "log", "metrics", "plots"} <= \
+        set(schema["properties"])
+    variants = schema["properties"]["blocks"]["additionalProperties"]["oneOf"]
+    types = {v["properties"]["type"]["const"] for v in variants}
+    assert {"two_link_robot", "dnn_identifier", "rise_controller", "fmu"} <= types
+    robot = next(v for v in variants if v["properties"]["type"]["const"] == "two_link_robot")
+    assert "p1" in robot["properties"]["params"]["properties"]
+    p = subprocess.run(CMD + ["blocks"], capture_output=True, text=True)
+    assert p.returncode == 0 and "two_link_robot" in p.stdout
+
+
+def test_graph_command_draws_png(tmp_path):
+    f = write(tmp_path)
+    png = tmp_path / "g.png"
+    p = subprocess.run(CMD + ["graph", str(f), "-o", str(png)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
