@@ -18,6 +18,7 @@ declaration order) and fill them in place:
 * ``output(t, x, u, y)`` and ``derivative(t, x, u, dx)`` are pure: they must not mutate ``self``;
 * ``update(t, x, u)`` (sampled blocks only) changes held discrete state;
 * ``start(t0, rng)`` resets held state and returns initial continuous states (missing: zeros);
+* ``initialize(t0, x, u)`` (optional) sets initial states from the initial inputs;
 * ``stop()`` releases resources (always called, also after a failure).
 
 Blocks with events (model-exchange FMUs) set ``n_event_indicators`` and implement
@@ -119,6 +120,11 @@ class Block:
     def start(self, t0: float, rng: np.random.Generator) -> dict[str, Any] | None:
         """Reset held state; return initial continuous states by name (missing: zeros)."""
         return None
+
+    def initialize(self, t0, x, u) -> None:
+        """Optional: called once at the start time, in evaluation order right before the first
+        ``output``, with the inputs valid; may set the continuous state views ``x`` from them
+        (e.g. an integral state whose initial value depends on the initial error)."""
 
     def output(self, t, x, u, y) -> None:
         """Fill the output views ``y`` from time, state views ``x`` and input views ``u``."""

@@ -206,6 +206,7 @@ class RunResult:
     files: list[Path] = field(default_factory=list)
     wall_time: float = 0.0
     steps: int = 0
+    events: list = field(default_factory=list)
 
 
 def run_diagram(d: Diagram, out_dir: str | Path | None = None, progress: bool = False,

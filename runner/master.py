@@ -73,6 +73,8 @@ class Master:
         self.solver = make_solver(solver, plan.X, plan.DX, self._eval_derivs,
                                   self._eval_stage, **opts)
         self._x_save = np.empty(plan.X.size)
+        #: (time, kind) of every event handled: kind is 'state', 'time' or 'step'
+        self.events: list[tuple[float, str]] = []
 
     # ------------------------------------------------------------------ passes
     def _build_passes(self) -> None:
@@ -148,6 +150,7 @@ class Master:
         isfinite = math.isfinite
         progress = self.progress
         tick = max(1, N // 200)
+        self._initialize(t0)
         if has_events:
             self._eval_outputs(t0)
             self._update_indicators(t0)
@@ -181,6 +184,16 @@ class Master:
             if progress is not None and n % tick == 0:
                 progress(t + h)
 
+    def _initialize(self, t0: float) -> None:
+        """First pass at t0 in evaluation order, calling the blocks' ``initialize`` hooks (state
+        from initial inputs) right before their first output."""
+        base = Block.initialize
+        for f, x, u, y in self._passes[0]:
+            blk = f.__self__
+            if type(blk).initialize is not base:
+                blk.initialize(t0, x, u)
+            f(t0, x, u, y)
+
     # ------------------------------------------------------------------ events
     def _update_indicators(self, t: float) -> None:
         for s in self._zero_cross:
@@ -202,7 +215,8 @@ class Master:
                 return True
         return False
 
-    def _handle_event(self, t: float) -> None:
+    def _handle_event(self, t: float, kind: str) -> None:
+        self.events.append((t, kind))
         self._eval_outputs(t)
         for s in self._events:
             s.blk.handle_event(t, s.x, s.u)
@@ -221,7 +235,7 @@ class Master:
             timed = te < t_end - eps
             t_to = te if timed else t_end
             if t_to <= t + eps and timed:
-                self._handle_event(t)
+                self._handle_event(t, "time")
                 valid = True
                 continue
             xs[:] = X
@@ -244,11 +258,11 @@ class Master:
                 solver.made_jump()
                 solver.step(t, hi - t, False)
                 t = hi
-                self._handle_event(t)
+                self._handle_event(t, "state")
             else:
                 t = t_to
                 if timed:
-                    self._handle_event(t)
+                    self._handle_event(t, "time")
                 else:
                     self._eval_outputs(t)
                     self._update_indicators(t)
@@ -256,7 +270,7 @@ class Master:
             for s in self._events:
                 need |= bool(s.blk.step_completed(t, s.x, s.u))
             if need:
-                self._handle_event(t)
+                self._handle_event(t, "step")
             valid = False
         # leave the outputs to the next grid pass
 

@@ -153,6 +153,7 @@ class RunSession:
                 files.append(write_json_atomic(self.out / "metrics.json", mvals))
                 info = {"status": "ok" if ok else f"failed: {failure}",
                         "t_end": master.t, "steps": master.n, "wall_time_s": wall,
+                        "events": [{"t": te, "kind": k} for te, k in master.events],
                         "versions": versions(), "diagram": d.file}
                 files.append(write_json_atomic(self.out / "run.json", info))
             if failure is not None:
@@ -163,7 +164,7 @@ class RunSession:
             if self.plots and self.out is not None and d.spec.plots:
                 from .plots import make_plots
                 files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t, signals, self.out)
-            return RunResult(t, signals, mvals, self.out, files, wall, master.n)
+            return RunResult(t, signals, mvals, self.out, files, wall, master.n, master.events)
         finally:
             if rec is not None and not rec.closed:
                 rec.close(ok=False)

@@ -1,0 +1,210 @@
+"""Controllers: the joint-space PD law (chapters 4, 6 baselines) and the RISE + DNN controller of
+chapter 3 (Figure 3-2)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Block, Port, as_array, as_gain_vector, require_hurwitz, require_positive
+from .nn import Activation
+from .plants import robot_mass_matrix
+
+
+class PDController(Block):
+    """Joint-space PD law  u = -kp (q - q_d) - kd (dq - dq_d).
+
+    Equations
+    ---------
+    Section 4.6 (stabilising sign): u = -Kp e - Kd e', e = q - q_d, Kp, Kd diagonal.
+
+    Ports
+    -----
+    q : (2,) rad, measured joint positions.  dq : (2,) rad/s, joint velocities (true, estimated
+    or numerically differentiated: whatever is wired in).  q_d : (2,) rad, desired positions.
+    dq_d : (2,) rad/s, desired velocities.  u : (2,) N m, joint torques (direct feedthrough of
+    all four inputs).
+
+    States
+    ------
+    None.
+
+    Parameters
+    ----------
+    kp : scalar or (2,) or diag(2x2), N m/rad, positive proportional gain (per joint).
+    kd : scalar or (2,) or diag(2x2), N m s/rad, non-negative derivative gain (per joint).
+
+    Choices
+    -------
+    Section 4.6 prints u = 20(x - x_d) + 10(x' - x_d'), which is positive feedback for
+    e = x - x_d; this block always uses the stabilising sign u = -kp e - kd e' (not a YAML
+    option). The velocity source is a wiring choice of the diagram (``dq`` port).
+    """
+
+    in_ports = {"q": Port(2, "rad"), "dq": Port(2, "rad/s"),
+                "q_d": Port(2, "rad"), "dq_d": Port(2, "rad/s")}
+    out_ports = {"u": Port(2, "N*m")}
+    states = {}
+    feedthrough = {"u": ("q", "dq", "q_d", "dq_d")}
+
+    def __init__(self, *, kp=20.0, kd=10.0):
+        self.kp = as_gain_vector(self, "kp", kp, 2)
+        self.kd = as_gain_vector(self, "kd", kd, 2)
+        require_positive(self, "kp", self.kp)
+        require_positive(self, "kd", self.kd, strict=False)
+        self._kp1, self._kp2 = float(self.kp[0]), float(self.kp[1])
+        self._kd1, self._kd2 = float(self.kd[0]), float(self.kd[1])
+
+    def output(self, t, x, u, y):
+        q, dq, qd, dqd = u
+        q1, q2 = q.tolist()             # plain floats: ~2x faster than numpy scalars
+        w1, w2 = dq.tolist()
+        r1, r2 = qd.tolist()
+        s1, s2 = dqd.tolist()
+        out = y[0]
+        out[0] = -self._kp1 * (q1 - r1) - self._kd1 * (w1 - s1)
+        out[1] = -self._kp2 * (q2 - r2) - self._kd2 * (w2 - s2)
+
+
+class RISEController(Block):
+    """RISE + DNN tracking controller of section 3.5 (Figure 3-2), integrated RISE form.
+
+    Equations
+    ---------
+    (3-16), (3-17) in the section 3.5 form, x = [q; q'], x_d = [q_d; q_d']:
+
+        u    = M(x) { Lambda (x_d' - As x_d) - W^T sigma(V^T x_d) - mu },  Lambda = [alpha I, I],
+        e1   = q - q_d,  e2 = e1' + alpha e1,  r = e2' + alpha_r e2   (unmeasurable),
+        mu'  = k r + beta1 sgn(e2), integrated without accelerations as
+        mu(t) = k e2(t) + nu(t),   nu' = k alpha_r e2 + beta1 sgn(e2),  nu(0) = -k e2(0),
+    so that mu(0) = 0.
+
+    Since x_d' = [q_d'; q_d''] and As = [[0, I], [A1, A2]], the feedforward is
+    Lambda (x_d' - As x_d) = q_d'' - A1 q_d - A2 q_d' (the alpha block of Lambda multiplies
+    q_d' - q_d' = 0).
+
+    Ports
+    -----
+    x : (4,) [rad, rad/s], measured plant state [q; q'].
+    x_d : (4,) [rad, rad/s], desired state [q_d; q_d'].  ddq_d : (2,) rad/s^2, q_d''.
+    W_hat : (L+1, 2), V_hat : (4, L): the identifier's current weight estimates.
+    u : (2,) N m, control torque.  u_nn : (2,) N m, its NN feedforward part
+    -M(x) W^T sigma(V^T x_d) (Figure 3-6).  Both are direct feedthrough of all inputs.
+
+    States
+    ------
+    nu : (2,) the integral part of mu (nu(0) = -k e2(0)).
+
+    Parameters
+    ----------
+    k : (2,) positive RISE gain (section 3.5: diag(10, 15)).
+    alpha : (2,) 1/s, positive, in e2 = e1' + alpha e1 (and Lambda).
+    alpha_r : (2,) 1/s, positive, in r = e2' + alpha_r e2.
+    beta1 : scalar or (2,), positive sign gain (25).
+    A1, A2 : (2, 2), the lower row of As (must equal the identifier's; As Hurwitz).
+    L : int hidden neurons, activation : "sigmoid"/"tanh" (must match the identifier).
+    e2_0 : (2,) e2(0), or null (default): taken from the inputs at the start time.
+    p1, p2, p3 : kg m^2, the known inertia parameters of M(q).
+
+    Choices
+    -------
+    * alpha = diag(10, 35, 25, 5) of section 3.5 has four numbers for the two alphas of
+      e2 = e1' + alpha e1 and r = e2' + alpha e2: the first two are alpha (per joint, in e2 and
+      Lambda; ``alpha: [10, 35]``), the last two alpha_r (per joint, in r, hence in the
+      integral k alpha_r e2; ``alpha_r: [25, 5]``). Setting alpha_r = alpha gives the
+      single-alpha form of the text's equations. (Reading the four numbers as A1, A2 of As
+      was considered and rejected: the text calls them controller gains.)
+    * mu of (3-17) needs r (accelerations): the standard integrated RISE form above is used;
+      e2(0) is read from the inputs x(0), x_d(0) at the start time (``initialize`` hook of the
+      block contract), so mu(0) = 0 whatever the initial conditions; ``e2_0`` overrides it.
+    * The feedforward uses the exact Lambda (x_d' - As x_d) with x_d' = [x_d[2:]; ddq_d]
+      (``ddq_d`` port), As from ``A1``/``A2`` (default -I, -2I as in the identifier).
+    * u_nn is the NN term as it enters u (with the sign and M(x)), in N m.
+    * sgn(0) = 0.
+    """
+
+    in_ports = {"x": Port(4, "rad|rad/s"), "x_d": Port(4, "rad|rad/s"),
+                "ddq_d": Port(2, "rad/s^2"), "W_hat": Port(("L1", 2)), "V_hat": Port((4, "L"))}
+    out_ports = {"u": Port(2, "N*m"), "u_nn": Port(2, "N*m")}
+    states = {"nu": 2}
+    feedthrough = {"u": ("x", "x_d", "ddq_d", "W_hat", "V_hat"),
+                   "u_nn": ("x", "x_d", "W_hat", "V_hat")}
+
+    def __init__(self, *, k=(10.0, 15.0), alpha=(10.0, 35.0), alpha_r=(25.0, 5.0),
+                 beta1=25.0, A1=-1.0, A2=-2.0, L: int = 15, activation: str = "sigmoid",
+                 e2_0=None, p1: float = 3.473, p2: float = 0.196, p3: float = 0.242):
+        self._mass = robot_mass_matrix
+        self.k = as_gain_vector(self, "k", k, 2)
+        self.alpha = as_gain_vector(self, "alpha", alpha, 2)
+        self.alpha_r = as_gain_vector(self, "alpha_r", alpha_r, 2)
+        self.beta1 = as_gain_vector(self, "beta1", beta1, 2)
+        for name in ("k", "alpha", "alpha_r", "beta1"):
+            require_positive(self, name, getattr(self, name))
+        self.A1 = as_array(self, "A1", A1, (2, 2))
+        self.A2 = as_array(self, "A2", A2, (2, 2))
+        self.As = np.block([[np.zeros((2, 2)), np.eye(2)], [self.A1, self.A2]])
+        require_hurwitz(self, "A1", self.As)
+        if int(L) != L or L < 1:
+            raise self.param_error("L", f"must be a positive integer, got {L!r}")
+        self.L = int(L)
+        self.L1 = self.L + 1
+        try:
+            self.act = Activation(self.L, activation)
+        except ValueError as err:
+            raise self.param_error("activation", str(err)) from err
+        self.e2_0 = None if e2_0 is None else as_array(self, "e2_0", e2_0, (2,))
+        for name, v in (("p1", p1), ("p2", p2), ("p3", p3)):
+            require_positive(self, name, v)
+        self.p1, self.p2, self.p3 = float(p1), float(p2), float(p3)
+        # plain floats for the hot path
+        self._k1, self._k2 = map(float, self.k)
+        self._a1, self._a2 = map(float, self.alpha)
+        self._kar1, self._kar2 = map(float, self.k * self.alpha_r)
+        self._b1, self._b2 = map(float, self.beta1)
+        (self._A1_11, self._A1_12), (self._A1_21, self._A1_22) = self.A1.tolist()
+        (self._A2_11, self._A2_12), (self._A2_21, self._A2_22) = self.A2.tolist()
+        self._xi = np.empty(self.L)
+        self._sig = np.empty(self.L1)
+        self._nn = np.empty(2)
+
+    def start(self, t0, rng):
+        return {"nu": -self.k * (self.e2_0 if self.e2_0 is not None else 0.0)}
+
+    def initialize(self, t0, x, u):
+        """nu(0) = -k e2(0) from the initial inputs, so that mu(0) = 0."""
+        if self.e2_0 is None:
+            xm, xd = u[0], u[1]
+            e2 = xm[2:] - xd[2:] + self.alpha * (xm[:2] - xd[:2])
+            x[0][:] = -self.k * e2
+
+    def output(self, t, x, u, y):
+        (nu,) = x
+        xm, xd, ddqd, W, V = u
+        yu, ynn = y
+        np.dot(xd, V, out=self._xi)
+        self.act(self._xi, self._sig)
+        np.dot(self._sig, W, out=self._nn)
+        nn1, nn2 = self._nn.tolist()
+        q1, q2, dq1, dq2 = xm.tolist()
+        qd1, qd2, dqd1, dqd2 = xd.tolist()
+        a1, a2 = ddqd.tolist()
+        e21 = dq1 - dqd1 + self._a1 * (q1 - qd1)
+        e22 = dq2 - dqd2 + self._a2 * (q2 - qd2)
+        n1, n2 = nu.tolist()
+        mu1 = self._k1 * e21 + n1
+        mu2 = self._k2 * e22 + n2
+        ff1 = a1 - self._A1_11 * qd1 - self._A1_12 * qd2 - self._A2_11 * dqd1 - self._A2_12 * dqd2
+        ff2 = a2 - self._A1_21 * qd1 - self._A1_22 * qd2 - self._A2_21 * dqd1 - self._A2_22 * dqd2
+        m11, m12, m22 = self._mass(q2, self.p1, self.p2, self.p3)
+        v1, v2 = ff1 - nn1 - mu1, ff2 - nn2 - mu2
+        yu[0] = m11 * v1 + m12 * v2
+        yu[1] = m12 * v1 + m22 * v2
+        ynn[0] = -(m11 * nn1 + m12 * nn2)
+        ynn[1] = -(m12 * nn1 + m22 * nn2)
+
+    def derivative(self, t, x, u, dx):
+        q1, q2, dq1, dq2 = u[0].tolist()
+        qd1, qd2, dqd1, dqd2 = u[1].tolist()
+        e21 = dq1 - dqd1 + self._a1 * (q1 - qd1)
+        e22 = dq2 - dqd2 + self._a2 * (q2 - qd2)
+        dnu = dx[0]
+        dnu[0] = self._kar1 * e21 + (self._b1 if e21 > 0.0 else (-self._b1 if e21 < 0.0 else 0.0))
+        dnu[1] = self._kar2 * e22 + (self._b2 if e22 > 0.0 else (-self._b2 if e22 < 0.0 else 0.0))

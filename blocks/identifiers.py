@@ -1,0 +1,230 @@
+"""DNN identifiers: the robust multi-layer dynamic neural network of chapter 3 (Figure 3-2)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Block, Port, as_array, as_gain_vector, require_hurwitz, require_positive
+from .nn import Activation, SmoothProjection
+from .plants import robot_mass_matrix
+
+
+def _gain_matrix(block: Block, param: str, value, n: int) -> tuple[float | None, np.ndarray]:
+    """A symmetric positive-definite adaptation gain: scalar, diagonal or full (n, n).
+
+    Returns ``(scalar, matrix)``; ``scalar`` is set when the gain is a multiple of the identity
+    (then the block multiplies by a float instead of a matrix product)."""
+    G = as_array(block, param, value, (n, n))
+    if not np.allclose(G, G.T):
+        raise block.param_error(param, "must be symmetric")
+    if np.any(np.linalg.eigvalsh(G) <= 0):
+        raise block.param_error(param, "must be positive definite")
+    g0 = float(G[0, 0])
+    scalar = g0 if np.array_equal(G, g0 * np.eye(n)) else None
+    return scalar, G
+
+
+def _projection(block: Block, param: str, value, eps) -> tuple[SmoothProjection, SmoothProjection]:
+    """``proj_bound``: None / "none" (off), one positive bound for both W and V, or [bw, bv].
+
+    The parameter is annotated with ``str`` so the runner passes it raw (``none`` is not an
+    expression); numeric strings are accepted too."""
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("none", "off")):
+        return SmoothProjection(None), SmoothProjection(None)
+    try:
+        b = np.atleast_1d(np.asarray(float(value) if isinstance(value, str) else value,
+                                     dtype=float))
+    except (TypeError, ValueError) as err:
+        raise block.param_error(param, f"must be none, a positive number or [bound_W, bound_V], "
+                                       f"got {value!r}") from err
+    if b.shape not in ((1,), (2,)) or not np.all(np.isfinite(b)):
+        raise block.param_error(param, f"must be none, a positive number or [bound_W, bound_V], "
+                                       f"got {value!r}")
+    require_positive(block, param, b)
+    bw, bv = (float(b[0]), float(b[-1]))
+    return SmoothProjection(bw, eps), SmoothProjection(bv, eps)
+
+
+class DNNIdentifier(Block):
+    """Robust multi-layer DNN identifier of the two-link robot (section 3.5 form of (3-3)).
+
+    Equations
+    ---------
+    Section 3.5 / (3-3), (3-4), (3-11), with x = [q; q'] in R^4, B = [0_2; I_2]:
+
+        xhat' = As xhat + B W^T sigma(V^T xhat) + B M(x)^-1 u + k xtilde + beta sgn(xtilde),
+        xtilde = x - xhat,
+        W'    = Gamma_w proj[ sigma(V^T xhat) (B^T xtilde)^T ],                  (L+1) x 2
+        V'    = Gamma_v proj[ x* (B^T xtilde)^T W^T sigma'(V^T x*) ],              4 x L
+
+    with As = [[0, I], [A1, A2]], sigma = [1; s(.)] (bias row, blocks/nn.py), sigma' its
+    (L+1) x L Jacobian, M(q) the robot inertia matrix of (3-43) (known, section 3.5).
+
+    Ports
+    -----
+    x : (4,) [rad, rad, rad/s, rad/s], measured plant state [q; q'].
+    u : (2,) N m, applied joint torques.
+    x_star : (4,) [rad, rad/s], the bounded "sample state" x* of (3-11) (wire x_d).
+    xhat : (4,) identifier state.  xtilde : (4,) x - xhat (feedthrough from x).
+    W_hat : (L+1, 2) output-layer estimate.  V_hat : (4, L) hidden-layer estimate.
+
+    States
+    ------
+    xhat : (4,).  W_hat : (L+1, 2).  V_hat : (4, L).
+
+    Parameters
+    ----------
+    L : int, number of hidden neurons (15).
+    activation : "sigmoid" or "tanh".
+    A1, A2 : (2, 2) 1/s^2, 1/s (scalar / diagonal accepted): the lower block row of As;
+        As must be Hurwitz (checked).
+    beta : (4,) sliding-mode gains (section 3.5: diag(1, 1, 30, 35)), non-negative.
+    k : (4,) linear feedback gain on xtilde of (3-3), non-negative (default 0: dropped).
+    gamma_w : (L+1, L+1) SPD adaptation gain of W (scalar / diagonal accepted).
+    gamma_v : (4, 4) SPD adaptation gain of V (scalar / diagonal accepted).
+    proj_bound : Frobenius-ball radius of proj(.) for W and V (one number or [bW, bV]);
+        ``none`` switches the projection off.  proj_eps : boundary layer (default 0.1 bound).
+    weight_init : [lo, hi], weights drawn uniformly from the ``rng`` given to ``start``.
+    p1, p2, p3 : kg m^2, the (known) inertia parameters of M(q).
+    xhat0 : (4,) initial identifier state.
+
+    Choices
+    -------
+    * Transposes: (3-3) and section 3.5 print ``W sigma`` with W in R^{N x n}, while (3-5),
+      (3-16) and the update law (3-11) (W' = sigma xtilde^T, N x n) need ``W^T sigma``; this block
+      uses W^T sigma everywhere, W_hat being (L+1) x 2 (bias row first). Not a YAML option.
+    * With B present the identification error that drives the weights is B^T xtilde (the
+      velocity part of xtilde): x~^T B W~^T sigma = tr(W~^T sigma (B^T x~)^T). Hence W' is
+      (L+1) x 2 and V' is 4 x L, so Gamma_v must be 4 x 4 (the text's Gamma_v = I_2 cannot
+      multiply V); ``gamma_v: 1`` gives I_4. Gamma_w = I_15 of the text becomes I_{L+1}
+      (bias row), ``gamma_w``.
+    * x* is an input port (the diagram wires x_d, the natural bounded choice), ``x_star``.
+    * A1, A2 are not given in the text: default A1 = -I, A2 = -2I (both joints s^2 + 2s + 1,
+      As eigenvalues all -1), ``A1``/``A2``. The controller must use the same As.
+    * Section 3.5 drops the k xtilde term of (3-3): ``k`` defaults to 0 (kept as a parameter).
+    * No disturbance tau_d is given for this study: the identifier has no tau_d input and the
+      diagram leaves the plant's tau_d unconnected.
+    * proj(.) is the smooth Frobenius-ball projection of blocks/nn.py, applied to the rate
+      before Gamma as printed in (3-11) (``Gamma proj[.]``), separately to W and V. The default
+      bound 10 is well above the norms of the Figure 3-2 run (||W|| ~ 0.32, ||V|| ~ 0.45 from
+      start to end: at the text's gains the sliding-mode term does the identifying), so the
+      nominal run is unaffected; ``proj_bound: none`` switches it off.
+    * Weights are drawn in ``start`` as W (row-major, (L+1) x 2) then V (4 x L) from the run's
+      ``rng``, uniform on ``weight_init`` (text: U[-0.1, 0.1]); x̂(0) = ``xhat0`` (text: 0).
+    * sgn(0) = 0 (numpy sign).
+    """
+
+    in_ports = {"x": Port(4, "rad|rad/s"), "u": Port(2, "N*m"),
+                "x_star": Port(4, "rad|rad/s")}
+    out_ports = {"xhat": Port(4, "rad|rad/s"), "xtilde": Port(4, "rad|rad/s"),
+                 "W_hat": Port(("L1", 2)), "V_hat": Port((4, "L"))}
+    states = {"xhat": 4, "W_hat": ("L1", 2), "V_hat": (4, "L")}
+    feedthrough = {"xtilde": ("x",)}
+
+    def __init__(self, *, L: int = 15, activation: str = "sigmoid", A1=-1.0, A2=-2.0,
+                 beta=(1.0, 1.0, 30.0, 35.0), k=0.0, gamma_w=1.0, gamma_v=1.0,
+                 proj_bound: float | list | str | None = 10.0, proj_eps=None, weight_init=(-0.1, 0.1),
+                 p1: float = 3.473, p2: float = 0.196, p3: float = 0.242, xhat0=(0, 0, 0, 0)):
+        if int(L) != L or L < 1:
+            raise self.param_error("L", f"must be a positive integer, got {L!r}")
+        self.L = int(L)
+        self.L1 = self.L + 1
+        try:
+            self.act = Activation(self.L, activation)
+        except ValueError as err:
+            raise self.param_error("activation", str(err)) from err
+        self.A1 = as_array(self, "A1", A1, (2, 2))
+        self.A2 = as_array(self, "A2", A2, (2, 2))
+        self.As = np.block([[np.zeros((2, 2)), np.eye(2)], [self.A1, self.A2]])
+        require_hurwitz(self, "A1", self.As)
+        self.beta = as_gain_vector(self, "beta", beta, 4)
+        require_positive(self, "beta", self.beta, strict=False)
+        self.k = as_gain_vector(self, "k", k, 4)
+        require_positive(self, "k", self.k, strict=False)
+        self._use_k = bool(np.any(self.k))
+        self._gw, self.gamma_w = _gain_matrix(self, "gamma_w", gamma_w, self.L1)
+        self._gv, self.gamma_v = _gain_matrix(self, "gamma_v", gamma_v, 4)
+        if proj_eps is not None:
+            require_positive(self, "proj_eps", proj_eps)
+        self.proj_w, self.proj_v = _projection(self, "proj_bound", proj_bound, proj_eps)
+        wi = np.asarray(weight_init, dtype=float)
+        if wi.shape != (2,) or not wi[0] <= wi[1] or not np.all(np.isfinite(wi)):
+            raise self.param_error("weight_init", f"must be an interval [lo, hi], got {weight_init!r}")
+        self.weight_init = (float(wi[0]), float(wi[1]))
+        for name, v in (("p1", p1), ("p2", p2), ("p3", p3)):
+            require_positive(self, name, v)
+        if p1 * p2 - p2 * p2 - p3 * p3 <= 0:
+            raise self.param_error("p1", "with p2, p3 makes M(q) singular for some q")
+        self.p1, self.p2, self.p3 = float(p1), float(p2), float(p3)
+        self.xhat0 = as_array(self, "xhat0", xhat0, (4,))
+        # scratch (never reallocated)
+        L, L1 = self.L, self.L1
+        self._xt = np.empty(4)
+        self._tmp4 = np.empty(4)
+        self._xi = np.empty(L)
+        self._sig = np.empty(L1)
+        self._f = np.empty(2)
+        self._we = np.empty(L1)
+        self._xis = np.empty(L)
+        self._d = np.empty(L)
+        self._tw = np.empty((L1, 2))
+        self._tv = np.empty((4, L))
+
+    def start(self, t0, rng):
+        lo, hi = self.weight_init
+        W0 = rng.uniform(lo, hi, (self.L1, 2))
+        V0 = rng.uniform(lo, hi, (4, self.L))
+        return {"xhat": self.xhat0.copy(), "W_hat": W0, "V_hat": V0}
+
+    def output(self, t, x, u, y):
+        xh, W, V = x
+        yxh, yxt, yW, yV = y
+        yxh[:] = xh
+        np.subtract(u[0], xh, out=yxt)
+        yW[:] = W
+        yV[:] = V
+
+    def derivative(self, t, x, u, dx):
+        xh, W, V = x
+        xm, uu, xs = u
+        dxh, dW, dV = dx
+        xt, sig, f = self._xt, self._sig, self._f
+        np.subtract(xm, xh, out=xt)
+        # identifier state: As xhat + B (W^T sigma(V^T xhat) + M^-1 u) + k xt + beta sgn(xt)
+        np.dot(xh, V, out=self._xi)
+        self.act(self._xi, sig)
+        np.dot(sig, W, out=f)
+        m11, m12, m22 = robot_mass_matrix(float(xm[1]), self.p1, self.p2, self.p3)
+        u1, u2 = uu.tolist()
+        f1, f2 = f.tolist()
+        det = m11 * m22 - m12 * m12
+        np.sign(xt, out=dxh)
+        dxh *= self.beta
+        if self._use_k:
+            np.multiply(self.k, xt, out=self._tmp4)
+            dxh += self._tmp4
+        np.dot(self.As, xh, out=self._tmp4)
+        dxh += self._tmp4
+        dxh[2] += f1 + (m22 * u1 - m12 * u2) / det
+        dxh[3] += f2 + (m11 * u2 - m12 * u1) / det
+        e = xt[2:]                                   # B^T xtilde
+        # W' = Gamma_w proj[sigma (B^T xt)^T]
+        tw = dW if self._gw is not None else self._tw
+        np.multiply.outer(sig, e, out=tw)
+        self.proj_w(W, tw)
+        if self._gw is None:
+            np.dot(self.gamma_w, tw, out=dW)
+        elif self._gw != 1.0:
+            dW *= self._gw
+        # V' = Gamma_v proj[x* ((W B^T xt)[1:] * s'(V^T x*))^T]
+        np.dot(W, e, out=self._we)
+        np.dot(xs, V, out=self._xis)
+        d = self.act.jac_diag(self._xis, self._d)
+        d *= self._we[1:]
+        tv = dV if self._gv is not None else self._tv
+        np.multiply.outer(xs, d, out=tv)
+        self.proj_v(V, tv)
+        if self._gv is None:
+            np.dot(self.gamma_v, tv, out=dV)
+        elif self._gv != 1.0:
+            dV *= self._gv
+

@@ -1,0 +1,166 @@
+"""Unit tests of blocks/identifiers.py: DNNIdentifier in isolation (section 3.5, (3-11))."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmuloop.blocks.base import REGISTRY
+from fmuloop.blocks.identifiers import DNNIdentifier
+from fmuloop.runner.errors import ParameterError
+
+P = (3.473, 0.196, 0.242)
+
+
+def _mass(q2):
+    c2 = math.cos(q2)
+    return np.array([[P[0] + 2 * P[2] * c2, P[1] + P[2] * c2], [P[1] + P[2] * c2, P[1]]])
+
+
+def _sigma(xi):
+    return np.concatenate([[1.0], 1.0 / (1.0 + np.exp(-xi))])
+
+
+def _case(rng, L=15):
+    x = {"xhat": rng.normal(size=4), "W_hat": rng.uniform(-0.5, 0.5, (L + 1, 2)),
+         "V_hat": rng.uniform(-0.5, 0.5, (4, L))}
+    u = {"x": rng.normal(size=4), "u": rng.normal(size=2) * 5, "x_star": rng.normal(size=4)}
+    return x, u
+
+
+def _reference(x, u, A1, A2, beta, k, Gw, Gv):
+    """Independent dense-matrix form of the section 3.5 identifier and (3-11)."""
+    xh, W, V = x["xhat"], x["W_hat"], x["V_hat"]
+    xm, tau, xs = u["x"], u["u"], u["x_star"]
+    B = np.vstack([np.zeros((2, 2)), np.eye(2)])
+    As = np.block([[np.zeros((2, 2)), np.eye(2)], [A1, A2]])
+    xt = xm - xh
+    sig = _sigma(V.T @ xh)
+    dxh = As @ xh + B @ (W.T @ sig) + B @ np.linalg.solve(_mass(xm[1]), tau) + k * xt \
+        + beta * np.sign(xt)
+    e = B.T @ xt
+    dW = Gw @ np.outer(sig, e)
+    s = _sigma(V.T @ xs)[1:]
+    jac = np.vstack([np.zeros(len(s)), np.diag(s * (1 - s))])       # (L+1) x L
+    dV = Gv @ (np.outer(xs, e) @ W.T @ jac)
+    return dxh, dW, dV
+
+
+def test_registered():
+    assert REGISTRY["dnn_identifier"] is DNNIdentifier
+
+
+@pytest.mark.parametrize("L", [15, 4])
+def test_derivative_matches_dense_reference(L):
+    rng = np.random.default_rng(L)
+    A1, A2 = np.array([[-3.0, 0.5], [0.0, -2.0]]), -np.eye(2) * 4
+    beta, k = np.array([1.0, 1.0, 30.0, 35.0]), np.array([0.5, 0.0, 2.0, 1.0])
+    Gw = np.diag(rng.uniform(0.5, 2.0, L + 1))
+    Gv = np.array([[2.0, 0.3, 0, 0], [0.3, 1.0, 0, 0], [0, 0, 1.5, 0], [0, 0, 0, 0.7]])
+    blk = DNNIdentifier(L=L, A1=A1, A2=A2, beta=beta, k=k, gamma_w=Gw, gamma_v=Gv,
+                        proj_bound="none")
+    for _ in range(3):
+        x, u = _case(rng, L)
+        y, dx = blk.evaluate(0.0, x=x, u=u)
+        dxh, dW, dV = _reference(x, u, A1, A2, beta, k, Gw, Gv)
+        np.testing.assert_allclose(dx["xhat"], dxh, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(dx["W_hat"], dW, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(dx["V_hat"], dV, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(y["xtilde"], u["x"] - x["xhat"])
+        np.testing.assert_array_equal(y["xhat"], x["xhat"])
+        np.testing.assert_array_equal(y["W_hat"], x["W_hat"])
+        np.testing.assert_array_equal(y["V_hat"], x["V_hat"])
+
+
+def test_scalar_gains_equal_identity_matrices():
+    rng = np.random.default_rng(0)
+    x, u = _case(rng)
+    a = DNNIdentifier(gamma_w=2.0, gamma_v=3.0, proj_bound=None).evaluate(0, x=x, u=u)[1]
+    b = DNNIdentifier(gamma_w=2.0 * np.eye(16), gamma_v=np.diag([3.0] * 4) + 0.0 * np.ones((4, 4)),
+                      proj_bound=None).evaluate(0, x=x, u=u)[1]
+    for key in a:
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-14)
+
+
+def test_weight_law_cancels_the_lyapunov_cross_term():
+    """With Gamma_w = I and no projection: tr(W~^T W') = x~^T B W~^T sigma(V^T xhat) for any
+    W~ (the cancellation the proof of Theorem 3.1 relies on, with B^T x~ driving W)."""
+    rng = np.random.default_rng(7)
+    blk = DNNIdentifier(proj_bound=None)
+    x, u = _case(rng)
+    _, dx = blk.evaluate(0, x=x, u=u)
+    B = np.vstack([np.zeros((2, 2)), np.eye(2)])
+    xt = u["x"] - x["xhat"]
+    sig = _sigma(x["V_hat"].T @ x["xhat"])
+    for _ in range(3):
+        Wt = rng.normal(size=(16, 2))
+        assert np.trace(Wt.T @ dx["W_hat"]) == pytest.approx(xt @ B @ Wt.T @ sig, rel=1e-12)
+
+
+def test_start_draws_seeded_uniform_weights():
+    blk = DNNIdentifier()
+    s1 = blk.start(0.0, np.random.default_rng(5))
+    s2 = blk.start(0.0, np.random.default_rng(5))
+    s3 = blk.start(0.0, np.random.default_rng(6))
+    assert s1["W_hat"].shape == (16, 2) and s1["V_hat"].shape == (4, 15)
+    np.testing.assert_array_equal(s1["W_hat"], s2["W_hat"])
+    np.testing.assert_array_equal(s1["V_hat"], s2["V_hat"])
+    assert not np.array_equal(s1["W_hat"], s3["W_hat"])
+    for a in (s1["W_hat"], s1["V_hat"]):
+        assert a.min() >= -0.1 and a.max() <= 0.1 and a.std() > 0.03
+    np.testing.assert_array_equal(s1["xhat"], 0.0)
+    s = DNNIdentifier(weight_init=[0.1, 0.3]).start(0.0, np.random.default_rng(1))
+    assert s["V_hat"].min() >= 0.1 and s["V_hat"].max() <= 0.3
+
+
+def test_projection_limits_outward_rates_only():
+    rng = np.random.default_rng(2)
+    x, u = _case(rng)
+    x["W_hat"] *= 0.0
+    x["W_hat"][0, 0] = 2.0        # ||W|| = 2 > bound 1 + eps: P >= 1
+    free = DNNIdentifier(proj_bound="none").evaluate(0, x=x, u=u)[1]["W_hat"]
+    proj = DNNIdentifier(proj_bound=1.0).evaluate(0, x=x, u=u)[1]["W_hat"]
+    W = x["W_hat"]
+    if np.vdot(W, free) > 0:      # outward: radial component removed entirely
+        assert np.vdot(W, proj) == pytest.approx(0.0, abs=1e-12)
+    else:
+        np.testing.assert_allclose(proj, free)
+    # inside the ball projection is the identity
+    x["W_hat"][0, 0] = 0.5
+    np.testing.assert_allclose(DNNIdentifier(proj_bound=1.0).evaluate(0, x=x, u=u)[1]["W_hat"],
+                               DNNIdentifier(proj_bound=None).evaluate(0, x=x, u=u)[1]["W_hat"])
+
+
+def test_projection_keeps_weights_bounded_when_integrated():
+    """Euler-integrating only the weight laws with a persistent error: ||W|| stays within the
+    bound + boundary layer (and V likewise), without projection it grows past it."""
+    blk = DNNIdentifier(proj_bound=[0.5, 0.4], beta=0.0)
+    free = DNNIdentifier(proj_bound="none", beta=0.0)
+    for b, limit_ok in ((blk, True), (free, False)):
+        x = {"xhat": np.zeros(4), "W_hat": np.full((16, 2), 0.05), "V_hat": np.full((4, 15), 0.05)}
+        u = {"x": np.array([0.5, -0.5, 1.0, -2.0]), "u": np.zeros(2), "x_star": np.ones(4)}
+        for _ in range(3000):           # Euler, 2 ms: the bound holds up to O(h)
+            _, dx = b.evaluate(0, x=x, u=u)
+            x["W_hat"] = x["W_hat"] + 2e-3 * dx["W_hat"]
+            x["V_hat"] = x["V_hat"] + 2e-3 * dx["V_hat"]
+        nw = np.linalg.norm(x["W_hat"])
+        assert bool(nw <= 0.5 * 1.1 * 1.005) is limit_ok, nw
+        if limit_ok:
+            assert np.linalg.norm(x["V_hat"]) <= 0.4 * 1.1 * 1.005
+
+
+@pytest.mark.parametrize("bad", [dict(A1=1.0), dict(A1=-1.0, A2=0.0), dict(beta=-1),
+                                 dict(beta=[1, 2]), dict(k=-1.0), dict(gamma_v=np.eye(2)),
+                                 dict(gamma_v=-1.0), dict(gamma_w=[[1, 2], [3, 4]]),
+                                 dict(proj_bound=-1.0), dict(proj_bound=[1, 2, 3]), dict(L=0),
+                                 dict(L=2.5), dict(activation="relu"), dict(weight_init=[1, 0]),
+                                 dict(p1=0.1)])
+def test_rejects_bad_parameters(bad):
+    with pytest.raises(ParameterError):
+        DNNIdentifier(**bad)
+
+
+def test_docstring_sections():
+    for sec in ("Equations", "Ports", "States", "Parameters", "Choices"):
+        assert f"{sec}\n    ---" in DNNIdentifier.__doc__, sec
