@@ -162,8 +162,9 @@ class RunSession:
                 raise failure
             t, signals = rec.arrays()
             if self.plots and self.out is not None and d.spec.plots:
-                from .plots import make_plots
-                files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t, signals, self.out)
+                from .plots import make_plots, signal_lookup
+                files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t,
+                                    signal_lookup(cols, signals), self.out)
             return RunResult(t, signals, mvals, self.out, files, wall, master.n, master.events)
         finally:
             if rec is not None and not rec.closed:

@@ -1,0 +1,323 @@
+"""Streaming metrics of a run (RMS over time windows, maxima, final values, drift) and their tables.
+
+The lead resolves each YAML entry ``{kind, signal, reference, window, scale}`` to a ``MetricSpec``
+holding flat numpy views into the live signal buffer. ``Metrics.record(t)`` is called every
+integration step and updates vectorised accumulators over the components of all metrics at once:
+a fixed number of numpy calls per step whatever the number of metrics, no dicts, no allocation.
+Window edges are events precomputed at construction; between them only a float comparison runs.
+
+Windows are closed intervals ``[t0, t1]`` with a tolerance of ``1e-9 * max(1, |t|)``, so samples
+on a grid ``k*h`` that lands on an edge up to rounding are inside. A metric with no sample in its
+window (the run stopped before ``t0``) is reported as ``None`` ("n/a" in the tables).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from fmuloop.runner.errors import DiagramError
+
+__all__ = ["KINDS", "MetricSpec", "Metrics", "check_window", "check_tables",
+           "format_metrics_table", "format_tables", "format_value"]
+
+#: kind -> meaning (the same text goes into the JSON schema / docs)
+KINDS = {
+    "rms": "root mean square over the window, per component",
+    "max_abs": "maximum of |s| over the window, per component",
+    "mean": "mean over the window, per component",
+    "final": "value at the last sample of the window, per component",
+    "final_abs": "|value| at the last sample of the window, per component",
+    "drift_norm": "Euclidean norm ||s(t_last) - s(t_first)|| over the window (one number)",
+}
+_TOL = 1e-9
+
+
+def check_window(window: Sequence[float] | None, stop_time: float,
+                 where: str | None = None) -> tuple[float, float] | None:
+    """Validate a metric/plot window ``[t0, t1]`` against the run ``[0, stop_time]``; return it
+    as a tuple of floats (None stays None). Raises ``DiagramError`` naming ``where``."""
+    if window is None:
+        return None
+    try:
+        t0, t1 = (float(v) for v in window)
+    except (TypeError, ValueError) as err:
+        raise DiagramError(f"window must be a list [t0, t1] of two numbers (seconds), got "
+                           f"{window!r}", where=where) from err
+    slack = _TOL * max(1.0, abs(stop_time))
+    if not (math.isfinite(t0) and math.isfinite(t1)) or t0 > t1:
+        raise DiagramError(f"window [{t0:g}, {t1:g}] must have finite t0 <= t1", where=where)
+    if t0 < -slack or t1 > stop_time + slack:
+        raise DiagramError(f"window [{t0:g}, {t1:g}] is outside the run [0, {stop_time:g}] s; "
+                           "expected 0 <= t0 <= t1 <= simulation.stop_time", where=where)
+    return (t0, t1)
+
+
+@dataclass
+class MetricSpec:
+    """One metric: ``kind`` of ``scale * (signal - reference)`` over ``window``.
+
+    ``signal``/``reference`` are flat float64 views into the live signal buffer (same size);
+    ``window=None`` means the whole run. ``signal_name``/``reference_name`` only serve messages.
+    """
+    name: str
+    kind: str
+    signal: np.ndarray
+    reference: np.ndarray | None = None
+    window: tuple[float, float] | None = None
+    scale: float = 1.0
+    signal_name: str = ""
+    reference_name: str = ""
+
+    def __post_init__(self) -> None:
+        where = f"metrics.{self.name}"
+        if self.kind not in KINDS:
+            raise DiagramError(f"unknown kind {self.kind!r}; expected one of "
+                               + ", ".join(KINDS), where=where)
+        if not isinstance(self.signal, np.ndarray) or self.signal.ndim != 1:
+            raise ValueError(f"{where}: signal must be a flat 1-D numpy view")
+        if self.reference is not None and self.reference.shape != self.signal.shape:
+            raise DiagramError(
+                f"reference {self.reference_name or ''} has {self.reference.size} elements but "
+                f"signal {self.signal_name or ''} has {self.signal.size}; expected equal widths "
+                "(use a slice like block.port[0:2])", where=where)
+        self.scale = float(self.scale)
+        if not math.isfinite(self.scale):
+            raise DiagramError(f"scale must be a finite number, got {self.scale}", where=where)
+        if self.window is not None:
+            t0, t1 = (float(v) for v in self.window)
+            if t0 > t1:
+                raise DiagramError(f"window [{t0:g}, {t1:g}] must have t0 <= t1", where=where)
+            self.window = (t0, t1)
+
+
+class Metrics:
+    """Streaming accumulators for a list of ``MetricSpec`` (see module docstring).
+
+    ``record(t)`` once per integration step (every step, after the outputs at ``t`` are
+    evaluated, including the initial time); ``results()`` at any time after.
+    """
+
+    def __init__(self, specs: Sequence[MetricSpec]):
+        self.specs = list(specs)
+        names = [s.name for s in self.specs]
+        if len(set(names)) != len(names):
+            raise ValueError("Metrics: duplicate metric names")
+        widths = [s.signal.size for s in self.specs]
+        offs = np.concatenate([[0], np.cumsum(widths)]).astype(int)
+        self._slices = [slice(int(offs[i]), int(offs[i + 1])) for i in range(len(widths))]
+        n = int(offs[-1])
+        self._n = n
+        has_ref = any(s.reference is not None for s in self.specs)
+        from fmuloop.runner.results import merge_views     # adjacent views -> one copy each
+        views = merge_views([s.signal for s in self.specs])
+        if has_ref:
+            self._zeros = np.zeros(n)
+            views += merge_views([s.reference if s.reference is not None
+                                  else self._zeros[self._slices[i]]
+                                  for i, s in enumerate(self.specs)])
+        self._views = tuple(views)
+        self._g = np.zeros(sum(v.size for v in self._views))
+        self._e = self._g[:n] if not has_ref else np.zeros(n)
+        self._ref = has_ref
+        self._g1, self._g2 = self._g[:n], self._g[n:]
+        self._tmp = np.zeros(n)
+        self.acc_sq = np.zeros(n)
+        self.acc_sum = np.zeros(n)
+        self.acc_max = np.zeros(n)
+        self.first = np.full(n, np.nan)
+        self.last = np.full(n, np.nan)
+        kind = np.array([s.kind for s in self.specs for _ in range(s.signal.size)], dtype=object)
+        self._member = {k: (kind == k) for k in ("rms", "mean", "max_abs")}
+        self._member["last"] = np.isin(kind, ["final", "final_abs", "drift_norm"]) \
+            if n else np.zeros(0, bool)
+        self._active = np.zeros(n, dtype=bool)
+        self._m_sq = np.zeros(n, bool)
+        self._m_sum = np.zeros(n, bool)
+        self._m_max = np.zeros(n, bool)
+        self._m_last = np.zeros(n, bool)
+        self._need_sq = self._need_sum = self._need_max = self._need_last = False
+        self._any_active = False
+        # window events: (threshold, metric index, is_open); t >= threshold fires
+        ev = []
+        for i, s in enumerate(self.specs):
+            t0, t1 = s.window if s.window is not None else (-math.inf, math.inf)
+            ev.append((t0 - _TOL * max(1.0, abs(t0)) if math.isfinite(t0) else -math.inf, i, True))
+            if math.isfinite(t1):
+                ev.append((math.nextafter(t1 + _TOL * max(1.0, abs(t1)), math.inf), i, False))
+        ev.sort(key=lambda e: (e[0], not e[2]))
+        self._events = ev
+        self._ev_i = 0
+        self._next = ev[0][0] if ev else math.inf
+        self._step = 0                       # number of record() calls
+        self._start = [None] * len(self.specs)   # step index at window open
+        self._count = [0] * len(self.specs)      # samples of closed windows
+        self._open = [False] * len(self.specs)
+        self._pending_first: list[slice] = []
+        self.t_last = math.nan
+
+    # ---------------------------------------------------------------- hot path
+    def record(self, t: float) -> None:
+        """Accumulate the current values of all metric signals at time ``t``."""
+        if t >= self._next:
+            self._advance(t)
+        self._step += 1
+        self.t_last = t
+        if not self._any_active:
+            return
+        np.concatenate(self._views, out=self._g)
+        e = self._e
+        if self._ref:
+            np.subtract(self._g1, self._g2, out=e)
+        if self._pending_first:
+            for sl in self._pending_first:
+                self.first[sl] = e[sl]
+            self._pending_first = []
+        if self._need_sq:
+            np.multiply(e, e, out=self._tmp)
+            np.add(self.acc_sq, self._tmp, out=self.acc_sq, where=self._m_sq)
+        if self._need_sum:
+            np.add(self.acc_sum, e, out=self.acc_sum, where=self._m_sum)
+        if self._need_max:
+            np.abs(e, out=self._tmp)
+            np.maximum(self.acc_max, self._tmp, out=self.acc_max, where=self._m_max)
+        if self._need_last:
+            np.copyto(self.last, e, where=self._m_last)
+
+    def _advance(self, t: float) -> None:
+        """Open/close the windows whose edge ``t`` has passed; refresh the masks."""
+        ev = self._events
+        while self._ev_i < len(ev) and t >= ev[self._ev_i][0]:
+            _, i, is_open = ev[self._ev_i]
+            sl = self._slices[i]
+            if is_open:
+                self._open[i] = True
+                self._start[i] = self._step
+                self._active[sl] = True
+                self._pending_first.append(sl)
+            elif self._open[i]:
+                self._open[i] = False
+                self._count[i] += self._step - self._start[i]
+                self._active[sl] = False
+            self._ev_i += 1
+        self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
+        np.logical_and(self._active, self._member["rms"], out=self._m_sq)
+        np.logical_and(self._active, self._member["mean"], out=self._m_sum)
+        np.logical_and(self._active, self._member["max_abs"], out=self._m_max)
+        np.logical_and(self._active, self._member["last"], out=self._m_last)
+        self._need_sq, self._need_sum = bool(self._m_sq.any()), bool(self._m_sum.any())
+        self._need_max, self._need_last = bool(self._m_max.any()), bool(self._m_last.any())
+        self._any_active = bool(self._active.any())
+
+    # ---------------------------------------------------------------- report
+    def samples(self) -> dict[str, int]:
+        """Number of samples each metric accumulated so far."""
+        return {s.name: self._count[i] + (self._step - self._start[i] if self._open[i] else 0)
+                for i, s in enumerate(self.specs)}
+
+    def results(self) -> dict[str, float | list[float] | None]:
+        """``{name: value}``: a float for a one-element signal (and for ``drift_norm``), a list
+        of floats per component otherwise; ``None`` when the window held no sample."""
+        out: dict[str, Any] = {}
+        counts = self.samples()
+        for i, s in enumerate(self.specs):
+            c, sl, k = counts[s.name], self._slices[i], s.kind
+            if c == 0:
+                out[s.name] = None
+                continue
+            if k == "rms":
+                v = np.sqrt(self.acc_sq[sl] / c) * abs(s.scale)
+            elif k == "mean":
+                v = self.acc_sum[sl] / c * s.scale
+            elif k == "max_abs":
+                v = self.acc_max[sl] * abs(s.scale)
+            elif k == "final":
+                v = self.last[sl] * s.scale
+            elif k == "final_abs":
+                v = np.abs(self.last[sl] * s.scale)
+            else:  # drift_norm
+                out[s.name] = float(abs(s.scale) * np.linalg.norm(self.last[sl] - self.first[sl]))
+                continue
+            vals = [float(x) for x in v]
+            out[s.name] = vals[0] if len(vals) == 1 else vals
+        return out
+
+
+# ------------------------------------------------------------------------------ tables
+def format_value(v: Any, digits: int = 6) -> str:
+    """A metric value as text: ``%.{digits}g``; lists as ``a / b``; None as ``n/a``."""
+    if v is None:
+        return "n/a"
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return " / ".join(format_value(x, digits) for x in v)
+    return f"{float(v):.{digits}g}"
+
+
+def _grid(header: list[str], rows: list[list[str]], right: bool = True) -> str:
+    cols = list(zip(header, *rows))
+    w = [max(len(c) for c in col) for col in cols]
+    def line(cells):
+        return " | ".join((c.ljust(w[0]) if j == 0 else (c.rjust(w[j]) if right else
+                           c.ljust(w[j]))) for j, c in enumerate(cells)).rstrip()
+    return "\n".join([line(header), "-+-".join("-" * x for x in w)] + [line(r) for r in rows])
+
+
+def format_metrics_table(metrics: Mapping[str, Any], digits: int = 6) -> str:
+    """The metrics as an aligned text table ``metric | value`` (or ``metric | [0] | [1] ...``
+    when some metric has several components, one column per component)."""
+    if not metrics:
+        return "(no metrics)"
+    width = max((len(v) if isinstance(v, (list, tuple)) else 1) for v in metrics.values())
+    header = ["metric"] + (["value"] if width == 1 else [f"[{j}]" for j in range(width)])
+    rows = []
+    for name, v in metrics.items():
+        vals = list(v) if isinstance(v, (list, tuple)) else [v]
+        cells = [format_value(x, digits) for x in vals] + [""] * (width - len(vals))
+        if v is None:
+            cells = ["n/a"] + [""] * (width - 1)
+        rows.append([name] + cells)
+    text = _grid(header, rows)
+    if any(v is None for v in metrics.values()):
+        text += "\nn/a: no sample in the metric's window (did the run stop early?)"
+    return text
+
+
+def _get(obj: Any, key: str, default: Any = None) -> Any:
+    if isinstance(obj, Mapping):
+        return obj.get(key, default)
+    return getattr(obj, key, default)
+
+
+def check_tables(tables_spec: Sequence[Any] | None, metric_names: Sequence[str]) -> None:
+    """Raise ``DiagramError`` if a table cell ``<row>.<col>`` names no metric."""
+    known = set(metric_names)
+    for i, tab in enumerate(tables_spec or []):
+        rows, cols = _get(tab, "rows") or {}, _get(tab, "columns") or {}
+        missing = [f"{r}.{c}" for r in rows.values() for c in cols.values()
+                   if f"{r}.{c}" not in known]
+        if missing:
+            title = _get(tab, "title") or f"#{i}"
+            raise DiagramError(
+                f"table {title!r}: cells need metrics named '<row>.<column>'; not defined in "
+                f"metrics: {', '.join(missing)}", where=f"tables[{i}]")
+
+
+def format_tables(tables_spec: Sequence[Any] | None, metrics: Mapping[str, Any],
+                  digits: int = 4) -> str:
+    """The YAML ``tables:`` as text. Each table has ``title``, ``rows: {label: row_key}`` and
+    ``columns: {label: col_key}``; the cell (row, col) shows metric ``"<row_key>.<col_key>"``
+    (per-component values as ``a / b``; a missing metric as ``?``)."""
+    out = []
+    for tab in tables_spec or []:
+        rows, cols = _get(tab, "rows") or {}, _get(tab, "columns") or {}
+        body = []
+        for rlabel, rkey in rows.items():
+            body.append([str(rlabel)] + [
+                format_value(metrics[f"{rkey}.{ckey}"], digits)
+                if f"{rkey}.{ckey}" in metrics else "?" for ckey in cols.values()])
+        text = _grid([""] + [str(c) for c in cols], body)
+        title = _get(tab, "title")
+        out.append((f"{title}\n" if title else "") + text)
+    return "\n\n".join(out)

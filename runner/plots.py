@@ -1,0 +1,284 @@
+"""PNG plots of a run from the YAML ``plots:`` entries (matplotlib, Agg, no pyplot state).
+
+Each entry ``{file, title, panels: [...]}`` makes one figure with its panels stacked. A panel::
+
+    signals:   [plant.q[0], obs.xhat]   # logged columns or whole ports (one line per element)
+    reference: [ref.q[0], ref.q]        # optional, same length (or one entry): plot s - r
+    scale: 1.0                          # multiply the plotted values
+    kind: time | spectrum               # spectrum: one-sided amplitude spectrum 2|rfft|/N
+    window: [t0, t1]                    # time span used (default whole run)
+    labels: ["e1", ...]                 # legend entries, one per plotted line
+    ylabel, xlabel, title: text
+    yscale: linear | log                # default linear (time), log (spectrum)
+    fmax: 50                            # spectrum: highest frequency shown (Hz)
+
+Figures are written atomically (temporary file then ``os.replace``).
+"""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from fmuloop.runner.errors import DiagramError
+
+__all__ = ["make_plots", "check_plots", "PANEL_KEYS", "signal_lookup", "amplitude_spectrum"]
+
+PANEL_KEYS = {"signals", "reference", "scale", "kind", "window", "labels", "ylabel", "xlabel",
+              "title", "yscale", "fmax"}
+FIGURE_KEYS = {"file", "title", "panels", "width", "panel_height", "dpi"}
+_REF = re.compile(r"^(?P<port>[^\[\]]+?)(\[(?P<a>\d*)(?P<colon>:)?(?P<b>\d*)\])?$")
+_MAX_POINTS = 4000   # time plots of longer runs are drawn as a min/max envelope of this many
+
+
+def _get(obj: Any, key: str, default: Any = None) -> Any:
+    if isinstance(obj, Mapping):
+        return obj.get(key, default)
+    return getattr(obj, key, default)
+
+
+def _as_list(v: Any) -> list:
+    if v is None:
+        return []
+    return [v] if isinstance(v, str) else list(v)
+
+
+def _columns_of(name: str, logged: Sequence[str]) -> list[str] | None:
+    """Logged column names a reference ``block.port``, ``block.port[i]`` or ``block.port[i:j]``
+    stands for, or None if (part of) it is not logged."""
+    m = _REF.match(name.strip())
+    if not m:
+        return None
+    port = m.group("port")
+    if m.group("a") is None and m.group("colon") is None:           # whole port
+        cols = [c for c in logged if c == port or c.startswith(port + "[")]
+        return cols or None
+    if m.group("colon"):
+        a = int(m.group("a") or 0)
+        if not m.group("b"):
+            have = [c for c in logged if c.startswith(port + "[")]
+            idx = sorted(int(c[len(port) + 1:-1]) for c in have)
+            b = idx[-1] + 1 if idx else a
+        else:
+            b = int(m.group("b"))
+        want = [f"{port}[{i}]" for i in range(a, b)]
+    else:
+        want = [f"{port}[{int(m.group('a'))}]"]
+    s = set(logged)
+    return want if want and all(w in s for w in want) else None
+
+
+def check_plots(plots_spec: Sequence[Any] | None, logged_columns: Sequence[str],
+                stop_time: float | None = None) -> None:
+    """Validate ``plots:`` against the logged columns; raise ``DiagramError`` for a plotted
+    signal that is not logged (saying to add it to ``log:``), an unknown key or kind, a
+    reference list of the wrong length or a window outside the run."""
+    from fmuloop.runner.metrics import check_window
+    for i, fig in enumerate(plots_spec or []):
+        where = f"plots[{i}]"
+        if isinstance(fig, Mapping):
+            bad = set(fig) - FIGURE_KEYS
+            if bad:
+                raise DiagramError(f"unknown key(s) {sorted(bad)}; expected some of "
+                                   f"{sorted(FIGURE_KEYS)}", where=where)
+        file = _get(fig, "file")
+        if not file or not str(file).lower().endswith(".png"):
+            raise DiagramError(f"'file' must be a PNG file name like tracking.png, got {file!r}",
+                               where=where)
+        panels = _get(fig, "panels") or []
+        if not panels:
+            raise DiagramError("a plot needs at least one entry in 'panels'", where=where)
+        for j, p in enumerate(panels):
+            pw = f"{where} ({file}) panel {j}"
+            if isinstance(p, Mapping):
+                bad = set(p) - PANEL_KEYS
+                if bad:
+                    raise DiagramError(f"unknown key(s) {sorted(bad)}; expected some of "
+                                       f"{sorted(PANEL_KEYS)}", where=pw)
+            kind = _get(p, "kind") or "time"
+            if kind not in ("time", "spectrum"):
+                raise DiagramError(f"kind {kind!r}; expected 'time' or 'spectrum'", where=pw)
+            sigs, refs = _as_list(_get(p, "signals")), _as_list(_get(p, "reference"))
+            if not sigs:
+                raise DiagramError("a panel needs a non-empty 'signals' list", where=pw)
+            if refs and len(refs) not in (1, len(sigs)):
+                raise DiagramError(f"'reference' has {len(refs)} entries for {len(sigs)} "
+                                   "signals; expected one per signal (or a single one)", where=pw)
+            for name in sigs + refs:
+                if _columns_of(str(name), logged_columns) is None:
+                    raise DiagramError(f"signal {name!r} is plotted but not logged; add it "
+                                       f"(or its port) to `log:`", where=pw)
+            if stop_time is not None and _get(p, "window") is not None:
+                check_window(_get(p, "window"), stop_time, where=pw)
+            ys = _get(p, "yscale")
+            if ys is not None and ys not in ("linear", "log"):
+                raise DiagramError(f"yscale {ys!r}; expected 'linear' or 'log'", where=pw)
+
+
+def signal_lookup(columns: Sequence[str], signals: Mapping[str, np.ndarray]
+                  ) -> Callable[[str], np.ndarray]:
+    """A ``name -> (N, k)`` resolver over a recorder's ``columns`` and its grouped ``signals``
+    (``Recorder.arrays()[1]``), understanding ``block.port``, ``[i]`` and ``[i:j]``."""
+    from fmuloop.runner.results import group_columns
+    where: dict[str, tuple[str, int]] = {}
+    for key, idx in group_columns(list(columns)).items():
+        for pos, j in enumerate(idx):
+            where[columns[j]] = (key, pos)
+
+    def lookup(name: str) -> np.ndarray:
+        cols = _columns_of(name, columns)
+        if cols is None:
+            raise KeyError(name)
+        return np.column_stack([signals[where[c][0]][:, where[c][1]] for c in cols])
+    return lookup
+
+
+def _resolve(signals: Mapping[str, np.ndarray] | Callable, name: str) -> np.ndarray:
+    if callable(signals) and not isinstance(signals, Mapping):
+        arr = np.asarray(signals(name), dtype=float)
+    elif name in signals:
+        arr = np.asarray(signals[name], dtype=float)
+    else:
+        m = _REF.match(name)
+        port = m.group("port") if m else name
+        if not m or port not in signals:
+            raise KeyError(f"signal {name!r} not in the results")
+        arr = np.asarray(signals[port], dtype=float)
+        arr = arr.reshape(arr.shape[0], -1)
+        if m.group("colon"):
+            arr = arr[:, int(m.group("a") or 0): (int(m.group("b")) if m.group("b") else None)]
+        elif m.group("a") is not None:
+            arr = arr[:, [int(m.group("a"))]]
+    return arr.reshape(arr.shape[0], -1)
+
+
+def amplitude_spectrum(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided amplitude spectrum of ``x`` (N, k) sampled at ``t``: frequencies (Hz) and
+    ``2|rfft(x - mean)|/N`` (a sine of amplitude A shows a peak of height ~A). Non-uniform
+    samples are first interpolated onto a uniform grid."""
+    t = np.asarray(t, float)
+    x = np.asarray(x, float).reshape(len(t), -1)
+    if len(t) < 2:
+        return np.zeros(1), np.zeros((1, x.shape[1]))
+    dt = np.diff(t)
+    h = float(np.median(dt))
+    if np.ptp(dt) > 1e-6 * h:
+        tu = t[0] + h * np.arange(int(round((t[-1] - t[0]) / h)) + 1)
+        x = np.column_stack([np.interp(tu, t, x[:, k]) for k in range(x.shape[1])])
+    n = x.shape[0]
+    amp = 2.0 * np.abs(np.fft.rfft(x - x.mean(axis=0), axis=0)) / n
+    return np.fft.rfftfreq(n, h), amp
+
+
+def _envelope(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max envelope of a long series (keeps peaks, unlike plain decimation)."""
+    n = len(t)
+    if n <= 2 * _MAX_POINTS:
+        return t, y
+    b = n // _MAX_POINTS
+    m = (n // b) * b
+    tb = t[:m].reshape(-1, b)
+    yb = y[:m].reshape(-1, b)
+    tt = np.repeat(tb[:, 0], 2)
+    yy = np.column_stack([yb.min(axis=1), yb.max(axis=1)]).ravel()
+    return np.append(tt, t[m:]), np.append(yy, y[m:])
+
+
+def _panel(ax, p: Any, t: np.ndarray, signals) -> None:
+    sigs, refs = _as_list(_get(p, "signals")), _as_list(_get(p, "reference"))
+    if len(refs) == 1 and len(sigs) > 1:
+        refs = refs * len(sigs)
+    scale = float(_get(p, "scale", 1.0) or 1.0)
+    kind = _get(p, "kind") or "time"
+    win = _get(p, "window")
+    sel = slice(None)
+    if win is not None:
+        idx = np.nonzero((t >= float(win[0]) - 1e-9) & (t <= float(win[1]) + 1e-9))[0]
+        sel = slice(idx[0], idx[-1] + 1) if len(idx) else slice(0, 0)
+    tw = t[sel]
+    lines, names = [], []
+    for k, name in enumerate(sigs):
+        y = _resolve(signals, str(name))[sel]
+        label = str(name)
+        if refs:
+            r = _resolve(signals, str(refs[k]))[sel]
+            y = y - r
+            label = f"{name} - {refs[k]}"
+        y = y * scale
+        for c in range(y.shape[1]):
+            lines.append(y[:, c])
+            names.append(label if y.shape[1] == 1 else f"{label}[{c}]")
+    labels = _as_list(_get(p, "labels"))
+    if labels:
+        names = [str(labels[i]) if i < len(labels) else names[i] for i in range(len(names))]
+    if kind == "spectrum":
+        if len(tw) >= 2:
+            f, amp = amplitude_spectrum(tw, np.column_stack(lines))
+            for c, nm in enumerate(names):
+                ax.plot(f[1:], amp[1:, c], label=nm, lw=1.0)
+            fmax = _get(p, "fmax")
+            if fmax is not None:
+                ax.set_xlim(0, float(fmax))
+        ax.set_yscale(_get(p, "yscale") or "log")
+        ax.set_xlabel(_get(p, "xlabel") or "frequency (Hz)")
+    else:
+        for y, nm in zip(lines, names):
+            ax.plot(*_envelope(tw, y), label=nm, lw=1.0)
+        ax.set_yscale(_get(p, "yscale") or "linear")
+        ax.set_xlabel(_get(p, "xlabel") or "t (s)")
+    if _get(p, "ylabel"):
+        ax.set_ylabel(str(_get(p, "ylabel")))
+    if _get(p, "title"):
+        ax.set_title(str(_get(p, "title")), fontsize=10)
+    ax.grid(True, alpha=0.3)
+    if names:
+        ax.legend(fontsize=8, loc="best", ncol=min(3, len(names)))
+
+
+def save_figure_atomic(fig, path: Path, dpi: int = 120) -> Path:
+    """``fig.savefig`` to a temporary PNG next to ``path``, then ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    from fmuloop.runner.results import temp_next_to
+    fd, tmp = temp_next_to(path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=dpi)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def make_plots(plots_spec: Sequence[Any] | None, t: np.ndarray,
+               signals: Mapping[str, np.ndarray] | Callable[[str], np.ndarray],
+               out_dir: Path | str) -> list[Path]:
+    """Draw every ``plots:`` entry into ``out_dir/<file>``; return the written paths.
+
+    ``signals`` maps ``"block.port"`` (N, width) and/or column names ``"block.port[i]"`` (N,) to
+    arrays, or is a callable ``name -> array`` (e.g. ``signal_lookup(columns, signals)``, which
+    also handles partially logged ports)."""
+    from matplotlib.figure import Figure
+    t = np.asarray(t, dtype=float)
+    out_dir = Path(out_dir)
+    written = []
+    for fig_spec in plots_spec or []:
+        panels = _get(fig_spec, "panels") or []
+        width = float(_get(fig_spec, "width", 8.0) or 8.0)
+        ph = float(_get(fig_spec, "panel_height", 2.6) or 2.6)
+        fig = Figure(figsize=(width, 0.6 + ph * max(1, len(panels))), layout="constrained")
+        axes = fig.subplots(max(1, len(panels)), 1, squeeze=False)[:, 0]
+        for ax, p in zip(axes, panels):
+            _panel(ax, p, t, signals)
+        if _get(fig_spec, "title"):
+            fig.suptitle(str(_get(fig_spec, "title")))
+        written.append(save_figure_atomic(fig, out_dir / str(_get(fig_spec, "file")),
+                                          dpi=int(_get(fig_spec, "dpi", 120) or 120)))
+    return written

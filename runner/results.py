@@ -1,0 +1,514 @@
+"""Result files of a run: the streaming signal recorder and atomic writers.
+
+``Recorder`` streams the logged signals to ``signals.csv`` while the run goes: each ``record``
+copies the live signal views into a preallocated chunk buffer; a full chunk is formatted in one
+single formatting call and appended to ``signals.csv.part``. Memory stays flat (one chunk) whatever the
+run length. ``close`` flushes and publishes with ``os.replace``, also after a failure
+(``close(ok=False)``), so a published file always holds complete rows only: the rows recorded
+up to the fault.
+
+CSV layout: header ``t,plant.x[0],plant.x[1],...`` (one column per logged scalar, matrix ports
+flattened in C order), then one row per logged step. Numbers are written like C's ``%.10g``
+(10 significant digits, shortest of fixed/scientific, trailing zeros removed), time like
+``%.12g``; ``precision=`` changes both (time keeps two more digits).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+
+__all__ = ["Recorder", "write_json_atomic", "write_text_atomic", "write_bytes_atomic",
+           "read_signals_csv", "group_columns", "format_rows", "merge_views", "temp_next_to"]
+
+FORMATS = ("csv", "npz", "mat")
+_COL = re.compile(r"^(?P<prefix>.+?)(\[(?P<index>\d+)\])?$")
+
+
+# --------------------------------------------------------------------------- CSV formatting
+def format_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
+    """CSV text (ASCII bytes) of the rows of ``block`` (n, c): column j written with C's
+    ``%.{digits[j]}g``, comma separated, one line per row. One ``%`` call formats the whole
+    chunk (~0.2 us per number; a vectorised numpy formatter measured no faster)."""
+    n = block.shape[0]
+    if n == 0:
+        return b""
+    row = ",".join(f"%.{int(d)}g" for d in digits) + "\n"
+    return ((row * n) % tuple(block.ravel().tolist())).encode("ascii")
+
+
+# --------------------------------------------------------------------------- atomic writers
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+def temp_next_to(path: Path, suffix: str = ".part") -> tuple[int, str]:
+    """``mkstemp`` in the folder of ``path`` (same file system, so ``os.replace`` is atomic),
+    with the usual permissions (0666 & ~umask, not mkstemp's 0600)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_UMASK)
+    except (AttributeError, OSError):
+        pass
+    return fd, tmp
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``:
+    readers see the old file or the complete new one, never a partial one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = temp_next_to(path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        _unlink_quiet(tmp)
+        raise
+    return path
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Atomically write UTF-8 ``text`` to ``path`` (see ``write_bytes_atomic``)."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def _jsonable(obj: Any) -> Any:
+    """numpy scalars/arrays to Python, non-finite floats to None (strict JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> Path:
+    """Atomically write ``obj`` as strict JSON (numpy values converted, NaN/Inf written as
+    ``null``)."""
+    text = json.dumps(_jsonable(obj), indent=indent, allow_nan=False) + "\n"
+    return write_text_atomic(path, text)
+
+
+def _unlink_quiet(p: str | os.PathLike) -> None:
+    try:
+        os.unlink(p)
+    except OSError:
+        pass
+
+
+@contextmanager
+def _sigint_deferred():
+    """Defer SIGINT (Ctrl-C) while a chunk is written, so the bookkeeping of complete rows stays
+    consistent; the KeyboardInterrupt is raised right after. No-op off the main thread or where
+    ``pthread_sigmask`` does not exist."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None:
+        yield
+        return
+    old = mask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, old)
+
+
+# --------------------------------------------------------------------------- column helpers
+def group_columns(columns: list[str]) -> dict[str, list[int]]:
+    """Group column names ``block.port[i]`` by their ``block.port`` prefix, keeping the column
+    order: ``{"plant.x": [0, 1, 2, 3], ...}`` (indices into ``columns``)."""
+    groups: dict[str, list[int]] = {}
+    for j, c in enumerate(columns):
+        groups.setdefault(_COL.match(c).group("prefix"), []).append(j)
+    return groups
+
+
+def read_signals_csv(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Read a ``signals.csv`` back: ``t`` (N,) and ``{block.port: (N, width)}``."""
+    path = Path(path)
+    with open(path, encoding="ascii") as f:
+        header = f.readline().strip().split(",")
+        empty = not f.readline().strip()
+    data = np.zeros((0, len(header))) if empty else \
+        np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+    return data[:, 0].copy(), {k: data[:, [j + 1 for j in idx]]
+                                for k, idx in group_columns(header[1:]).items()}
+
+
+# --------------------------------------------------------------------------- view plumbing
+def _root(a: np.ndarray) -> np.ndarray:
+    while isinstance(a.base, np.ndarray):
+        a = a.base
+    return a
+
+
+def _addr(a: np.ndarray) -> int:
+    return a.__array_interface__["data"][0]
+
+
+def _flat_offset(v: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """(flat root, element offset) of a contiguous float64 view, if its root is contiguous."""
+    r = _root(v)
+    if r.dtype != np.float64 or not r.flags.c_contiguous or (v.size > 1 and v.strides != (8,)):
+        return None
+    return r.reshape(-1), (_addr(v) - _addr(r)) // 8
+
+
+def merge_views(views: list[np.ndarray]) -> list[np.ndarray]:
+    """Coalesce views that are adjacent in one contiguous buffer (e.g. one view per scalar of
+    a port) into single views, so a row is copied with as few numpy calls as possible."""
+    out: list[np.ndarray] = []
+    last = None                                    # (flat root, start, stop) of out[-1]
+    for v in views:
+        if v.size == 0:
+            continue
+        fo = _flat_offset(v)
+        if last is not None and fo is not None and fo[0].base is last[0].base \
+                and _root(fo[0]) is _root(last[0]) and fo[1] == last[2]:
+            last = (last[0], last[1], fo[1] + v.size)
+            out[-1] = last[0][last[1]:last[2]]
+            continue
+        out.append(v)
+        last = None if fo is None else (fo[0], fo[1], fo[1] + v.size)
+    return out
+
+
+def _gather_index(views: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(flat root, indices) when all views live in one contiguous buffer: a row is then one
+    ``np.take``."""
+    fos = [_flat_offset(v) for v in views]
+    if any(f is None for f in fos) or len({id(_root(f[0])) for f in fos}) != 1:
+        return None
+    idx = np.concatenate([np.arange(o, o + v.size) for (_, o), v in zip(fos, views)])
+    return fos[0][0], idx.astype(np.intp)
+
+
+# --------------------------------------------------------------------------- recorder
+class Recorder:
+    """Streams logged signals to ``out_dir/signals.csv`` as the run goes, memory flat, atomically.
+
+    Parameters
+    ----------
+    out_dir : folder of the result files, or None to keep the rows in memory only.
+    columns : one name ``block.port[i]`` per logged scalar (matrix ports flattened in C order).
+    views : flat 1-D float64 numpy views into the live signal buffer; their concatenation, in
+        order, is one row (its length must equal ``len(columns)``).
+    log_interval : a row is written when ``step_index % log_interval == 0``.
+    fmt : ``"csv"`` (default), ``"npz"``, ``"mat"`` or a list of them. The CSV is always
+        streamed (it is what an interrupted run leaves); ``npz``/``mat`` are written in addition
+        at ``close`` from a raw binary spill of the same rows (exact float64 values).
+    flush_every : rows per chunk (the memory bound: ``flush_every * (len(columns)+1)`` floats).
+    precision : significant digits of the signal columns (time gets ``precision + 2``).
+    keep_in_memory : also keep every row in memory for ``arrays()`` (default: when ``out_dir``
+        is None). When False, ``arrays()`` reads the published files back after ``close``.
+
+    Use as a context manager (``close(ok=exc is None)`` on exit) or call ``close`` yourself.
+    """
+
+    def __init__(self, out_dir: Path | str | None, columns: list[str], views: list[np.ndarray],
+                 log_interval: int = 1, fmt: str | Iterable[str] = "csv",
+                 flush_every: int = 2000, *, precision: int = 10,
+                 keep_in_memory: bool | None = None, filename: str = "signals.csv"):
+        self.columns = list(columns)
+        self.views = list(views)
+        widths = [int(np.asarray(v).size) for v in self.views]
+        for j, v in enumerate(self.views):
+            if not isinstance(v, np.ndarray) or v.ndim != 1 or v.dtype != np.float64:
+                raise ValueError(f"Recorder view {j} must be a 1-D float64 numpy view")
+        if sum(widths) != len(self.columns):
+            raise ValueError(f"Recorder: {len(self.columns)} column names for "
+                             f"{sum(widths)} logged scalars")
+        if int(log_interval) < 1:
+            raise ValueError("Recorder: log_interval must be >= 1")
+        fmts = (fmt,) if isinstance(fmt, str) else tuple(fmt)
+        for f in fmts:
+            if f not in FORMATS:
+                raise ValueError(f"Recorder: unknown format {f!r}; expected one of {FORMATS}")
+        self.formats = fmts
+        self.log_interval = int(log_interval)
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        self.keep_in_memory = (self.out_dir is None) if keep_in_memory is None \
+            else bool(keep_in_memory)
+        self.precision = int(precision)
+        self.rows_written = 0          # rows published or in the chunk buffer
+        self.closed = False
+        self.ok: bool | None = None
+        self.path: Path | None = None
+        self.paths: dict[str, Path] = {}
+
+        cap = max(1, int(flush_every))
+        ncol = len(self.columns)
+        self._cap = cap
+        self._buf = np.zeros((cap, ncol + 1))          # column 0 = t
+        self._tl = [0.0] * cap                          # t as Python floats (cheap store)
+        self._n = 0
+        self._digits = np.full(ncol + 1, self.precision, dtype=np.int64)
+        self._digits[0] = self.precision + 2
+        # per-row destination views, built once: record() does no slicing
+        offs = np.concatenate([[0], np.cumsum(widths)]).astype(int) + 1
+        self._rows = [self._buf[i, 1:] for i in range(cap)]
+        runs = merge_views(self.views)             # per-scalar views of one port -> one view
+        widths = [v.size for v in runs]
+        offs = np.concatenate([[0], np.cumsum(widths)]).astype(int) + 1
+        self._take = None
+        if len(runs) == 1:
+            self._v0 = runs[0]
+            self.record = self._record_one          # type: ignore[method-assign]
+        elif len(runs) <= 4:
+            self._dst = [tuple(self._buf[i, offs[k]:offs[k + 1]] for k in range(len(widths)))
+                         for i in range(cap)]
+            self._pairs_views = tuple(runs)
+            self.record = self._record_few          # type: ignore[method-assign]
+        else:
+            self._vtuple = tuple(runs)
+            self._take = _gather_index(runs)
+            if self._take is not None:
+                self.record = self._record_take     # type: ignore[method-assign]
+        self._mem: list[np.ndarray] = []
+        self._f = None
+        self._raw = None
+        self._good = 0                                 # bytes of complete rows in the .part
+        self._dirty = False                            # a chunk write is (or broke off) midway
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self.path = self.out_dir / filename
+            self._part = self.path.with_name(self.path.name + ".part")
+            self._f = open(self._part, "wb")
+            head = (",".join(["t"] + self.columns) + "\n").encode("ascii")
+            self._f.write(head)
+            self._good = len(head)
+            if "npz" in fmts or "mat" in fmts:
+                self._raw_path = self.path.with_name(self.path.name + ".raw.part")
+                self._raw = open(self._raw_path, "wb")
+
+    # ---------------------------------------------------------------- hot path
+    def record(self, step_index: int, t: float) -> None:
+        """Log the current values of the views at time ``t`` if ``step_index`` is a multiple of
+        ``log_interval``. Called every integration step; costs ~1 us."""
+        if step_index % self.log_interval:
+            return
+        n = self._n
+        np.concatenate(self._vtuple, out=self._rows[n])
+        self._tl[n] = t
+        self._n = n = n + 1
+        if n == self._cap:
+            self._flush()
+
+    def _record_one(self, step_index: int, t: float) -> None:
+        if step_index % self.log_interval:
+            return
+        n = self._n
+        self._rows[n][:] = self._v0
+        self._tl[n] = t
+        self._n = n = n + 1
+        if n == self._cap:
+            self._flush()
+
+    def _record_few(self, step_index: int, t: float) -> None:
+        if step_index % self.log_interval:
+            return
+        n = self._n
+        for d, v in zip(self._dst[n], self._pairs_views):
+            d[:] = v
+        self._tl[n] = t
+        self._n = n = n + 1
+        if n == self._cap:
+            self._flush()
+
+    def _record_take(self, step_index: int, t: float) -> None:
+        if step_index % self.log_interval:
+            return
+        n = self._n
+        np.take(self._take[0], self._take[1], out=self._rows[n])
+        self._tl[n] = t
+        self._n = n = n + 1
+        if n == self._cap:
+            self._flush()
+
+    # ---------------------------------------------------------------- chunks
+    def _flush(self) -> None:
+        n = self._n
+        if n == 0:
+            return
+        block = self._buf[:n]
+        block[:, 0] = self._tl[:n]
+        with _sigint_deferred():
+            if self._f is not None:
+                data = format_rows(block, self._digits)
+                if self._dirty:                    # an earlier write broke off: drop its tail
+                    self._f.seek(self._good)
+                    self._f.truncate()
+                self._dirty = True
+                self._f.write(data)
+                self._good += len(data)
+                self._dirty = False
+                if self._raw is not None:
+                    block.tofile(self._raw)
+            if self.keep_in_memory:
+                self._mem.append(block.copy())
+            self.rows_written += n
+            self._n = 0
+
+    def close(self, ok: bool = True) -> None:
+        """Flush the buffered rows and publish the files atomically (``.part`` -> final name).
+
+        ``ok=False`` (after an error or Ctrl-C) still publishes every complete row recorded so
+        far; a chunk whose write was cut off is truncated to its last complete row first.
+        Idempotent."""
+        if self.closed:
+            return
+        self.closed = True
+        self.ok = bool(ok)
+        if self._f is None:
+            self._flush()
+            return
+        err: BaseException | None = None
+        try:
+            self._flush()
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        except BaseException as e:       # disk full, Ctrl-C during the last write, ...
+            err = e
+        try:
+            self._f.close()
+        except OSError:
+            pass                          # unflushed tail lost: cut back to complete rows below
+        try:
+            _cut_to_complete_rows(self._part, self._good)
+            os.replace(self._part, self.path)
+            self.paths["csv"] = self.path
+            if self._raw is not None:
+                self._raw.close()
+                if err is None:
+                    self._export_binary()
+        except BaseException:
+            _unlink_quiet(self._part)
+            raise
+        finally:
+            if self._raw is not None:
+                if not self._raw.closed:
+                    self._raw.close()
+                _unlink_quiet(self._raw_path)
+        if err is not None and ok:
+            raise err
+
+    def _abandon(self) -> None:
+        if self._f is not None and not self._f.closed:
+            self._f.close()
+        _unlink_quiet(self._part)
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(ok=exc_type is None)
+
+    # ---------------------------------------------------------------- exports and read-back
+    def _raw_rows(self) -> np.ndarray:
+        raw = np.fromfile(self._raw_path, dtype=np.float64)
+        ncol = len(self.columns) + 1
+        return raw[: (raw.size // ncol) * ncol].reshape(-1, ncol)[: self.rows_written]
+
+    def _export_binary(self) -> None:
+        data = self._raw_rows()
+        t = data[:, 0].copy()
+        groups = {k: data[:, [j + 1 for j in idx]]
+                  for k, idx in group_columns(self.columns).items()}
+        if "npz" in self.formats:
+            p = self.path.with_suffix(".npz")
+            _save_atomic(p, lambda f: np.savez(f, t=t, **groups))
+            self.paths["npz"] = p
+        if "mat" in self.formats:
+            from scipy.io import savemat
+            p = self.path.with_suffix(".mat")
+            mdict = _mat_dict(t, groups, self.columns)
+            _save_atomic(p, lambda f: savemat(f, mdict, do_compression=True,
+                                              long_field_names=True))
+            self.paths["mat"] = p
+
+    def arrays(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """``t`` (N,) and ``{"block.port": (N, width)}`` of the logged rows (columns of one port
+        grouped back in column order). In memory if kept, else read back from the published
+        NPZ (exact) or CSV (``precision`` digits) after ``close``."""
+        if self.keep_in_memory:
+            parts = self._mem + ([self._snapshot()] if self._n else [])
+            data = np.concatenate(parts) if parts else np.zeros((0, len(self.columns) + 1))
+            return data[:, 0].copy(), {k: data[:, [j + 1 for j in idx]]
+                                       for k, idx in group_columns(self.columns).items()}
+        if not self.closed:
+            raise RuntimeError("Recorder.arrays(): call close() first (rows are on disk)")
+        if "npz" in self.paths:
+            with np.load(self.paths["npz"]) as z:
+                t = z["t"]
+                return t, {k: z[k] for k in group_columns(self.columns)}
+        return read_signals_csv(self.path)
+
+    def _snapshot(self) -> np.ndarray:
+        block = self._buf[: self._n].copy()
+        block[:, 0] = self._tl[: self._n]
+        return block
+
+
+def _cut_to_complete_rows(path: Path, good: int) -> None:
+    """Truncate ``path`` to at most ``good`` bytes, ending at a newline (complete rows only)."""
+    size = os.path.getsize(path)
+    cut = min(size, good)
+    if cut < size or cut < good:
+        with open(path, "r+b") as f:
+            if cut < good:                          # the counted tail never reached the disk
+                back = min(cut, 1 << 20)
+                f.seek(cut - back)
+                tail = f.read(back)
+                cut -= back - (tail.rfind(b"\n") + 1)
+            f.truncate(cut)
+
+
+def _save_atomic(path: Path, writer) -> None:
+    fd, tmp = temp_next_to(path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            writer(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        _unlink_quiet(tmp)
+        raise
+
+
+def _mat_name(s: str) -> str:
+    s = re.sub(r"\W", "_", s)
+    return s if s[:1].isalpha() else "b_" + s
+
+
+def _mat_dict(t: np.ndarray, groups: dict[str, np.ndarray], columns: list[str]) -> dict:
+    """MATLAB layout: ``t`` (N,1) and one struct per block, ``plant.x`` (N, width), so MATLAB
+    reads ``plant.x(:, 1)``; ``columns`` lists the CSV column names."""
+    out: dict[str, Any] = {"t": t.reshape(-1, 1),
+                           "columns": np.array(["t"] + columns, dtype=object)}
+    for key, arr in groups.items():
+        blk, _, port = key.partition(".")
+        b = _mat_name(blk)
+        if b in ("t", "columns"):
+            b += "_"
+        out.setdefault(b, {})[_mat_name(port or "value")] = arr
+    return out
