@@ -1,0 +1,36 @@
+"""Sinks: blocks with inputs and no outputs."""
+from __future__ import annotations
+
+from .base import Block, Port
+from .sources import _count
+
+
+class Scope(Block):
+    """A named probe: logs its input like any signal and does nothing else.
+
+    Equations
+    ---------
+    none.
+
+    Ports
+    -----
+    u : (n,) any signal, unit of the signal (log it as ``<name>.u``).
+
+    States
+    ------
+    none.
+
+    Parameters
+    ----------
+    n : int >= 1, width of the input.
+
+    Choices
+    -------
+    none.
+    """
+
+    type_name = "scope"
+    in_ports = {"u": Port("n")}
+
+    def __init__(self, *, n: int = 1):
+        self.n = _count(self, "n", n)

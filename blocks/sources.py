@@ -1,0 +1,304 @@
+"""Sources: blocks without inputs whose outputs are functions of time only.
+
+Time expressions (``"0.52*sin(2*t)*(1-exp(-0.01*t**3))"``) are parameters annotated ``str`` /
+``list[str]``, so the runner hands them over raw; :func:`fmuloop.runner.expr.time_function`
+parses them through its whitelist, differentiates them symbolically and compiles one plain-math
+function that fills every output in place.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fmuloop.runner.errors import DiagramError, NonFiniteError
+from fmuloop.runner.expr import time_function
+
+from .base import Block, Port, as_gain_vector
+
+_EVAL_ERRORS = (ValueError, OverflowError, ZeroDivisionError, TypeError)
+
+
+def _count(block: Block, param: str, value, minimum: int = 1) -> int:
+    """An integer parameter >= minimum (2.0 is accepted as 2)."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError) as err:
+        raise block.param_error(param, f"must be an integer, got {value!r}") from err
+    if not (math.isfinite(f) and f == int(f) and f >= minimum):
+        raise block.param_error(param, f"must be an integer >= {minimum}, got {value!r}")
+    return int(f)
+
+
+def _width(block: Block, n, **params) -> int:
+    """The common width of vector parameters (scalars broadcast); ``n`` (default 1) must agree
+    with it when it is given as more than 1."""
+    n = _count(block, "n", n)
+    sizes = {k: int(np.size(v)) for k, v in params.items() if np.ndim(v) >= 1}
+    for k, s in sizes.items():
+        if np.ndim(params[k]) != 1:
+            raise block.param_error(k, f"must be a scalar or a vector, got shape "
+                                       f"{np.shape(params[k])}")
+        if s != n and n != 1:
+            raise block.param_error(k, f"has length {s} but n is {n}")
+        if s != n and n == 1:
+            n = s
+    return n
+
+
+def _compile(block: Block, param: str, texts):
+    """time_function(texts) with errors re-raised as this block's ParameterError."""
+    if isinstance(texts, (str, int, float)) and not isinstance(texts, bool):
+        texts = [texts if isinstance(texts, str) else repr(float(texts))]
+    try:
+        return time_function(list(texts) if isinstance(texts, (list, tuple)) else texts,
+                             where=param)
+    except DiagramError as err:
+        at = f" (component {err.where[len(param):]})" if err.where and err.where != param else ""
+        raise block.param_error(param, f"is not a valid time expression{at}: {err.msg}") from err
+
+
+class _Compiled(Block, abstract=True):
+    """Pickles by its texts: the generated functions are rebuilt on unpickling."""
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_write", None)
+        state["fn"] = list(self.fn.texts)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.fn = time_function(state["fn"])
+        self._write = self._writer()
+
+
+class Constant(Block):
+    """A constant signal y = value (scalar, vector or matrix).
+
+    Equations
+    ---------
+    none: y(t) = value.
+
+    Ports
+    -----
+    y : (n,) or (rows, cols), unit of ``value``. A scalar gives shape (1,).
+
+    States
+    ------
+    none.
+
+    Parameters
+    ----------
+    value : scalar, (n,) vector or (rows, cols) matrix, finite (expressions allowed:
+        ``diag(1, 2)``, ``pi/2``).
+
+    Choices
+    -------
+    none.
+    """
+
+    out_ports = {"y": Port("n")}
+
+    def __init__(self, *, value=0.0):
+        a = np.array(value, dtype=float)
+        if a.ndim > 2:
+            raise self.param_error("value", f"must be a scalar, vector or matrix, got shape "
+                                            f"{a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise self.param_error("value", "must be finite")
+        self.value = np.atleast_1d(a)
+        self.n = self.value.shape[0]
+        if a.ndim == 2:
+            self.rows, self.cols = a.shape
+            self.out_ports = {"y": Port(("rows", "cols"))}
+        self._scalar = float(a) if a.ndim == 0 else None
+
+    def output(self, t, x, u, y):
+        if self._scalar is not None:
+            y[0][0] = self._scalar
+        else:
+            y[0][...] = self.value
+
+
+class Trajectory(_Compiled):
+    """A reference trajectory q(t) given as time expressions, with exact derivatives.
+
+    Equations
+    ---------
+    none: q = q(t) as written, dq = dq/dt, ddq = d^2q/dt^2 (symbolic differentiation),
+    x = [q; dq].
+
+    Ports
+    -----
+    q : (n,) rad (unit of the expressions), position reference.
+    dq : (n,) rad/s, its first derivative.
+    ddq : (n,) rad/s^2, its second derivative.
+    x : (2n,) [q; dq].
+
+    States
+    ------
+    none.
+
+    Parameters
+    ----------
+    q : list of n time expressions in ``t`` (one string per component, or numbers), e.g.
+        ``["0.52*sin(2*t)*(1-exp(-0.01*t**3))", "deg(30)*sin(1.5*t)"]``; functions allowed:
+        see ``fmuloop.runner.expr.TIME_FUNCTIONS``.
+
+    Choices
+    -------
+    Derivatives of ``abs``/``sign`` are taken almost everywhere (Dirac deltas dropped).
+    Where an expression is undefined (``log(t)`` at t = 0) the run stops with a
+    NonFiniteError naming this block.
+    """
+
+    out_ports = {"q": Port("n", "rad"), "dq": Port("n", "rad/s"),
+                 "ddq": Port("n", "rad/s^2"), "x": Port("nx", "rad|rad/s")}
+
+    def __init__(self, *, q: list[str]):
+        self.fn = _compile(self, "q", q)
+        self.n = self.fn.n
+        self.nx = 2 * self.n
+        self._write = self._writer()
+
+    def _writer(self):
+        return self.fn.writer([(0, 0), (1, 0), (2, 0), (0, 0), (1, self.n)])
+
+    def output(self, t, x, u, y):
+        q, dq, ddq, xo = y
+        try:
+            self._write(t, q, dq, ddq, xo, xo)
+        except _EVAL_ERRORS as err:
+            raise NonFiniteError(self.name, f"output q = {list(self.fn.texts)} ({err})",
+                                 t) from err
+
+
+class Expression(_Compiled):
+    """A signal y(t) given as time expressions (no derivatives).
+
+    Equations
+    ---------
+    none: y = expr(t).
+
+    Ports
+    -----
+    y : (n,) unit of the expressions.
+
+    States
+    ------
+    none.
+
+    Parameters
+    ----------
+    expr : list of n time expressions in ``t`` (or numbers), e.g. ``["2*sin(t)", "1"]``.
+
+    Choices
+    -------
+    Where an expression is undefined the run stops with a NonFiniteError naming this block.
+    """
+
+    type_name = "expression"
+    out_ports = {"y": Port("n")}
+
+    def __init__(self, *, expr: list[str]):
+        self.fn = _compile(self, "expr", expr)
+        self.n = self.fn.n
+        self._write = self._writer()
+
+    def _writer(self):
+        return self.fn.writer([(0, 0)])
+
+    def output(self, t, x, u, y):
+        try:
+            self._write(t, y[0])
+        except _EVAL_ERRORS as err:
+            raise NonFiniteError(self.name, f"output y = {list(self.fn.texts)} ({err})",
+                                 t) from err
+
+
+class Step(Block):
+    """A step y = before for t < time, after for t >= time.
+
+    Equations
+    ---------
+    none.
+
+    Ports
+    -----
+    y : (n,) unit of ``before``/``after``.
+
+    States
+    ------
+    none.
+
+    Parameters
+    ----------
+    time : s, the switching time.
+    before, after : scalar or (n,), the values before and from ``time`` on.
+    n : int >= 1, width.
+
+    Choices
+    -------
+    The switch is evaluated at every solver stage (no zero-crossing location): with a
+    fixed step, put ``time`` on a multiple of ``simulation.step`` for an exact edge.
+    """
+
+    out_ports = {"y": Port("n")}
+
+    def __init__(self, *, time: float = 1.0, before=0.0, after=1.0, n: int = 1):
+        self.n = _count(self, "n", n)
+        self.time = float(time)
+        if not math.isfinite(self.time):
+            raise self.param_error("time", "must be finite")
+        self.before = as_gain_vector(self, "before", before, self.n)
+        self.after = as_gain_vector(self, "after", after, self.n)
+
+    def output(self, t, x, u, y):
+        y[0][:] = self.after if t >= self.time else self.before
+
+
+class Sine(Block):
+    """A sine wave y = bias + amplitude * sin(frequency * t + phase).
+
+    Equations
+    ---------
+    none.
+
+    Ports
+    -----
+    y : (n,) unit of ``amplitude``.
+
+    States
+    ------
+    none.
+
+    Parameters
+    ----------
+    amplitude, bias : scalar or (n,).
+    frequency : scalar or (n,) rad/s (expressions allowed: ``2*pi*0.5``).
+    phase : scalar or (n,) rad.
+    n : int >= 1, width (default: the length of the vector parameters, which must agree).
+
+    Choices
+    -------
+    frequency is angular (rad/s), as in Simulink's Sine Wave block.
+    """
+
+    out_ports = {"y": Port("n")}
+
+    def __init__(self, *, amplitude=1.0, frequency=1.0, phase=0.0, bias=0.0, n: int = 1):
+        self.n = n = _width(self, n, amplitude=amplitude, frequency=frequency, phase=phase,
+                            bias=bias)
+        self.amplitude = as_gain_vector(self, "amplitude", amplitude, n)
+        self.frequency = as_gain_vector(self, "frequency", frequency, n)
+        self.phase = as_gain_vector(self, "phase", phase, n)
+        self.bias = as_gain_vector(self, "bias", bias, n)
+        self._terms = tuple(zip(*(a.tolist() for a in (self.amplitude, self.frequency,
+                                                      self.phase, self.bias))))
+
+    def output(self, t, x, u, y):
+        yy = y[0]
+        sin = math.sin
+        for i, (a, w, p, b) in enumerate(self._terms):
+            yy[i] = b + a * sin(w * t + p)
