@@ -11,6 +11,7 @@ allocating.
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import expit
 
 ACTIVATIONS = ("sigmoid", "tanh")
 
@@ -31,10 +32,7 @@ class Activation:
         out[0] = 1.0
         s = out[1:]
         if self.kind == "sigmoid":
-            np.negative(xi, out=s)
-            np.exp(s, out=s)
-            s += 1.0
-            np.reciprocal(s, out=s)
+            expit(xi, out=s)                # overflow-free 1 / (1 + exp(-xi))
         else:
             np.tanh(xi, out=s)
         return out
@@ -44,10 +42,7 @@ class Activation:
         [0; diag(out)])."""
         s = self._s
         if self.kind == "sigmoid":
-            np.negative(xi, out=s)
-            np.exp(s, out=s)
-            s += 1.0
-            np.reciprocal(s, out=s)
+            expit(xi, out=s)
             np.subtract(1.0, s, out=out)
             out *= s
         else:

@@ -1,0 +1,87 @@
+"""Measurement noise: white Gaussian noise at a given SNR added to a sampled signal (4.6)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Block, Port, as_gain_vector, require_positive
+
+
+class MeasurementNoise(Block):
+    """Sampled noisy measurement  y_k = x(t_k) + n_k,  n_k ~ N(0, P_s 10^(-SNR/10)) per channel.
+
+    Equations
+    ---------
+    Section 4.6: "white Gaussian noise with SNR 60 dB is added to the position measurements"
+    (Table 4-1's caption says 50 dB): SNR = 10 log10(P_signal / P_noise).
+
+    Ports
+    -----
+    x : (n,) the noise-free signal (rad).  y : (n,) the noisy sample (rad), direct feedthrough,
+    held between samples.
+
+    States
+    ------
+    None (held: the next noise sample).
+
+    Parameters
+    ----------
+    n : int >= 1 (2).
+    snr_db : dB, the signal-to-noise ratio (scalar or per channel); ``inf`` gives no noise.
+    signal_power : rad^2, scalar or (n,), positive: P_signal, the mean-square value of the
+    noise-free signal. Default 0.125 = 0.5^2/2, the power of 4.6's x_d = 0.5 [sin 2t, cos 2t].
+    sample_period : s, positive, or omitted to inherit ``simulation.step``.
+
+    Choices
+    -------
+    * Signal power: the SNR is defined against a given ``signal_power`` per channel (the power
+      of the nominal trajectory, known before the run), not measured from the run (that would be
+      non-causal, as MATLAB's ``awgn(x, snr, 'measured')`` is). Noise std per channel is
+      sqrt(signal_power) 10^(-snr_db/20): 60 dB -> 3.54e-4 rad, 50 dB -> 1.12e-3 rad.
+    * Noise is drawn from the diagram's ``rng`` (``standard_normal``, one n-vector per sample,
+      the first in ``start()``), so a seed repeats a run bit for bit; other blocks drawing from
+      the same generator at start (weights) are drawn before any noise sample after the first.
+    """
+
+    in_ports = {"x": Port("n", "rad")}
+    out_ports = {"y": Port("n", "rad")}
+    states = {}
+    feedthrough = {"y": ("x",)}
+    inherit_sample_period = True
+
+    def __init__(self, *, n: int = 2, snr_db=60.0, signal_power=0.125,
+                 sample_period: float | None = None):
+        if isinstance(n, bool) or int(n) != n or n < 1:
+            raise self.param_error("n", f"must be a positive integer, got {n!r}")
+        self.n = int(n)
+        snr = as_gain_vector(self, "snr_db", snr_db, self.n) if not np.all(
+            np.isinf(np.asarray(snr_db, dtype=float))) else np.full(self.n, np.inf)
+        if np.any(np.isnan(snr)):
+            raise self.param_error("snr_db", "must be a number of dB (or inf for no noise)")
+        self.snr_db = snr
+        self.signal_power = as_gain_vector(self, "signal_power", signal_power, self.n)
+        require_positive(self, "signal_power", self.signal_power)
+        self.sigma = np.sqrt(self.signal_power) * 10.0 ** (-self.snr_db / 20.0)
+        if sample_period is not None:
+            if not float(sample_period) > 0:
+                raise self.param_error("sample_period", f"must be positive, got {sample_period!r}")
+            sample_period = float(sample_period)
+        self.sample_period = sample_period
+        self.inherit_sample_period = sample_period is None
+        self._w = np.zeros(self.n)        # the noise sample for the next hit
+        self._rng = None
+
+    def start(self, t0, rng):
+        if self.sample_period is None or not self.sample_period > 0:
+            raise self.param_error("sample_period", "is not set: give it or run under a "
+                                                    "diagram whose simulation.step it inherits")
+        self._rng = rng
+        rng.standard_normal(out=self._w)
+        self._w *= self.sigma
+        return None
+
+    def output(self, t, x, u, y):
+        np.add(u[0], self._w, out=y[0])
+
+    def update(self, t, x, u):
+        self._rng.standard_normal(out=self._w)
+        self._w *= self.sigma

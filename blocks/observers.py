@@ -1,0 +1,466 @@
+"""Velocity observers of chapter 4: the DNN observer (4-9), (4-12), (4-18) with its N-th order
+extension (4-37)-(4-40), and the two comparison observers of section 4.6 (Xian et al. [1] and the
+high-gain observer [2])."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Block, Port, as_array, as_gain_vector, require_positive
+from .nn import ACTIVATIONS, Activation, SmoothProjection
+
+
+def _check_int(block: Block, name: str, v, lo: int) -> int:
+    if isinstance(v, bool) or int(v) != v or v < lo:
+        raise block.param_error(name, f"must be an integer >= {lo}, got {v!r}")
+    return int(v)
+
+
+def _proj_bound(block: Block, value):
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("none", "off")):
+        return None
+    try:
+        b = float(value)          # YAML numbers arrive as numbers; the param is passed raw
+    except (TypeError, ValueError) as err:
+        raise block.param_error("proj_bound", f"must be a positive number or none, got "
+                                              f"{value!r}") from err
+    if not b > 0:
+        raise block.param_error("proj_bound", f"must be positive (or none), got {b}")
+    return b
+
+
+class DNNObserver(Block):
+    """Robust DNN observer of x2 = x1' (order 2) or x_N (order N) from the measured output.
+
+    Equations
+    ---------
+    (4-9), (4-12), (4-18); order N: (4-37)-(4-40). With xhat = [xhat_1; ...; xhat_N]:
+
+        xhat_j' = xhat_{j+1}  (j < N),
+        xhat_N' = W_f^T sigma_f + sum_i W_gi^T sigma_gi u_i + v,
+        v = -[gamma K + 2 alpha] eta + (gamma - alpha^2) xt + beta1 sgn(xt + xtilde_f),
+        sigma_f = sigma(V_f^T xhat), sigma_gi = sigma(V_gi^T xhat),  K = k + alpha,
+        W_f'  = proj[Gw_f sigma_f e^T],            V_f'  = proj[Gv_f xhat e^T W_f^T sigma_f'],
+        W_gi' = proj[Gw_g sigma_gi u_i e^T],       V_gi' = proj[Gv_g xhat u_i e^T W_gi^T sigma_gi'],
+        e = xt + xtilde_f,
+
+    where xt = xtilde_{N-1} of (4-40) (xt = x1 - xhat1 for N = 2), and V_f = [V_f1; ...; V_fN]
+    stacks the per-state input weights of (4-18) (Gv block-diagonal, so the stacked law is exactly
+    the set of laws V_fj' = proj[Gv xhat_j e^T W_f^T sigma_f']).
+
+    Ports
+    -----
+    y : ((N-1) n,) measured [x1; ...; x_{N-1}] (rad for N = 2).
+    u : (m,) control input (N m).
+    eta : (n,) filter output eta (from ``dynamic_filter.eta``).
+    xtilde_f : (n,) filter output xtilde_f (from ``dynamic_filter.xtilde_f``).
+    xhat : (N n,) all state estimates.  xhat1 : (n,) rad, position estimate.
+    dxhat : (n,) rad/s, the velocity estimate xhat_2 (= xhat1').
+    xtilde : (n,) the filter-driving error xtilde_{N-1} (direct feedthrough of y); wire it to
+    the filter's ``xtilde`` input.
+    weights : (nw,) all weight estimates flattened [W_f, V_f, W_g, V_g] (C order), for drift
+    metrics; sizes: W_f (L_f+1) n, V_f N n L_f, W_g m (L_g+1) n, V_g m N n L_g.
+
+    States
+    ------
+    xhat : (N n,).  W_f : (L_f+1, n).  V_f : (N n, L_f).  W_g : (m (L_g+1), n), rows block i is
+    W_gi.  V_g : (m N n, L_g), rows block i is V_gi = [V_gi1; ...; V_giN].
+
+    Parameters
+    ----------
+    n : int, output dimension (2).  m : int, input dimension (2).  order : int N >= 2 (2).
+    L_f, L_g : int >= 1, hidden neurons of the f and of each g_i network (4.6: 7).
+    activation : str, ``sigmoid`` or ``tanh``.
+    k, alpha, gamma, beta1 : scalar or (n,), positive (4.6: 7, 7, 8, 6); k and alpha must equal
+    the filter's (alpha is alpha_{N-1} for order N).
+    alpha_chain : list of N-2 scalars or (n,) vectors, positive, alpha_1 ... alpha_{N-2} of (4-40).
+    gamma_wf, gamma_wg : scalar or (L+1,) diagonal of Gamma_wf, Gamma_wgi (4.6: 3 I_8).
+    gamma_vf, gamma_vg : scalar or (n,) diagonal of Gamma_vfj, Gamma_vgij (4.6: 3 I_2), the
+    same for every j.
+    adapt : bool, False freezes all weights at their initial values.
+    proj_bound : positive float or none, Frobenius bound of each weight matrix (W_f, V_f, each
+    W_gi, each V_gi), boundary layer 0.1 bound; none switches proj off.
+    w_init : [lo, hi], uniform initial weights (4.6: [-1, 1]; [0, 0] removes the network).
+    xhat0 : (N n,) initial state estimate (0).
+
+    Choices
+    -------
+    * Velocity estimate: the state xhat_2 (port ``dxhat``), as in (4-9).
+    * Order N >= 3 (``order``): (4-40) prints xtilde_i with hats (xhat_{i-1}' + ...), which is
+      not an error signal; read as tildes (xtilde_i = xtilde_{i-1}' + alpha_{i-1} xtilde_{i-1} +
+      xtilde_{i-2}) it needs x_2 ... x_{N-1}, consistent with the text's remark that xtilde_1 ...
+      xtilde_{N-1} are measurable and only x_N is not. So for order N the block measures
+      y = [x1; ...; x_{N-1}] and estimates x_N; xtilde_{N-1} = sum_j C_j (x_j - xhat_j) with the
+      coefficients C_j of the recursion computed once. For N = 2 this is exactly (4-4).
+    * Weight initialisation: U[w_init] drawn from the diagram's ``rng`` in ``start()`` in the
+      order W_f, V_f, W_g, V_g (C order), so runs repeat bit for bit for a seed.
+    * proj: ``blocks.nn.SmoothProjection`` on every weight matrix separately (``proj_bound``);
+      ``start()`` refuses a bound smaller than an initial weight norm.
+    * The filter is a separate ``dynamic_filter`` block (4.6's block diagram); its k, alpha must
+      match this block's (the diagram sets both).
+    """
+
+    in_ports = {"y": Port("ny"), "u": Port("m", "N*m"),
+                "eta": Port("n"), "xtilde_f": Port("n")}
+    out_ports = {"xhat": Port("nx"), "xhat1": Port("n", "rad"), "dxhat": Port("n", "rad/s"),
+                 "xtilde": Port("n"), "weights": Port("nw")}
+    states = {"xhat": "nx", "W_f": ("Lf1", "n"), "V_f": ("nx", "L_f"),
+              "W_g": ("mLg1", "n"), "V_g": ("mnx", "L_g")}
+    feedthrough = {"xtilde": ("y",)}
+
+    def __init__(self, *, n: int = 2, m: int = 2, order: int = 2, L_f: int = 7, L_g: int = 7,
+                 activation: str = "sigmoid", k=7.0, alpha=7.0, gamma=8.0, beta1=6.0,
+                 alpha_chain=(), gamma_wf=3.0, gamma_wg=3.0, gamma_vf=3.0, gamma_vg=3.0,
+                 adapt: bool = True, proj_bound: float | str | None = 10.0,
+                 w_init=(-1.0, 1.0), xhat0=0.0):
+        self.n = n = _check_int(self, "n", n, 1)
+        self.m = m = _check_int(self, "m", m, 1)
+        self.order = N = _check_int(self, "order", order, 2)
+        self.L_f = _check_int(self, "L_f", L_f, 1)
+        self.L_g = _check_int(self, "L_g", L_g, 1)
+        if activation not in ACTIVATIONS:
+            raise self.param_error("activation", f"must be one of {ACTIVATIONS}, "
+                                                 f"got {activation!r}")
+        self.activation = activation
+        self.nx, self.ny = N * n, (N - 1) * n
+        self.Lf1, self.mLg1, self.mnx = self.L_f + 1, m * (self.L_g + 1), m * N * n
+        self.nw = (self.Lf1 * n + self.nx * self.L_f + self.mLg1 * n + self.mnx * self.L_g)
+        gains = {}
+        for name, val in (("k", k), ("alpha", alpha), ("gamma", gamma), ("beta1", beta1)):
+            gains[name] = as_gain_vector(self, name, val, n)
+            require_positive(self, name, gains[name])
+        self.k, self.alpha, self.gamma, self.beta1 = (gains[g] for g in
+                                                      ("k", "alpha", "gamma", "beta1"))
+        chain = [] if np.size(alpha_chain) == 0 else list(np.asarray(alpha_chain, dtype=float))
+        if len(chain) != N - 2:
+            raise self.param_error("alpha_chain", f"needs order - 2 = {N - 2} gains "
+                                                  f"(alpha_1 ... alpha_(N-2)), got {len(chain)}")
+        self.alpha_chain = [as_gain_vector(self, "alpha_chain", a, n) for a in chain]
+        for a in self.alpha_chain:
+            require_positive(self, "alpha_chain", a)
+        self.gwf = self._gain_col(gamma_wf, "gamma_wf", self.Lf1)
+        self.gwg = np.tile(self._gain_col(gamma_wg, "gamma_wg", self.L_g + 1), (m, 1))
+        self.gvf = np.tile(self._gain_col(gamma_vf, "gamma_vf", n), (N, 1))
+        self.gvg = self.gvf.copy() if gamma_vg is None else np.tile(
+            self._gain_col(gamma_vg, "gamma_vg", n), (N, 1))
+        self.adapt = bool(adapt)
+        self.proj = SmoothProjection(_proj_bound(self, proj_bound))
+        wi = np.asarray(w_init, dtype=float)
+        if wi.shape != (2,) or wi[0] > wi[1]:
+            raise self.param_error("w_init", f"must be [lo, hi] with lo <= hi, got {w_init!r}")
+        self.w_init = wi
+        self.xhat0 = as_array(self, "xhat0", xhat0, (self.nx,))
+        # derived constants of (4-12)/(4-38) and the xtilde_{N-1} recursion of (4-40)
+        K = self.k + self.alpha
+        self._c_eta = -(self.gamma * K + 2.0 * self.alpha)
+        self._c_xt = self.gamma - self.alpha * self.alpha
+        self._C = self._chain_coefficients()              # (N-1, n)
+        # scratch
+        self._act_f = Activation(self.L_f, activation)
+        self._act_g = Activation(self.L_g, activation)
+        self._xt = np.empty(n)
+        self._e = np.empty(n)
+        self._d = np.empty(self.ny)
+        self._tn = np.empty(n)
+        self._xi_f = np.empty(self.L_f)
+        self._sf = np.empty(self.Lf1)
+        self._sdf = np.empty(self.L_f)
+        self._wf = np.empty(self.L_f)
+        self._xi_g = np.empty(self.L_g)
+        self._sg = np.empty((m, self.L_g + 1))
+        self._sgu = np.empty((m, self.L_g + 1))
+        self._sdg = np.empty(self.L_g)
+        self._wg = np.empty(self.mLg1)
+        self._wgi = np.empty(self.L_g)
+        self._sizes = (self.Lf1 * n, self.nx * self.L_f, self.mLg1 * n, self.mnx * self.L_g)
+
+    def _gain_col(self, value, name, size):
+        g = as_gain_vector(self, name, value, size)
+        require_positive(self, name, g)
+        return g.reshape(size, 1)
+
+    def _chain_coefficients(self) -> np.ndarray:
+        """C with xtilde_{N-1} = sum_j C[j] * (x_{j+1} - xhat_{j+1}), from the tilde reading of
+        (4-40): c_1 = e_1, c_2 = shift(c_1) + a_1 c_1, c_i = shift(c_{i-1}) + a_{i-1} c_{i-1}
+        + c_{i-2} (shift: d/dt maps (x_j - xhat_j) to (x_{j+1} - xhat_{j+1}))."""
+        N, n = self.order, self.n
+        c = [np.zeros((N, n)) for _ in range(N)]
+        c[1][0] = 1.0
+        for i in range(2, N):
+            sh = np.zeros((N, n))
+            sh[1:] = c[i - 1][:-1]
+            c[i] = sh + self.alpha_chain[i - 2] * c[i - 1] + (c[i - 2] if i >= 3 else 0.0)
+        C = c[N - 1]
+        if np.any(C[N - 1] != 0):        # would need x_N: cannot happen by construction
+            raise RuntimeError("xtilde_{N-1} depends on x_N")
+        return C[:N - 1].copy()
+
+    # ---------------------------------------------------------------- runtime
+    def start(self, t0, rng):
+        lo, hi = self.w_init
+        W_f = rng.uniform(lo, hi, (self.Lf1, self.n))
+        V_f = rng.uniform(lo, hi, (self.nx, self.L_f))
+        W_g = rng.uniform(lo, hi, (self.mLg1, self.n))
+        V_g = rng.uniform(lo, hi, (self.mnx, self.L_g))
+        b = self.proj.bound
+        if b is not None:
+            parts = [W_f, V_f] + np.split(W_g, self.m) + np.split(V_g, self.m)
+            worst = max(float(np.linalg.norm(p)) for p in parts)
+            if worst > b:
+                raise self.param_error("proj_bound", f"= {b} is below the norm {worst:.3g} of an "
+                                                     "initial weight matrix; raise it or "
+                                                     "narrow w_init")
+        return {"xhat": self.xhat0.copy(), "W_f": W_f, "V_f": V_f, "W_g": W_g, "V_g": V_g}
+
+    def _xtilde(self, xh, y, out):
+        n = self.n
+        if self.order == 2:
+            np.subtract(y, xh[:n], out=out)
+            return out
+        d = self._d
+        np.subtract(y, xh[:self.ny], out=d)
+        C = self._C
+        np.multiply(C[0], d[:n], out=out)
+        for j in range(1, self.order - 1):
+            out += C[j] * d[j * n:(j + 1) * n]
+        return out
+
+    def output(self, t, x, u, y):
+        xh, W_f, V_f, W_g, V_g = x
+        yxh, yx1, ydx, yxt, yw = y
+        n = self.n
+        yxh[:] = xh
+        yx1[:] = xh[:n]
+        ydx[:] = xh[n:2 * n]
+        self._xtilde(xh, u[0], yxt)
+        a, b, c, d = self._sizes
+        yw[:a] = W_f.ravel()
+        yw[a:a + b] = V_f.ravel()
+        yw[a + b:a + b + c] = W_g.ravel()
+        yw[a + b + c:] = V_g.ravel()
+
+    def derivative(self, t, x, u, dx):
+        xh, W_f, V_f, W_g, V_g = x
+        yy, uu, eta, xf = u
+        dxh, dW_f, dV_f, dW_g, dV_g = dx
+        n, N, m = self.n, self.order, self.m
+        xt, e, tn = self._xt, self._e, self._tn
+        self._xtilde(xh, yy, xt)
+        np.add(xt, xf, out=e)
+        dxh[:-n] = xh[n:]
+        acc = dxh[-n:]
+        # f network: W_f^T sigma(V_f^T xhat)
+        sf = self._sf
+        np.dot(xh, V_f, out=self._xi_f)
+        self._act_f(self._xi_f, sf)
+        np.dot(sf, W_f, out=acc)
+        # g networks: sum_i W_gi^T sigma(V_gi^T xhat) u_i
+        L1 = self.L_g + 1
+        sg, sgu = self._sg, self._sgu
+        for i in range(m):
+            np.dot(xh, V_g[i * N * n:(i + 1) * N * n], out=self._xi_g)
+            self._act_g(self._xi_g, sg[i])
+        np.multiply(sg, uu.reshape(m, 1), out=sgu)
+        acc += np.dot(sgu.ravel(), W_g, out=tn)
+        # v of (4-12)
+        np.multiply(self._c_eta, eta, out=tn)
+        acc += tn
+        np.multiply(self._c_xt, xt, out=tn)
+        acc += tn
+        np.sign(e, out=tn)
+        tn *= self.beta1
+        acc += tn
+        if not self.adapt:
+            dW_f.fill(0.0)
+            dV_f.fill(0.0)
+            dW_g.fill(0.0)
+            dV_g.fill(0.0)
+            return
+        proj = self.proj
+        # W_f' = proj[Gw sigma_f e^T]
+        np.multiply(sf.reshape(-1, 1), e, out=dW_f)
+        dW_f *= self.gwf
+        proj(W_f, dW_f)
+        # V_f' = proj[Gv xhat (e^T W_f^T sigma_f')] ; e^T W_f^T sigma_f' = (W_f[1:] e) * s'
+        wf = self._wf
+        np.dot(W_f[1:], e, out=wf)
+        wf *= self._act_f.jac_diag(self._xi_f, self._sdf)
+        np.multiply(xh.reshape(-1, 1), wf, out=dV_f)
+        dV_f *= self.gvf
+        proj(V_f, dV_f)
+        # W_gi' = proj[Gw sigma_gi u_i e^T]
+        np.multiply(sgu.reshape(-1, 1), e, out=dW_g)
+        dW_g *= self.gwg
+        # V_gi' = proj[Gv xhat u_i e^T W_gi^T sigma_gi']
+        wg = self._wg
+        np.dot(W_g, e, out=wg)
+        for i in range(m):
+            r0, r1 = i * N * n, (i + 1) * N * n
+            np.dot(xh, V_g[r0:r1], out=self._xi_g)
+            wgi = self._wgi
+            np.multiply(wg[i * L1 + 1:(i + 1) * L1], self._act_g.jac_diag(self._xi_g, self._sdg),
+                        out=wgi)
+            wgi *= uu[i]
+            dVi = dV_g[r0:r1]
+            np.multiply(xh.reshape(-1, 1), wgi, out=dVi)
+            dVi *= self.gvg
+            proj(V_g[r0:r1], dVi)
+            proj(W_g[i * L1:(i + 1) * L1], dW_g[i * L1:(i + 1) * L1])
+
+
+class XianObserver(Block):
+    """Velocity observer of Xian et al. [1]:  xhat' = p + K0 xtilde,  p' = K1 sgn(xtilde) + K2 xtilde.
+
+    Equations
+    ---------
+    Section 4.6 (ref. [1]), xtilde = x - xhat, element-wise gains.
+
+    Ports
+    -----
+    y : (n,) rad, measured position.  xhat : (n,) rad, position estimate.
+    dxhat : (n,) rad/s, velocity estimate (see Choices; direct feedthrough of y).
+    p : (n,) rad/s, the internal state p.
+
+    States
+    ------
+    xhat : (n,) rad.  p : (n,) rad/s.
+
+    Parameters
+    ----------
+    n : int >= 1 (2).  K0, K1, K2 : scalar or (n,), positive (4.6: 10, 6, 10).
+    velocity : ``xhat_dot`` (default) or ``p``: which signal is the velocity estimate.
+    xhat0, p0 : (n,) initial states (0).
+
+    Choices
+    -------
+    * Velocity estimate ([1]): xhat' = p + K0 xtilde (``velocity: xhat_dot``), the derivative of
+      the position estimate, which is what [1] proves converges to x'; ``velocity: p`` gives the
+      smoother p (which lags it by K0 xtilde).
+    """
+
+    in_ports = {"y": Port("n", "rad")}
+    out_ports = {"xhat": Port("n", "rad"), "dxhat": Port("n", "rad/s"), "p": Port("n", "rad/s")}
+    states = {"xhat": "n", "p": "n"}
+    feedthrough = {"dxhat": ("y",)}
+
+    def __init__(self, *, n: int = 2, K0=10.0, K1=6.0, K2=10.0, velocity: str = "xhat_dot",
+                 xhat0=0.0, p0=0.0):
+        self.n = _check_int(self, "n", n, 1)
+        for name, val in (("K0", K0), ("K1", K1), ("K2", K2)):
+            g = as_gain_vector(self, name, val, self.n)
+            require_positive(self, name, g)
+            setattr(self, name, g)
+        if velocity not in ("xhat_dot", "p"):
+            raise self.param_error("velocity", f"must be 'xhat_dot' or 'p', got {velocity!r}")
+        self.velocity = velocity
+        self._use_p = velocity == "p"
+        self.xhat0 = as_array(self, "xhat0", xhat0, (self.n,))
+        self.p0 = as_array(self, "p0", p0, (self.n,))
+        self._t = np.empty(self.n)
+
+    def start(self, t0, rng):
+        return {"xhat": self.xhat0.copy(), "p": self.p0.copy()}
+
+    def output(self, t, x, u, y):
+        xh, p = x
+        yxh, ydx, yp = y
+        yxh[:] = xh
+        yp[:] = p
+        if self._use_p:
+            ydx[:] = p
+        else:
+            np.subtract(u[0], xh, out=ydx)
+            ydx *= self.K0
+            ydx += p
+
+    def derivative(self, t, x, u, dx):
+        xh, p = x
+        dxh, dp = dx
+        xt = self._t
+        np.subtract(u[0], xh, out=xt)
+        np.multiply(self.K0, xt, out=dxh)
+        dxh += p
+        np.sign(xt, out=dp)
+        dp *= self.K1
+        xt *= self.K2
+        dp += xt
+
+
+class HighGainObserver(Block):
+    """High-gain observer [2]:  xhat' = z + (alpha1/eps1) xtilde,  z' = (alpha2/eps2) xtilde.
+
+    Equations
+    ---------
+    Section 4.6 (ref. [2]), xtilde = x - xhat, element-wise gains, exactly as printed (alpha2
+    over eps2, not over eps^2 as in the textbook form).
+
+    Ports
+    -----
+    y : (n,) rad, measured position.  xhat : (n,) rad.  dxhat : (n,) rad/s, velocity estimate
+    (see Choices).  z : (n,) rad/s, the state z.
+
+    States
+    ------
+    xhat : (n,) rad.  z : (n,) rad/s.
+
+    Parameters
+    ----------
+    n : int >= 1 (2).  alpha1, alpha2, eps1, eps2 : scalar or (n,), positive
+    (4.6: 0.6, 25, 0.01, 0.015).  velocity : ``z`` (default) or ``xhat_dot``.
+    xhat0, z0 : (n,) initial states (0).
+
+    Choices
+    -------
+    * Velocity estimate ([2]): the second observer state z (``velocity: z``), as in the standard
+      high-gain observer whose second state estimates x'; ``velocity: xhat_dot`` gives
+      z + (alpha1/eps1) xtilde, which carries 60x the measurement noise.
+    * The gains are printed as alpha2/eps2 (1667 s^-2), used literally.
+    """
+
+    in_ports = {"y": Port("n", "rad")}
+    out_ports = {"xhat": Port("n", "rad"), "dxhat": Port("n", "rad/s"), "z": Port("n", "rad/s")}
+    states = {"xhat": "n", "z": "n"}
+    feedthrough = {"dxhat": ("y",)}
+
+    def __init__(self, *, n: int = 2, alpha1=0.6, alpha2=25.0, eps1=0.01, eps2=0.015,
+                 velocity: str = "z", xhat0=0.0, z0=0.0):
+        self.n = _check_int(self, "n", n, 1)
+        g = {}
+        for name, val in (("alpha1", alpha1), ("alpha2", alpha2), ("eps1", eps1),
+                          ("eps2", eps2)):
+            g[name] = as_gain_vector(self, name, val, self.n)
+            require_positive(self, name, g[name])
+        self.alpha1, self.alpha2, self.eps1, self.eps2 = (g[k] for k in
+                                                          ("alpha1", "alpha2", "eps1", "eps2"))
+        self._l1 = self.alpha1 / self.eps1
+        self._l2 = self.alpha2 / self.eps2
+        if velocity not in ("z", "xhat_dot"):
+            raise self.param_error("velocity", f"must be 'z' or 'xhat_dot', got {velocity!r}")
+        self.velocity = velocity
+        self._use_z = velocity == "z"
+        self.xhat0 = as_array(self, "xhat0", xhat0, (self.n,))
+        self.z0 = as_array(self, "z0", z0, (self.n,))
+        self._t = np.empty(self.n)
+
+    def start(self, t0, rng):
+        return {"xhat": self.xhat0.copy(), "z": self.z0.copy()}
+
+    def output(self, t, x, u, y):
+        xh, z = x
+        yxh, ydx, yz = y
+        yxh[:] = xh
+        yz[:] = z
+        if self._use_z:
+            ydx[:] = z
+        else:
+            np.subtract(u[0], xh, out=ydx)
+            ydx *= self._l1
+            ydx += z
+
+    def derivative(self, t, x, u, dx):
+        xh, z = x
+        dxh, dz = dx
+        xt = self._t
+        np.subtract(u[0], xh, out=xt)
+        np.multiply(self._l1, xt, out=dxh)
+        dxh += z
+        np.multiply(self._l2, xt, out=dz)
