@@ -1,0 +1,194 @@
+"""Per-step cost of a co-simulation FMU: bare fmpy loops vs fmuloop's FMUBlock.
+
+    python bench/bench_fmu.py [FMU] [--steps N]
+
+FMU defaults to build/fmus/two_link_robot.fmu (built with ``fmuloop fmu build two_link_robot``
+if missing). One "step" = set the 2 torque inputs, doStep(t, 1 ms), get the 4 outputs:
+
+(a1) fmpy high-level API: ``setReal`` / ``doStep`` / ``getReal`` (allocates ctypes arrays per call)
+(a2) fmpy low-level ``fmi2SetReal`` / ``fmi2DoStep`` / ``fmi2GetReal`` with ctypes arrays built once
+(a3) the same C functions as untyped ctypes objects with prebuilt arguments (what the adapter does)
+(b)  ``FMUBlock.output`` + ``FMUBlock.update`` on numpy port views, as the master calls them
+(c)  model exchange: ``FMUBlock.output`` + ``FMUBlock.derivative`` once (one solver stage)
+
+The full-engine comparison (``fmuloop.runner.api``) is left to the runner's benchmarks.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fmu_path(arg: str | None) -> Path:
+    if arg:
+        return Path(arg)
+    p = ROOT / "build" / "fmus" / "two_link_robot.fmu"
+    if not p.exists():
+        from fmuloop.fmus.build import build
+        build("two_link_robot", out=p.parent, fmi_version="2")
+    return p
+
+
+def _interleaved(loops: dict, steps: int, rounds: int) -> dict:
+    """Run the loops in turn, ``rounds`` chunks of ``steps`` each; best chunk in us/step (the
+    minimum over interleaved chunks is robust against other load on the machine)."""
+    best = {k: math.inf for k in loops}
+    for _ in range(rounds):
+        for k, fn in loops.items():
+            t0 = time.perf_counter()
+            fn(steps)
+            best[k] = min(best[k], (time.perf_counter() - t0) / steps * 1e6)
+    return best
+
+
+def fmpy_loop(path: Path, mode: str):
+    """A bare fmpy co-simulation loop; mode: "high" (setReal/doStep/getReal), "typed"
+    (fmpy's fmi2SetReal... with prebuilt arrays) or "raw" (untyped ctypes, prebuilt args)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    vin, vout = [vr["tau1"], vr["tau2"]], [vr[n] for n in ("q1", "q2", "dq1", "dq2")]
+    d = extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="bench")
+    if True:
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        h = 1e-3
+        if mode == "raw":
+            fns = []
+            for n in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"):
+                fn = fmu.dll[n]
+                fn.argtypes, fn.restype = None, ctypes.c_int
+                fns.append(fn)
+            r_set, r_step, r_get = fns
+            c = ctypes.c_void_p(fmu.component)
+            cvin = (ctypes.c_uint * 2)(*vin)
+            cvout = (ctypes.c_uint * 4)(*vout)
+            u = (ctypes.c_double * 2)()
+            y = (ctypes.c_double * 4)()
+            n2, n4, one, dbl = ctypes.c_size_t(2), ctypes.c_size_t(4), ctypes.c_int(1), ctypes.c_double
+            ch = dbl(h)
+
+            def loop(n, t=[0.0]):
+                tt = t[0]
+                for k in range(n):
+                    u[0] = math.sin(tt)
+                    u[1] = 0.5
+                    if r_set(c, cvin, n2, u) > 1 or r_step(c, dbl(tt), ch, one) > 1 \
+                            or r_get(c, cvout, n4, y) > 1:
+                        raise RuntimeError("FMI call failed")
+                    tt += h
+                t[0] = tt
+        elif mode == "typed":
+            c = fmu.component
+            cvin = (ctypes.c_uint * 2)(*vin)
+            cvout = (ctypes.c_uint * 4)(*vout)
+            u = (ctypes.c_double * 2)()
+            y = (ctypes.c_double * 4)()
+            f_set, f_step, f_get = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal
+
+            def loop(n, t=[0.0]):
+                tt = t[0]
+                for k in range(n):
+                    u[0] = math.sin(tt)
+                    u[1] = 0.5
+                    f_set(c, cvin, 2, u)
+                    f_step(c, tt, h, 1)
+                    f_get(c, cvout, 4, y)
+                    tt += h
+                t[0] = tt
+        else:
+            def loop(n, t=[0.0]):
+                tt = t[0]
+                for k in range(n):
+                    fmu.setReal(vin, [math.sin(tt), 0.5])
+                    fmu.doStep(tt, h)
+                    fmu.getReal(vout)
+                    tt += h
+                t[0] = tt
+
+    def cleanup():
+        fmu.terminate()
+        fmu.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+    return loop, cleanup
+
+
+def block_loop(path: Path, kind: str):
+    from fmuloop.fmus.block import FMUBlock
+    blk = FMUBlock(path=str(path), kind=kind, inputs={"u": ["tau1", "tau2"]},
+                   outputs={"x": ["q1", "q2", "dq1", "dq2"]}, step=1e-3 if kind == "cs" else None,
+                   name="plant")
+    x0 = blk.start(0.0, np.random.default_rng(0))
+    xv = (np.array(x0["x"]),) if x0 else ()
+    uv, yv, dxv = (np.zeros(2),), (np.zeros(4),), (np.zeros(4),)
+    u0 = uv[0]
+    h = 1e-3
+    if True:
+        if kind == "cs":
+            def loop(n, t=[0.0]):
+                tt = t[0]
+                out, upd = blk.output, blk.update
+                for k in range(n):
+                    u0[0] = math.sin(tt)
+                    u0[1] = 0.5
+                    out(tt, xv, uv, yv)
+                    upd(tt, xv, uv)
+                    tt += h
+                t[0] = tt
+        else:
+            def loop(n, t=[0.0]):
+                tt = t[0]
+                out, der = blk.output, blk.derivative
+                for k in range(n):
+                    u0[0] = math.sin(tt)
+                    out(tt, xv, uv, yv)
+                    der(tt, xv, uv, dxv)
+                    tt += h
+                t[0] = tt
+    return loop, blk.stop
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("fmu", nargs="?")
+    ap.add_argument("--steps", type=int, default=5000, help="steps per chunk")
+    ap.add_argument("--rounds", type=int, default=10, help="interleaved chunks per variant")
+    a = ap.parse_args(argv)
+    path = _fmu_path(a.fmu)
+    from fmpy import read_model_description
+    if read_model_description(str(path)).fmiVersion != "2.0":
+        ap.error(f"{path.name}: the bare fmpy loops are written for an FMI 2.0 co-simulation FMU")
+    made = {"(a1) fmpy setReal/doStep/getReal (allocating API)": fmpy_loop(path, "high"),
+            "(a2) fmpy fmi2SetReal/fmi2DoStep/fmi2GetReal, prebuilt": fmpy_loop(path, "typed"),
+            "(a3) untyped ctypes calls, prebuilt args (floor)": fmpy_loop(path, "raw"),
+            "(b)  FMUBlock output+update (cs)": block_loop(path, "cs"),
+            "(c)  FMUBlock output+derivative (me, one stage)": block_loop(path, "me")}
+    try:
+        best = _interleaved({k: v[0] for k, v in made.items()}, a.steps, a.rounds)
+    finally:
+        for _, cleanup in made.values():
+            cleanup()
+    print(f"{path.name}: best of {a.rounds} interleaved chunks of {a.steps} steps, python "
+          f"{sys.version.split()[0]}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.1f}")
+    for label, us in best.items():
+        print(f"{label:<58s} {us:7.2f} us/step")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
