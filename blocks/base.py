@@ -74,6 +74,8 @@ class Block:
     feedthrough: ClassVar[dict[str, tuple[str, ...]]] = {}
     sample_period: float | None = None
     n_event_indicators: int = 0
+    #: False lets a block that overrides the event methods opt out of the event path
+    has_events: bool = True
     #: set by the runner: the instance name in the diagram (used in error messages)
     name: str = "?"
 

@@ -21,7 +21,7 @@ from fmuloop.blocks.registry import all_block_types
 
 from .errors import DiagramError, FmuloopError, ParameterError
 from .graph import Plan, Wire, build_plan, check_sample_periods
-from .loader import LineMap, apply_override, load_yaml, read_diagram_file
+from .loader import LineMap, apply_override, load_yaml, merge_extends, read_diagram_file
 from .ports import PortRef, parse_connection, parse_ref
 from .schema import DiagramSpec, validate_spec
 
@@ -50,7 +50,7 @@ def load_diagram(source: str | Path | dict, overrides: list[str] | tuple = ()) -
         data, lm = copy.deepcopy(source), LineMap(None)
         file, base = None, Path.cwd()
     else:
-        data, lm = read_diagram_file(source)
+        data, lm = _read_with_extends(Path(source), ())
         file, base = str(source), Path(source).resolve().parent
     for ov in overrides:
         if not isinstance(data, dict):
@@ -59,6 +59,30 @@ def load_diagram(source: str | Path | dict, overrides: list[str] | tuple = ()) -
     spec = validate_spec(data, lm)
     _check_simulation(spec, lm)
     return Diagram(spec, data, lm, file, base)
+
+
+def _read_with_extends(path: Path, chain: tuple) -> tuple[Any, LineMap]:
+    """Read a diagram and, if it says ``extends: OTHER.yaml`` (relative to itself), merge it
+    over its parent (see ``loader.merge_extends``)."""
+    data, lm = read_diagram_file(path)
+    if not isinstance(data, dict) or "extends" not in data:
+        return data, lm
+    ref = data["extends"]
+    if not isinstance(ref, str):
+        raise lm.error(("extends",), "extends: expects the path of another diagram file")
+    parent_path = (path.parent / ref)
+    key = str(parent_path.resolve())
+    if key in chain or str(path.resolve()) == key:
+        raise lm.error(("extends",), f"extends: {ref!r} makes a cycle of diagrams")
+    try:
+        parent, plm = _read_with_extends(parent_path, chain + (str(path.resolve()),))
+    except DiagramError as err:
+        if err.file == str(parent_path) and err.line is None:
+            raise lm.error(("extends",), f"extends: {ref!r}: {err.msg}") from err
+        raise
+    if not isinstance(parent, dict):
+        raise lm.error(("extends",), f"extends: {ref!r} is not a diagram mapping")
+    return merge_extends(data, lm, parent, plm), lm
 
 
 def _check_simulation(spec: DiagramSpec, lm: LineMap) -> None:
@@ -121,7 +145,7 @@ def make_block(d: Diagram, name: str) -> Block:
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise lm.error(path, f"unknown parameter {k!r} for block type {bs.type!r}{hint}; "
                                  f"parameters: {', '.join(sig) or 'none'}", f"block {name!r}")
-        kwargs[k] = v if _wants_raw(sig[k]) else parse_value(v, f"{name}.{k}", file=lm.file,
+        kwargs[k] = v if _wants_raw(sig[k]) else parse_value(v, f"{name}.{k}", file=lm.file_of(path),
                                                              line=lm.line(path))
     missing = [k for k, p in sig.items() if p.default is inspect.Parameter.empty
                and k not in kwargs]
@@ -141,13 +165,13 @@ def make_block(d: Diagram, name: str) -> Block:
         path = ("blocks", name, "params", err.param)
         if err.param in FMU_KEYS:
             path = ("blocks", name, err.param)
-        raise DiagramError(err.msg, lm.file, lm.line(path),
+        raise DiagramError(err.msg, lm.file_of(path), lm.line(path),
                            f"block {name!r} parameter {err.param!r}") from err
     except FmuloopError as err:
-        raise DiagramError(str(err), lm.file, lm.line(("blocks", name)),
+        raise DiagramError(str(err), lm.file_of(("blocks", name)), lm.line(("blocks", name)),
                            f"block {name!r}") from err
     except (ValueError, TypeError) as err:
-        raise DiagramError(f"bad parameters for {bs.type!r}: {err}", lm.file,
+        raise DiagramError(f"bad parameters for {bs.type!r}: {err}", lm.file_of(("blocks", name)),
                            lm.line(("blocks", name)), f"block {name!r}") from err
     if getattr(blk, "inherit_sample_period", False) and blk.sample_period is None:
         blk.sample_period = d.spec.simulation.step

@@ -52,20 +52,28 @@ class Plan:
     out_index: dict[tuple[str, str], tuple[int, tuple[int, ...]]]
     state_index: dict[tuple[str, str], tuple[int, tuple[int, ...]]]
     in_source: dict[tuple[str, str], str] = field(default_factory=dict)
+    #: flat views of every input port (the driving output's memory, or zeros if unconnected)
+    in_views: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+
+    def _flat(self, ref: PortRef) -> np.ndarray:
+        key = (ref.block, ref.port)
+        if key in self.out_index:
+            off, shp = self.out_index[key]
+            return self.sig[off: off + math.prod(shp)]
+        if key in self.in_views:
+            return self.in_views[key]
+        raise ValueError(f"{ref.block}.{ref.port} is not a port of {ref.block!r}")
 
     def signal_view(self, ref: PortRef) -> np.ndarray:
-        """Flat view of (a slice of) an output port; ``ValueError`` if unknown/out of range."""
-        key = (ref.block, ref.port)
-        if key not in self.out_index:
-            raise ValueError(f"{ref.block}.{ref.port} is not an output port")
-        off, shp = self.out_index[key]
-        a, b = ref.bounds(math.prod(shp))
-        return self.sig[off + a: off + b]
+        """Flat view of (a slice of) an output or input port (an input reads the signal that
+        drives it); ``ValueError`` if unknown or out of range."""
+        flat = self._flat(ref)
+        a, b = ref.bounds(flat.size)
+        return flat[a:b]
 
     def signal_columns(self, ref: PortRef) -> list[str]:
         """Column names ``block.port[i]`` of the flattened elements the reference covers."""
-        off, shp = self.out_index[(ref.block, ref.port)]
-        a, b = ref.bounds(math.prod(shp))
+        a, b = ref.bounds(self._flat(ref).size)
         return [f"{ref.block}.{ref.port}[{i}]" for i in range(a, b)]
 
     def locate_state(self, i: int) -> tuple[str, str, int]:
@@ -141,7 +149,7 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
         drivers[key] = w
 
     slots_by_name: dict[str, Slot] = {}
-    in_source = {}
+    in_source, in_views = {}, {}
     for name, blk in blocks.items():
         u = []
         for port, shp in ins[name].items():
@@ -178,9 +186,12 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
         z = np.zeros(blk.n_event_indicators) if blk.n_event_indicators else None
         slots_by_name[name] = Slot(name, blk, x, tuple(u), y, dx,
                                    sampled=blk.sample_period is not None, z=z)
+        for port, view in zip(ins[name], u):
+            in_views[(name, port)] = view.reshape(-1)
 
     order = schedule(blocks, drivers)
-    return Plan([slots_by_name[n] for n in order], sig, X, DX, out_index, state_index, in_source)
+    return Plan([slots_by_name[n] for n in order], sig, X, DX, out_index, state_index, in_source,
+                in_views)
 
 
 def schedule(blocks: dict[str, Block], drivers: dict[tuple[str, str], Wire]) -> list[str]:

@@ -20,18 +20,25 @@ class LineMap:
     def __init__(self, file: str | None):
         self.file = file
         self.lines: dict[tuple, int] = {}
+        #: file of a path inherited from an ``extends:`` parent (default: ``self.file``)
+        self.files: dict[tuple, str] = {}
+
+    def _nearest(self, path: tuple) -> tuple:
+        path = tuple(path)
+        while path and path not in self.lines:
+            path = path[:-1]
+        return path
 
     def line(self, path: tuple) -> int | None:
         """Line of ``path`` or of its nearest recorded ancestor."""
-        path = tuple(path)
-        while path:
-            if path in self.lines:
-                return self.lines[path]
-            path = path[:-1]
-        return self.lines.get((), None)
+        return self.lines.get(self._nearest(path))
+
+    def file_of(self, path: tuple) -> str | None:
+        return self.files.get(self._nearest(path), self.file)
 
     def error(self, path: tuple, msg: str, where: str | None = None) -> DiagramError:
-        return DiagramError(msg, self.file, self.line(path), where)
+        near = self._nearest(path)
+        return DiagramError(msg, self.files.get(near, self.file), self.lines.get(near), where)
 
 
 def _construct(node: yaml.Node, path: tuple, lm: LineMap, loader: yaml.SafeLoader) -> Any:
@@ -125,3 +132,35 @@ def apply_override(data: dict, assignment: str, lm: LineMap | None = None) -> No
             raise DiagramError(f"--set {key}: {last!r} is not a valid list index") from err
     else:
         node[last] = value
+
+
+def _inherit(child: LineMap, parent: LineMap, prefix: tuple) -> None:
+    for path, line in parent.lines.items():
+        if path[:len(prefix)] == prefix and path not in child.lines:
+            child.lines[path] = line
+            child.files[path] = parent.files.get(path, parent.file)
+
+
+def merge_extends(data: dict, lm: LineMap, parent: dict, plm: LineMap) -> dict:
+    """The child diagram ``data`` over its ``extends:`` parent: ``simulation``, ``metrics``
+    and ``blocks`` merge by key (a block given in the child replaces the parent's block
+    whole, so a plant can change type); ``connections``, ``log``, ``tables`` and ``plots``
+    given in the child replace the parent's; ``description`` is the child's."""
+    out = {k: v for k, v in parent.items()}
+    for k, v in parent.items():
+        if k not in data:
+            _inherit(lm, plm, (k,))
+    for k, v in data.items():
+        if k == "extends":
+            continue
+        if k in ("simulation", "metrics", "blocks") and isinstance(v, dict) \
+                and isinstance(parent.get(k), dict):
+            merged = dict(parent[k])
+            merged.update(v)
+            for sub in parent[k]:
+                if sub not in v:
+                    _inherit(lm, plm, (k, sub))
+            out[k] = merged
+        else:
+            out[k] = v
+    return out

@@ -63,9 +63,10 @@ class Master:
         self._cont_out = tuple((s.blk.output, s.x, s.u, s.y) for s in cont)
         self._derivs = tuple((s.blk.derivative, s.x, s.u, s.dx) for s in plan.slots
                              if s.x and not s.sampled)
-        self._events = [s for s in plan.slots if s.blk.n_event_indicators > 0
-                        or type(s.blk).next_event_time is not _base_next_event
-                        or type(s.blk).step_completed is not _base_step_completed]
+        self._events = [s for s in plan.slots if getattr(s.blk, "has_events", True) and (
+            s.blk.n_event_indicators > 0
+            or type(s.blk).next_event_time is not _base_next_event
+            or type(s.blk).step_completed is not _base_step_completed)]
         self._zero_cross = [s for s in self._events if s.z is not None]
         self._build_passes()
         opts = dict(solver_options or {})
