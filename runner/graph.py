@@ -54,6 +54,8 @@ class Plan:
     in_source: dict[tuple[str, str], str] = field(default_factory=dict)
     #: flat views of every input port (the driving output's memory, or zeros if unconnected)
     in_views: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+    #: [sig, X] in one buffer (sig and X are views of it)
+    values: np.ndarray | None = None
 
     def _flat(self, ref: PortRef) -> np.ndarray:
         key = (ref.block, ref.port)
@@ -110,13 +112,15 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
         for port, shp in outs[name].items():
             out_index[(name, port)] = (off, shp)
             off += math.prod(shp)
-    sig = np.zeros(off)
+    nsig = off
     state_index, off = {}, 0
     for name in blocks:
         for st, shp in sts[name].items():
             state_index[(name, st)] = (off, shp)
             off += math.prod(shp)
-    X, DX = np.zeros(off), np.zeros(off)
+    # signals and states share one buffer so one reduction per step checks both for NaN/Inf
+    values = np.zeros(nsig + off)
+    sig, X, DX = values[:nsig], values[nsig:], np.zeros(off)
 
     # --- wires -> input views
     drivers: dict[tuple[str, str], Wire] = {}
@@ -191,7 +195,7 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
 
     order = schedule(blocks, drivers)
     return Plan([slots_by_name[n] for n in order], sig, X, DX, out_index, state_index, in_source,
-                in_views)
+                in_views, values)
 
 
 def schedule(blocks: dict[str, Block], drivers: dict[tuple[str, str], Wire]) -> list[str]:

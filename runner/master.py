@@ -33,6 +33,28 @@ from .solvers.registry import make_solver
 _MAX_PATTERN = 20000
 
 
+def straight_line(calls) -> Callable[[float], None]:
+    """Compile a sequence of ``(method, *views)`` calls into one function of ``t`` whose body
+    is the calls written out, with every method and view bound as a fast local. The code is
+    generated from the plan's own objects (never from user text)."""
+    env: dict = {}
+    params, body = [], []
+    for i, (f, *views) in enumerate(calls):
+        env[f"f{i}"] = f
+        params.append(f"f{i}=f{i}")
+        names = []
+        for j, v in enumerate(views):
+            env[f"v{i}_{j}"] = v
+            params.append(f"v{i}_{j}=v{i}_{j}")
+            names.append(f"v{i}_{j}")
+        body.append(f"    f{i}(t, {', '.join(names)})")
+    src = f"def run(t, {', '.join(params)}):\n" + ("\n".join(body) or "    pass") + "\n"
+    if not calls:
+        src = "def run(t):\n    pass\n"
+    exec(compile(src, "<fmuloop plan>", "exec"), env)
+    return env["run"]
+
+
 def block_rng(seed: int, name: str) -> np.random.Generator:
     """Independent, repeatable random stream per block: seeded by (diagram seed, block name)."""
     return np.random.default_rng([int(seed) & 0xFFFFFFFF, zlib.crc32(name.encode())])
@@ -97,19 +119,12 @@ class Master:
         self._passes, self._updates = tuple(passes), tuple(updates)
         self._has_sampled = bool(sampled)
 
-    def _eval_derivs(self, t: float) -> None:
-        for f, x, u, dx in self._derivs:
-            f(t, x, u, dx)
-
-    def _eval_stage(self, t: float) -> None:
-        for f, x, u, y in self._cont_out:
-            f(t, x, u, y)
-        for f, x, u, dx in self._derivs:
-            f(t, x, u, dx)
-
-    def _eval_outputs(self, t: float) -> None:
-        for f, x, u, y in self._cont_out:
-            f(t, x, u, y)
+        # straight-line callables for the hot path (no loop, no tuple unpacking per call)
+        self._eval_derivs = straight_line(self._derivs)
+        self._eval_stage = straight_line(self._cont_out + self._derivs)
+        self._eval_outputs = straight_line(self._cont_out)
+        self._run_pass = tuple(straight_line(p) for p in self._passes)
+        self._run_updates = tuple(straight_line(u) if u else None for u in self._updates)
 
     # ------------------------------------------------------------------ setup
     def start(self) -> None:
@@ -144,9 +159,11 @@ class Master:
     # ------------------------------------------------------------------ run
     def run(self) -> None:
         plan, h, t0, N = self.plan, self.h, self.t0, self.N
-        passes, updates, L = self._passes, self._updates, self._L
+        run_pass, run_updates, L = self._run_pass, self._run_updates, self._L
         solver, on_record = self.solver, self.on_record
-        X, sig = plan.X, plan.sig
+        values = plan.values
+        zeros = np.zeros(values.size)
+        dot = np.dot
         has_events, has_sampled = bool(self._events), self._has_sampled
         isfinite = math.isfinite
         progress = self.progress
@@ -159,18 +176,17 @@ class Master:
         while True:
             t = t0 + n * h
             self.t, self.n = t, n
-            for f, x, u, y in passes[n % L]:
-                f(t, x, u, y)
-            if not isfinite(sig.sum()):
-                self._raise_nonfinite(t, signals=True)
+            run_pass[n % L](t)
+            # one reduction checks the new states and the signals: NaN * 0 and Inf * 0 are NaN
+            if not isfinite(dot(values, zeros)):
+                self._raise_nonfinite(t)
             on_record(n, t)
             if n == N:
                 break
             if has_sampled:
-                ups = updates[n % L]
-                if ups:
-                    for f, x, u in ups:
-                        f(t, x, u)
+                ups = run_updates[n % L]
+                if ups is not None:
+                    ups(t)
                     solver.made_jump()
                     if has_events:
                         self._eval_outputs(t)
@@ -179,8 +195,6 @@ class Master:
                 self._advance_with_events(t, h)
             else:
                 solver.step(t, h, True)
-            if not isfinite(X.sum()):
-                self._raise_nonfinite(t + h, signals=False)
             n += 1
             if progress is not None and n % tick == 0:
                 progress(t + h)
@@ -276,10 +290,11 @@ class Master:
         # leave the outputs to the next grid pass
 
     # ------------------------------------------------------------------ failures
-    def _raise_nonfinite(self, t: float, signals: bool) -> None:
+    def _raise_nonfinite(self, t: float) -> None:
+        """Name the first non-finite state (else signal); nothing of step t was recorded."""
         plan = self.plan
-        if not signals:
-            bad = np.flatnonzero(~np.isfinite(plan.X))
+        bad = np.flatnonzero(~np.isfinite(plan.X))
+        if bad.size:
             blk, st, i = plan.locate_state(int(bad[0]))
             raise NonFiniteError(blk, f"state {st}[{i}]", t)
         bad = np.flatnonzero(~np.isfinite(plan.sig))

@@ -34,6 +34,19 @@ def versions() -> dict[str, str]:
     return out
 
 
+def _fan_out(rec: Recorder, metrics: Metrics):
+    """One callable per grid point for the recorder and the metrics (the recorder's own bound
+    method when there are no metrics)."""
+    record, metric = rec.record, metrics.record
+    if not metrics.specs:
+        return record
+
+    def on_record(n, t):
+        record(n, t)
+        metric(t)
+    return on_record
+
+
 class RunSession:
     def __init__(self, d: Diagram, out_dir=None, progress: bool = False, plots: bool = True):
         self.d = d
@@ -114,11 +127,7 @@ class RunSession:
             for note in self.notes:
                 print(f"fmuloop: note: {note}", file=sys.stderr)
             rec = Recorder(self.out, cols, views, log_interval=sim.log_interval, fmt=sim.format)
-            mrec, rrec = metrics.record, rec.record
-
-            def on_record(n, t):
-                rrec(n, t)
-                mrec(t)
+            on_record = _fan_out(rec, metrics)
 
             prog = Progress(sim.start_time, sim.stop_time, enabled=self.progress)
             master = Master(plan, t0=sim.start_time, t1=sim.stop_time, h=sim.step,

@@ -22,36 +22,55 @@ class ExplicitRK(Solver):
         n, s = X.size, len(self.B)
         self.x0 = np.empty(n)
         self.K = np.empty((s, n))
+        self._Krows = [self.K[i] for i in range(s)]       # views made once
         self._coef = np.empty(s)
-        # rows of A with their non-zero entries; single-entry rows (RK4) cost two numpy calls
+        self._h = None
+        # per stage: (single (row, a) | None, coefficient row); single-entry rows (RK4) cost
+        # two numpy calls, others one dot over the stages
         self._rows = [[(j, a) for j, a in enumerate(row) if a != 0.0] for row in self.A]
         self._B = np.asarray(self.B, dtype=float)
         self._A = [np.asarray(row + (0.0,) * (s - len(row)), dtype=float) for row in self.A]
 
-    def _step_impl(self, t, h, outputs_valid):
-        X, DX, K, x0 = self.X, self.DX, self.K, self.x0
-        if X.size == 0:
-            return
-        x0[:] = X
-        if outputs_valid:
-            self.eval_derivs(t)
-        else:
-            self.eval_stage(t)
-        K[0] = DX
+    def _set_step(self, h: float) -> None:
+        """Precompute the step-scaled tableau (re-done only when h changes)."""
+        self._h = h
+        self._stages = []
         for i in range(1, len(self.B)):
             row = self._rows[i]
             if len(row) == 1:
-                j, a = row[0]
-                np.multiply(K[j], a * h, out=X)
+                self._stages.append((self._Krows[row[0][0]], row[0][1] * h, None,
+                                     self.C[i] * h))
             else:
-                np.multiply(self._A[i], h, out=self._coef)
-                np.dot(self._coef, K, out=X)
-            X += x0
-            self.eval_stage(t + self.C[i] * h)
-            K[i] = DX
-        if len(self.B) == 1:
-            np.multiply(K[0], h, out=X)
+                self._stages.append((None, 0.0, self._A[i] * h, self.C[i] * h))
+        self._bh = self._B * h
+
+    def _step_impl(self, t, h, outputs_valid):
+        X, DX, x0, K = self.X, self.DX, self.x0, self.K
+        if X.size == 0:
+            return
+        if h != self._h:
+            self._set_step(h)
+        copyto, multiply, dot = np.copyto, np.multiply, np.dot
+        eval_stage = self.eval_stage
+        Krows = self._Krows
+        copyto(x0, X)
+        if outputs_valid:
+            self.eval_derivs(t)
         else:
-            np.multiply(self._B, h, out=self._coef)
-            np.dot(self._coef, K, out=X)
+            eval_stage(t)
+        copyto(Krows[0], DX)
+        i = 1
+        for krow, a, coef, ch in self._stages:
+            if krow is not None:
+                multiply(krow, a, out=X)
+            else:
+                dot(coef, K, out=X)
+            X += x0
+            eval_stage(t + ch)
+            copyto(Krows[i], DX)
+            i += 1
+        if i == 1:
+            multiply(Krows[0], h, out=X)
+        else:
+            dot(self._bh, K, out=X)
         X += x0
