@@ -231,6 +231,7 @@ class RunResult:
     wall_time: float = 0.0
     steps: int = 0
     events: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
 
 def run_diagram(d: Diagram, out_dir: str | Path | None = None, progress: bool = False,

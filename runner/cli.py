@@ -64,6 +64,8 @@ def _run(a) -> int:
     res = run_diagram(d, out_dir=out, progress=not a.no_progress, plots=not a.no_plots)
     print(f"{d.file}: {res.steps} steps to t = {res.t[-1]:g} s in {res.wall_time:.2f} s "
           f"({1e6 * res.wall_time / max(res.steps, 1):.1f} us/step)")
+    for note in res.notes:
+        print(f"fmuloop: note: {note}", file=sys.stderr)
     if res.metrics:
         print(format_metrics_table(res.metrics))
     if d.spec.tables:

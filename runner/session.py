@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import platform
-import sys
 import time
 from importlib import metadata
 from pathlib import Path
@@ -124,8 +123,6 @@ class RunSession:
             if self.out is not None:
                 self.out.mkdir(parents=True, exist_ok=True)
                 self._write_resolved()
-            for note in self.notes:
-                print(f"fmuloop: note: {note}", file=sys.stderr)
             rec = Recorder(self.out, cols, views, log_interval=sim.log_interval, fmt=sim.format)
             on_record = _fan_out(rec, metrics)
 
@@ -174,7 +171,8 @@ class RunSession:
                 from .plots import make_plots, signal_lookup
                 files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t,
                                     signal_lookup(cols, signals), self.out)
-            return RunResult(t, signals, mvals, self.out, files, wall, master.n, master.events)
+            return RunResult(t, signals, mvals, self.out, files, wall, master.n, master.events,
+                             self.notes)
         finally:
             if rec is not None and not rec.closed:
                 rec.close(ok=False)

@@ -77,3 +77,32 @@ def test_swap_through_the_cli_with_one_set(built_fmus, tmp_path):
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert len(m["rms_tracking"]) == 2 and all(v < 0.2 for v in m["rms_tracking"])
+
+
+# ------------------------------------------------------------------ chapter 4 observer study
+@pytest.fixture(scope="module")
+def ch4_native():
+    return run_diagram(load_diagram(DIAGRAMS / "ch4_observer.yaml", SHORT), plots=False)
+
+
+@pytest.mark.parametrize("fmu", ["two_link_robot", "two_link_robot_fmi3"])
+def test_observer_study_with_the_me_fmu_plant_matches_native(built_fmus, ch4_native, fmu):
+    d = load_diagram(DIAGRAMS / "ch4_observer_fmu.yaml",
+                     SHORT + [f"blocks.plant.path={built_fmus[fmu]}"])
+    res = run_diagram(d, plots=False)
+    for key, val in ch4_native.metrics.items():
+        np.testing.assert_allclose(res.metrics[key], val, rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+def test_observer_study_with_the_cs_fmu_plant_keeps_table_4_1(built_fmus, ch4_native):
+    """CS at 1 ms: the estimators see the same sampled measurement; only the held plant
+    velocity (the metric reference) and the one-step input lag differ. Measured over 3 s: the
+    central-difference and high-gain cells agree to < 3e-4, the DNN within 5 %, Xian's
+    (whose estimate p + K0 x~ reacts fastest to the held samples) within 13 %; bound 20 %."""
+    d = load_diagram(DIAGRAMS / "ch4_observer_fmu.yaml",
+                     SHORT + [f"blocks.plant.path={built_fmus['two_link_robot']}",
+                              "blocks.plant.kind=cs"])
+    res = run_diagram(d, plots=False)
+    for est in ("central_difference", "xian", "high_gain", "dnn"):
+        np.testing.assert_allclose(res.metrics[f"rms_steady.{est}"],
+                                   ch4_native.metrics[f"rms_steady.{est}"], rtol=0.20)
