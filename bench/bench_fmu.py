@@ -11,7 +11,12 @@ if missing). One "step" = set the 2 torque inputs, doStep(t, 1 ms), get the 4 ou
 (b)  ``FMUBlock.output`` + ``FMUBlock.update`` on numpy port views, as the master calls them
 (c)  model exchange: ``FMUBlock.output`` + ``FMUBlock.derivative`` once (one solver stage)
 
-The full-engine comparison (``fmuloop.runner.api``) is left to the runner's benchmarks.
+(d)  the whole engine (``run_diagram``) on a diagram source -> CS FMU, nothing logged: the
+     same work as (a) plus the master's schedule, checks and recording hooks
+(e)  the same with the plant's 4 outputs logged (in memory)
+
+Then the native plant against the FMU plant inside the engine, on diagrams/pd_robot.yaml
+(native, ME FMU, CS FMU; one signal logged). Ratios are against (a1), the bare fmpy loop.
 """
 from __future__ import annotations
 
@@ -163,6 +168,25 @@ def block_loop(path: Path, kind: str):
     return loop, blk.stop
 
 
+def source_to_fmu(path: Path, log: bool) -> dict:
+    return {"simulation": {"stop_time": 1.0, "step": 1e-3, "solver": "rk4"},
+            "blocks": {"src": {"type": "expression", "params": {"expr": ["sin(t)", "0.5"]}},
+                       "plant": {"type": "fmu", "path": str(path), "kind": "cs",
+                                 "inputs": {"u": ["tau1", "tau2"]},
+                                 "outputs": {"x": ["q1", "q2", "dq1", "dq2"]}}},
+            "connections": ["src.y -> plant.u"], "log": ["plant.x"] if log else []}
+
+
+def engine_loop(diagram: dict | Path, overrides=()):
+    """us/step of run_diagram (build included; best of the rounds)."""
+    from fmuloop.runner.api import load_diagram, run_diagram
+
+    def loop(n):
+        d = load_diagram(diagram, [f"simulation.stop_time={n * 1e-3:g}", *overrides])
+        run_diagram(d, plots=False)
+    return loop, lambda: None
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("fmu", nargs="?")
@@ -177,7 +201,19 @@ def main(argv=None) -> int:
             "(a2) fmpy fmi2SetReal/fmi2DoStep/fmi2GetReal, prebuilt": fmpy_loop(path, "typed"),
             "(a3) untyped ctypes calls, prebuilt args (floor)": fmpy_loop(path, "raw"),
             "(b)  FMUBlock output+update (cs)": block_loop(path, "cs"),
-            "(c)  FMUBlock output+derivative (me, one stage)": block_loop(path, "me")}
+            "(c)  FMUBlock output+derivative (me, one stage)": block_loop(path, "me"),
+            "(d)  engine: source -> CS FMU, nothing logged": engine_loop(source_to_fmu(path, False)),
+            "(e)  engine: source -> CS FMU, plant.x logged": engine_loop(source_to_fmu(path, True))}
+    pd = ROOT / "diagrams" / "pd_robot.yaml"
+    one = ["log=[plant.q]", "metrics={}", "plots=[]"]
+    fmu = ["blocks.plant.type=fmu", f"blocks.plant.path={path}", "blocks.plant.params={}",
+           "blocks.plant.inputs={u: [tau1, tau2]}",
+           "blocks.plant.outputs={q: [q1, q2], dq: [dq1, dq2]}",
+           "blocks.plant.start={fs1: 8.45, fs2: 2.35}"]
+    made.update({
+        "(f)  pd_robot, native plant": engine_loop(pd, one),
+        "(g)  pd_robot, ME FMU plant": engine_loop(pd, one + fmu + ["blocks.plant.kind=me"]),
+        "(h)  pd_robot, CS FMU plant": engine_loop(pd, one + fmu + ["blocks.plant.kind=cs"])})
     try:
         best = _interleaved({k: v[0] for k, v in made.items()}, a.steps, a.rounds)
     finally:
@@ -185,8 +221,11 @@ def main(argv=None) -> int:
             cleanup()
     print(f"{path.name}: best of {a.rounds} interleaved chunks of {a.steps} steps, python "
           f"{sys.version.split()[0]}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.1f}")
+    base = best["(a1) fmpy setReal/doStep/getReal (allocating API)"]
+    native = best["(f)  pd_robot, native plant"]
     for label, us in best.items():
-        print(f"{label:<58s} {us:7.2f} us/step")
+        ratio = f"{us / base:5.2f}x (a1)" if label[1] in "abcde" else f"{us / native:5.2f}x (f)"
+        print(f"{label:<58s} {us:7.2f} us/step  {ratio}")
     return 0
 
 

@@ -158,6 +158,12 @@ class Master:
 
     # ------------------------------------------------------------------ run
     def run(self) -> None:
+        """Integrate to the stop time. Floating-point warnings are silenced while stepping: a
+        NaN or Inf is caught by the per-step check, which names where it appeared."""
+        with np.errstate(all="ignore"):
+            self._run()
+
+    def _run(self) -> None:
         plan, h, t0, N = self.plan, self.h, self.t0, self.N
         run_pass, run_updates, L = self._run_pass, self._run_updates, self._L
         solver, on_record = self.solver, self.on_record
