@@ -50,27 +50,33 @@ def pd_robot(stop_time: float = 10.0, h: float = 1e-3, kp: float = 20.0, kd: flo
 
 
 def _rk4(f, s, h, n, X):
-    k1, k2, k3, k4 = (np.empty_like(s) for _ in range(4))
-    tmp = np.empty_like(s)
+    k = tuple(np.empty_like(s) for _ in range(5))
     X[0] = s[: X.shape[1]]
     for i in range(n):
         t = i * h
-        f(t, s, k1)
-        np.multiply(k1, 0.5 * h, out=tmp); tmp += s
-        f(t + 0.5 * h, tmp, k2)
-        np.multiply(k2, 0.5 * h, out=tmp); tmp += s
-        f(t + 0.5 * h, tmp, k3)
-        np.multiply(k3, h, out=tmp); tmp += s
-        f(t + h, tmp, k4)
-        k2 += k3
-        k2 *= 2.0
-        k1 += k4
-        k1 += k2
-        k1 *= h / 6.0
-        s += k1
+        f(t, s, k[0])
+        _rk4_step(f, t, s, h, k)
         X[i + 1] = s[: X.shape[1]]
     t = np.arange(n + 1) * h
     return t, X
+
+
+def _rk4_step(f, t, s, h, k):
+    """Advance ``s`` in place by one classical RK4 step of size h. ``k`` = (k1, k2, k3, k4, tmp)
+    are scratch arrays like ``s``, with k1 = f(t, s) already computed by the caller."""
+    k1, k2, k3, k4, tmp = k
+    np.multiply(k1, 0.5 * h, out=tmp); tmp += s
+    f(t + 0.5 * h, tmp, k2)
+    np.multiply(k2, 0.5 * h, out=tmp); tmp += s
+    f(t + 0.5 * h, tmp, k3)
+    np.multiply(k3, h, out=tmp); tmp += s
+    f(t + h, tmp, k4)
+    k2 += k3
+    k2 *= 2.0
+    k1 += k4
+    k1 += k2
+    k1 *= h / 6.0
+    s += k1
 
 
 # --------------------------------------------------------------------------- ch3
@@ -198,11 +204,10 @@ def ch3(stop_time: float = 8.0, h: float = 1e-3, L: int = 15, W0=None, V0=None, 
     n = int(round(stop_time / h))
     X = np.empty((n + 1, 10))
     U = np.empty((n + 1, 4))
-    k1, k2, k3, k4 = (np.empty(ns) for _ in range(4))
-    tmp = np.empty(ns)
+    k = tuple(np.empty(ns) for _ in range(5))
     for i in range(n + 1):
         t = i * h
-        f(t, s, k1, uu)
+        f(t, s, k[0], uu)
         X[i, :8] = s[:8]
         X[i, 8:] = s[iN:]
         U[i] = uu
@@ -210,18 +215,7 @@ def ch3(stop_time: float = 8.0, h: float = 1e-3, L: int = 15, W0=None, V0=None, 
             norms[i] = np.linalg.norm(s[iW:iV]), np.linalg.norm(s[iV:iN])
         if i == n:
             break
-        np.multiply(k1, 0.5 * h, out=tmp); tmp += s
-        f(t + 0.5 * h, tmp, k2)
-        np.multiply(k2, 0.5 * h, out=tmp); tmp += s
-        f(t + 0.5 * h, tmp, k3)
-        np.multiply(k3, h, out=tmp); tmp += s
-        f(t + h, tmp, k4)
-        k2 += k3
-        k2 *= 2.0
-        k1 += k4
-        k1 += k2
-        k1 *= h / 6.0
-        s += k1
+        _rk4_step(f, t, s, h, k)
     t = np.arange(n + 1) * h
     return t, X, U
 

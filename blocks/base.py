@@ -29,6 +29,7 @@ Blocks know nothing of YAML or of other blocks: the runner builds them from the 
 from __future__ import annotations
 
 import inspect
+import math
 import re
 from typing import Any, ClassVar
 
@@ -226,7 +227,69 @@ def require_positive(block: Block, param: str, a, strict: bool = True) -> None:
         raise block.param_error(param, "must be positive" if strict else "must be non-negative")
 
 
+def as_positive_floats(block: Block, **params) -> tuple[float, ...]:
+    """Scalar parameters that must be positive (e.g. ``p1=..., p2=..., p3=...``), as floats in
+    the order given."""
+    for name, v in params.items():
+        require_positive(block, name, v)
+    return tuple(float(v) for v in params.values())
+
+
 def require_hurwitz(block: Block, param: str, A: np.ndarray) -> None:
     ev = np.linalg.eigvals(A)
     if np.any(ev.real >= 0):
         raise block.param_error(param, f"must be Hurwitz; eigenvalues {np.round(ev, 4).tolist()}")
+
+
+# ------------------------------------------------------------------ integer parameters
+def as_count(block: Block, param: str, value, minimum: int = 1) -> int:
+    """An integer parameter >= minimum (2.0 is accepted as 2)."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError) as err:
+        raise block.param_error(param, f"must be an integer, got {value!r}") from err
+    if not (math.isfinite(f) and f == int(f) and f >= minimum):
+        raise block.param_error(param, f"must be an integer >= {minimum}, got {value!r}")
+    return int(f)
+
+
+def as_width(block: Block, n, **params) -> int:
+    """The common width of vector parameters (scalars broadcast); ``n`` (default 1) must agree
+    with it when it is given as more than 1."""
+    n = as_count(block, "n", n)
+    sizes = {k: int(np.size(v)) for k, v in params.items() if np.ndim(v) >= 1}
+    for k, s in sizes.items():
+        if np.ndim(params[k]) != 1:
+            raise block.param_error(k, f"must be a scalar or a vector, got shape "
+                                       f"{np.shape(params[k])}")
+        if s != n and n != 1:
+            raise block.param_error(k, f"has length {s} but n is {n}")
+        if s != n and n == 1:
+            n = s
+    return n
+
+
+def as_int(block: Block, param: str, value, minimum: int) -> int:
+    """An integer parameter >= minimum; booleans are refused (2.0 is accepted as 2)."""
+    if isinstance(value, bool) or int(value) != value or value < minimum:
+        raise block.param_error(param, f"must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+# ------------------------------------------------------------------ sample periods
+def as_sample_period(block: Block, value) -> float | None:
+    """A sampled block's ``sample_period`` parameter: positive seconds, or None to inherit
+    ``simulation.step`` (the block then sets ``inherit_sample_period``)."""
+    if value is None:
+        return None
+    if not float(value) > 0:
+        raise block.param_error("sample_period", f"must be positive, got {value!r}")
+    return float(value)
+
+
+def require_sample_period(block: Block) -> float:
+    """At ``start``: the sample period, given or inherited; an error if it is still unset."""
+    if block.sample_period is None or not block.sample_period > 0:
+        raise block.param_error("sample_period", "is not set: give it or run under a "
+                                                 "diagram whose simulation.step it inherits")
+    return block.sample_period

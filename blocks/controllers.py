@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Block, Port, as_array, as_gain_vector, require_hurwitz, require_positive
-from .nn import Activation
+from .base import (Block, Port, as_array, as_gain_vector, as_positive_floats, require_hurwitz,
+                   require_positive)
+from .nn import hidden_layer
 from .plants import robot_mass_matrix
 
 
@@ -142,18 +143,11 @@ class RISEController(Block):
         self.A2 = as_array(self, "A2", A2, (2, 2))
         self.As = np.block([[np.zeros((2, 2)), np.eye(2)], [self.A1, self.A2]])
         require_hurwitz(self, "A1", self.As)
-        if int(L) != L or L < 1:
-            raise self.param_error("L", f"must be a positive integer, got {L!r}")
-        self.L = int(L)
+        self.act = hidden_layer(self, L, activation)
+        self.L = self.act.L
         self.L1 = self.L + 1
-        try:
-            self.act = Activation(self.L, activation)
-        except ValueError as err:
-            raise self.param_error("activation", str(err)) from err
         self.e2_0 = None if e2_0 is None else as_array(self, "e2_0", e2_0, (2,))
-        for name, v in (("p1", p1), ("p2", p2), ("p3", p3)):
-            require_positive(self, name, v)
-        self.p1, self.p2, self.p3 = float(p1), float(p2), float(p3)
+        self.p1, self.p2, self.p3 = as_positive_floats(self, p1=p1, p2=p2, p3=p3)
         # plain floats for the hot path
         self._k1, self._k2 = map(float, self.k)
         self._a1, self._a2 = map(float, self.alpha)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Block, Port
+from .base import Block, Port, as_sample_period, require_sample_period
 
 
 class _SampledDifference(Block, abstract=True):
@@ -22,21 +22,15 @@ class _SampledDifference(Block, abstract=True):
         if isinstance(n, bool) or int(n) != n or n < 1:
             raise self.param_error("n", f"must be a positive integer, got {n!r}")
         self.n = int(n)
-        if sample_period is not None:
-            if not float(sample_period) > 0:
-                raise self.param_error("sample_period", f"must be positive, got {sample_period!r}")
-            sample_period = float(sample_period)
         # None: the runner sets it to simulation.step before start()
-        self.sample_period = sample_period
-        self.inherit_sample_period = sample_period is None
+        self.sample_period = as_sample_period(self, sample_period)
+        self.inherit_sample_period = self.sample_period is None
         self._hist = np.zeros((self._depth, self.n))   # _hist[0] = u_{k-1}, _hist[1] = u_{k-2}
         self._count = 0                                # samples seen
         self._gain = 0.0
 
     def start(self, t0, rng):
-        if self.sample_period is None or not self.sample_period > 0:
-            raise self.param_error("sample_period", "is not set: give it or run under a "
-                                                    "diagram whose simulation.step it inherits")
+        require_sample_period(self)
         self._hist[:] = 0.0
         self._count = 0
         self._gain = 1.0 / (self._depth * self.sample_period)

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Block, Port, as_array, as_gain_vector, require_hurwitz, require_positive
-from .nn import Activation, SmoothProjection
+from .base import (Block, Port, as_array, as_gain_vector, as_positive_floats, require_hurwitz,
+                   require_positive)
+from .nn import SmoothProjection, hidden_layer
 from .plants import robot_mass_matrix
 
 
@@ -124,14 +125,9 @@ class DNNIdentifier(Block):
                  beta=(1.0, 1.0, 30.0, 35.0), k=0.0, gamma_w=1.0, gamma_v=1.0,
                  proj_bound: float | list | str | None = 10.0, proj_eps=None, weight_init=(-0.1, 0.1),
                  p1: float = 3.473, p2: float = 0.196, p3: float = 0.242, xhat0=(0, 0, 0, 0)):
-        if int(L) != L or L < 1:
-            raise self.param_error("L", f"must be a positive integer, got {L!r}")
-        self.L = int(L)
+        self.act = hidden_layer(self, L, activation)
+        self.L = self.act.L
         self.L1 = self.L + 1
-        try:
-            self.act = Activation(self.L, activation)
-        except ValueError as err:
-            raise self.param_error("activation", str(err)) from err
         self.A1 = as_array(self, "A1", A1, (2, 2))
         self.A2 = as_array(self, "A2", A2, (2, 2))
         self.As = np.block([[np.zeros((2, 2)), np.eye(2)], [self.A1, self.A2]])
@@ -150,11 +146,9 @@ class DNNIdentifier(Block):
         if wi.shape != (2,) or not wi[0] <= wi[1] or not np.all(np.isfinite(wi)):
             raise self.param_error("weight_init", f"must be an interval [lo, hi], got {weight_init!r}")
         self.weight_init = (float(wi[0]), float(wi[1]))
-        for name, v in (("p1", p1), ("p2", p2), ("p3", p3)):
-            require_positive(self, name, v)
+        self.p1, self.p2, self.p3 = as_positive_floats(self, p1=p1, p2=p2, p3=p3)
         if p1 * p2 - p2 * p2 - p3 * p3 <= 0:
             raise self.param_error("p1", "with p2, p3 makes M(q) singular for some q")
-        self.p1, self.p2, self.p3 = float(p1), float(p2), float(p3)
         self.xhat0 = as_array(self, "xhat0", xhat0, (4,))
         # scratch (never reallocated)
         L, L1 = self.L, self.L1

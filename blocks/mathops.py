@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Block, Port
-from .sources import _count, _width
+from .base import Block, Port, as_count, as_width
 
 SMALL = 3  #: widths up to this use plain float loops
 
@@ -17,7 +16,7 @@ SMALL = 3  #: widths up to this use plain float loops
 def _widths(block: Block, value) -> tuple[int, ...]:
     if isinstance(value, (str, bytes)) or np.ndim(value) != 1 or np.size(value) == 0:
         raise block.param_error("widths", f"must be a non-empty list of integers, got {value!r}")
-    return tuple(_count(block, "widths", w) for w in np.asarray(value).tolist())
+    return tuple(as_count(block, "widths", w) for w in np.asarray(value).tolist())
 
 
 class Gain(Block):
@@ -57,7 +56,7 @@ class Gain(Block):
             raise self.param_error("k", f"must be a scalar, vector or matrix, got shape {K.shape}")
         self.mode = ("scalar", "vector", "matrix")[K.ndim]
         if K.ndim == 0:
-            self.n = self.m = _count(self, "n", n)
+            self.n = self.m = as_count(self, "n", n)
             self.k = float(K)
         elif K.ndim == 1:
             self.n = self.m = K.shape[0]
@@ -118,7 +117,7 @@ class Sum(Block):
         if not s or set(s) - {"+", "-"}:
             raise self.param_error("signs", f"must be one or more of '+' and '-' (one per "
                                             f"input), got {signs!r}")
-        self.n = _count(self, "n", n)
+        self.n = as_count(self, "n", n)
         self.signs = s
         names = tuple(f"in{i + 1}" for i in range(len(s)))
         self.in_ports = {k: Port("n") for k in names}
@@ -184,7 +183,7 @@ class Product(Block):
             raise self.param_error("ops", f"must be one or more of '*' and '/' (one per "
                                           f"input), got {ops!r}")
         self.ops = ops.replace(" ", "")
-        self.n = _count(self, "n", n)
+        self.n = as_count(self, "n", n)
         names = tuple(f"in{i + 1}" for i in range(len(self.ops)))
         self.in_ports = {k: Port("n") for k in names}
         self.feedthrough = {"y": names}
@@ -332,7 +331,7 @@ class Saturation(Block):
     feedthrough = {"y": ("u",)}
 
     def __init__(self, *, lower=-1.0, upper=1.0, n: int = 1):
-        self.n = n = _width(self, n, lower=lower, upper=upper)
+        self.n = n = as_width(self, n, lower=lower, upper=upper)
         self.lower = self._limit("lower", lower, n)
         self.upper = self._limit("upper", upper, n)
         if np.any(self.lower > self.upper):

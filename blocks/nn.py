@@ -2,6 +2,7 @@
 
 * ``sigma(xi)`` = [1, s(xi_1) ... s(xi_L)]: activation with a bias row (size L+1);
 * ``sigma_jac(xi)`` = d sigma / d xi, the (L+1) x L Jacobian whose first row is zero;
+* ``hidden_layer(block, L, activation)``: the checked ``L``/``activation`` parameters of a block;
 * ``SmoothProjection``: the smooth projection proj(.) of refs [88], [89] onto a Frobenius-norm
   ball, used in (3-11), (4-18), (5-9), (6-11) to keep weight estimates bounded.
 
@@ -56,6 +57,17 @@ class Activation:
         d = np.empty(self.L)
         self.jac_diag(xi, d)
         return np.vstack([np.zeros(self.L), np.diag(d)])
+
+
+def hidden_layer(block, L, activation: str) -> Activation:
+    """The ``L`` (hidden neurons, a positive integer) and ``activation`` parameters of a DNN
+    block, checked (errors are the block's ``ParameterError``): the ``Activation`` they give."""
+    if int(L) != L or L < 1:
+        raise block.param_error("L", f"must be a positive integer, got {L!r}")
+    try:
+        return Activation(int(L), activation)
+    except ValueError as err:
+        raise block.param_error("activation", str(err)) from err
 
 
 class SmoothProjection:

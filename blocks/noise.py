@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Block, Port, as_gain_vector, require_positive
+from .base import (Block, Port, as_gain_vector, as_sample_period, require_positive,
+                   require_sample_period)
 
 
 class MeasurementNoise(Block):
@@ -61,19 +62,13 @@ class MeasurementNoise(Block):
         self.signal_power = as_gain_vector(self, "signal_power", signal_power, self.n)
         require_positive(self, "signal_power", self.signal_power)
         self.sigma = np.sqrt(self.signal_power) * 10.0 ** (-self.snr_db / 20.0)
-        if sample_period is not None:
-            if not float(sample_period) > 0:
-                raise self.param_error("sample_period", f"must be positive, got {sample_period!r}")
-            sample_period = float(sample_period)
-        self.sample_period = sample_period
-        self.inherit_sample_period = sample_period is None
+        self.sample_period = as_sample_period(self, sample_period)
+        self.inherit_sample_period = self.sample_period is None
         self._w = np.zeros(self.n)        # the noise sample for the next hit
         self._rng = None
 
     def start(self, t0, rng):
-        if self.sample_period is None or not self.sample_period > 0:
-            raise self.param_error("sample_period", "is not set: give it or run under a "
-                                                    "diagram whose simulation.step it inherits")
+        require_sample_period(self)
         self._rng = rng
         rng.standard_normal(out=self._w)
         self._w *= self.sigma

@@ -16,6 +16,7 @@ FAMILIES = (
     "fmuloop.blocks.identifiers",
     "fmuloop.blocks.filters",
     "fmuloop.blocks.observers",
+    "fmuloop.blocks.baseline_observers",
     "fmuloop.blocks.estimators",
     "fmuloop.blocks.noise",
     "fmuloop.fmus.block",

@@ -1,8 +1,7 @@
 """Sinks: blocks with inputs and no outputs."""
 from __future__ import annotations
 
-from .base import Block, Port
-from .sources import _count
+from .base import Block, Port, as_count
 
 
 class Scope(Block):
@@ -33,4 +32,4 @@ class Scope(Block):
     in_ports = {"u": Port("n")}
 
     def __init__(self, *, n: int = 1):
-        self.n = _count(self, "n", n)
+        self.n = as_count(self, "n", n)

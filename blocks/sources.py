@@ -14,36 +14,9 @@ import numpy as np
 from fmuloop.runner.errors import DiagramError, NonFiniteError
 from fmuloop.runner.expr import time_function
 
-from .base import Block, Port, as_gain_vector
+from .base import Block, Port, as_count, as_gain_vector, as_width
 
 _EVAL_ERRORS = (ValueError, OverflowError, ZeroDivisionError, TypeError)
-
-
-def _count(block: Block, param: str, value, minimum: int = 1) -> int:
-    """An integer parameter >= minimum (2.0 is accepted as 2)."""
-    try:
-        f = float(value)
-    except (TypeError, ValueError) as err:
-        raise block.param_error(param, f"must be an integer, got {value!r}") from err
-    if not (math.isfinite(f) and f == int(f) and f >= minimum):
-        raise block.param_error(param, f"must be an integer >= {minimum}, got {value!r}")
-    return int(f)
-
-
-def _width(block: Block, n, **params) -> int:
-    """The common width of vector parameters (scalars broadcast); ``n`` (default 1) must agree
-    with it when it is given as more than 1."""
-    n = _count(block, "n", n)
-    sizes = {k: int(np.size(v)) for k, v in params.items() if np.ndim(v) >= 1}
-    for k, s in sizes.items():
-        if np.ndim(params[k]) != 1:
-            raise block.param_error(k, f"must be a scalar or a vector, got shape "
-                                       f"{np.shape(params[k])}")
-        if s != n and n != 1:
-            raise block.param_error(k, f"has length {s} but n is {n}")
-        if s != n and n == 1:
-            n = s
-    return n
 
 
 def _compile(block: Block, param: str, texts):
@@ -247,7 +220,7 @@ class Step(Block):
     out_ports = {"y": Port("n")}
 
     def __init__(self, *, time: float = 1.0, before=0.0, after=1.0, n: int = 1):
-        self.n = _count(self, "n", n)
+        self.n = as_count(self, "n", n)
         self.time = float(time)
         if not math.isfinite(self.time):
             raise self.param_error("time", "must be finite")
@@ -288,7 +261,7 @@ class Sine(Block):
     out_ports = {"y": Port("n")}
 
     def __init__(self, *, amplitude=1.0, frequency=1.0, phase=0.0, bias=0.0, n: int = 1):
-        self.n = n = _width(self, n, amplitude=amplitude, frequency=frequency, phase=phase,
+        self.n = n = as_width(self, n, amplitude=amplitude, frequency=frequency, phase=phase,
                             bias=bias)
         self.amplitude = as_gain_vector(self, "amplitude", amplitude, n)
         self.frequency = as_gain_vector(self, "frequency", frequency, n)

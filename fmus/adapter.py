@@ -17,16 +17,15 @@ and the time, with the last messages the FMU logged. The per-step calls (``set_i
 ``get_event_indicators``) call fmpy's low-level ctypes functions directly with value-reference
 arrays and numpy-backed ctypes buffers built once, so they do no name lookup and no allocation.
 fmpy changes the working directory while it loads the library; the adapter restores it.
+Reading and querying the model description (no instance needed) is in ``description.py``.
 """
 from __future__ import annotations
 
 import ctypes
 import math
 import os
-import re
 import shutil
 import tempfile
-import zipfile
 from collections import deque
 from pathlib import Path
 
@@ -34,81 +33,10 @@ import numpy as np
 
 from fmuloop.runner.errors import FMUError
 
+from .description import binary_platforms, kinds_offered, read_description
+
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 KINDS = ("me", "cs")
-
-
-def _builtin_hint(path: Path) -> str:
-    """If ``path`` is where the bundled build writes a model (``build/fmus/<name>[_fmi3].fmu``),
-    the command that builds it."""
-    if path.suffix != ".fmu" or path.parent.name != "fmus" or path.parent.parent.name != "build":
-        return ""
-    try:
-        from fmuloop.fmus.build import builtin_models
-        models = set(builtin_models())
-    except Exception:  # noqa: BLE001 - a broken build module must not hide the real error
-        models = {"two_link_robot", "bouncing_ball", "faulty_robot"}
-    stem = path.stem
-    name = stem if stem.endswith("_pythonfmu") else stem.removesuffix("_fmi3")
-    if name not in models and not name.endswith("_pythonfmu"):
-        return ""
-    root = path.parent.parent.parent.resolve()
-    where = "" if Path.cwd().resolve() == root else f" (run it in {root}: it writes build/fmus/)"
-    return f"; it is a bundled FMU: build it with `fmuloop fmu build {name}`{where}"
-
-
-def read_description(path: str | os.PathLike, name: str = "fmu"):
-    """Read and check an FMU's modelDescription.xml; returns fmpy's ``ModelDescription``.
-
-    Raises ``FMUError`` for a missing file (with the build command for a bundled FMU), a file
-    that is not a zip/FMU, a corrupt model description or an FMI version other than 2.0/3.0."""
-    from fmpy import read_model_description
-
-    p = Path(path)
-    if not p.exists():
-        raise FMUError(name, f"file {str(p)!r} does not exist{_builtin_hint(p)}")
-    if p.is_dir():
-        raise FMUError(name, f"{str(p)!r} is a folder, expected an .fmu file")
-    if not zipfile.is_zipfile(p):
-        raise FMUError(name, f"{p.name} is not an FMU (not a zip archive)")
-    try:
-        with zipfile.ZipFile(p) as zf:
-            if "modelDescription.xml" not in zf.namelist():
-                raise FMUError(name, f"{p.name} is not an FMU: the zip has no modelDescription.xml "
-                                     "at its top level")
-            head = zf.read("modelDescription.xml")[:4096].decode("utf-8", "replace")
-    except zipfile.BadZipFile as err:
-        raise FMUError(name, f"{p.name} is a corrupt zip archive: {err}") from err
-    m = re.search(r"<fmiModelDescription\b[^>]*?\bfmiVersion\s*=\s*[\"']([^\"']*)", head)
-    if m and not (m.group(1).startswith("2.") or m.group(1).startswith("3.")):
-        raise FMUError(name, f"{p.name} is an FMI {m.group(1)} FMU; fmuloop supports FMI 2.0 "
-                             "and 3.0")
-    try:
-        md = read_model_description(str(p), validate=True)
-    except Exception as err:  # fmpy raises bare Exception / ValidationError / lxml errors
-        raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
-                             f"{' '.join(str(err).split())}") from err
-    if md.fmiVersion not in ("2.0", "3.0"):
-        raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
-                             "FMI 2.0 and 3.0")
-    return md
-
-
-def kinds_offered(md) -> list[str]:
-    return [k for k, iface in (("me", md.modelExchange), ("cs", md.coSimulation)) if iface]
-
-
-def binary_platforms(path: str | os.PathLike, model_identifier: str) -> list[str]:
-    """Platform folders under ``binaries/`` that hold ``<modelIdentifier>.{so,dll,dylib}``."""
-    out = []
-    with zipfile.ZipFile(path) as zf:
-        for n in zf.namelist():
-            parts = n.split("/")
-            if (len(parts) == 3 and parts[0] == "binaries"
-                    and parts[2].rsplit(".", 1)[0] == model_identifier
-                    and parts[2].rsplit(".", 1)[-1] in ("so", "dll", "dylib")):
-                out.append(parts[1])
-    return sorted(set(out))
 
 
 class FMUInstance:
@@ -504,20 +432,6 @@ class FMUInstance:
 _c_double = ctypes.c_double
 _RAW = ("_f_get", "_f_set", "_f_step", "_f_time", "_f_setx", "_f_getx", "_f_der", "_f_ind",
         "_f_cis")
-
-
-def state_order(md) -> dict[int, int]:
-    """Value reference of each continuous state -> offset in the state vector (ModelStructure
-    order of the derivatives; FMI 3 array states take prod(shape) slots, mapped by first)."""
-    out, off = {}, 0
-    for unk in md.derivatives:
-        sv = unk.variable.derivative
-        n = int(np.prod(sv.shape)) if getattr(sv, "shape", None) else 1
-        if not hasattr(sv, "valueReference"):
-            return {}
-        out[sv.valueReference] = off if n == 1 else -1 - off   # negative: an array state
-        off += n
-    return out
 
 
 def _buffer(n: int):

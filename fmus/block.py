@@ -11,31 +11,12 @@ import numpy as np
 from fmuloop.blocks.base import Block, Port
 from fmuloop.runner.errors import FMUError
 
-from .adapter import FMUInstance, kinds_offered, read_description, state_order
+from .adapter import FMUInstance
+from .description import (kinds_offered, read_description, settable_before_init, state_names,
+                          state_order, variable_unit)
 
 _REAL = ("Real", "Float64")
 _PORT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-def variable_unit(v) -> str:
-    if v.unit:
-        return v.unit
-    if v.declaredType is not None and v.declaredType.unit:
-        return v.declaredType.unit
-    return ""
-
-
-def state_names(md) -> set[str]:
-    """Names of the continuous states (variables some derivative points to)."""
-    return {v.derivative.name for v in md.modelVariables if v.derivative is not None
-            and hasattr(v.derivative, "name")}
-
-
-def settable_before_init(v) -> bool:
-    """A start value may be given: not constant, not calculated, not the independent time."""
-    if v.variability == "constant" or v.causality in ("independent", "calculatedParameter"):
-        return False
-    return v.causality == "input" or v.initial in ("exact", "approx")
 
 
 class FMUBlock(Block):
@@ -293,6 +274,12 @@ class FMUBlock(Block):
         return FMUError(self.name, f"{self.path.name}: the FMU is not running (not started, "
                                    "stopped, or freed after an error)")
 
+    def _running(self) -> FMUInstance:
+        fmu = self._fmu
+        if fmu is None:
+            raise self._dead()
+        return fmu
+
     def _inputs(self, u) -> None:
         if self._u1 is not None:
             self._u1[...] = u[0]
@@ -319,10 +306,18 @@ class FMUBlock(Block):
             self._inputs(u)
             fmu.set_inputs(t)
 
+    def _at(self, fmu, t, x, u, call):
+        """Set time, states and inputs, then return ``call(fmu, t)`` (an ``FMUInstance``
+        method); an ``FMUError`` frees the FMU at once."""
+        try:
+            self._set_txu(fmu, t, x, u)
+            return call(fmu, t)
+        except FMUError:
+            self._fail()
+            raise
+
     def output(self, t, x, u, y):
-        fmu = self._fmu
-        if fmu is None:
-            raise self._dead()
+        fmu = self._running()
         if self._y_is_x:
             y[0][...] = x[0].reshape(y[0].shape)
             return
@@ -345,21 +340,12 @@ class FMUBlock(Block):
     def derivative(self, t, x, u, dx):
         if not self.nx:
             return
-        fmu = self._fmu
-        if fmu is None:
-            raise self._dead()
-        try:
-            self._set_txu(fmu, t, x, u)
-            fmu.get_derivatives(t)
-        except FMUError:
-            self._fail()
-            raise
+        fmu = self._running()
+        self._at(fmu, t, x, u, FMUInstance.get_derivatives)
         dx[0][:] = fmu.dx
 
     def update(self, t, x, u):
-        fmu = self._fmu
-        if fmu is None:
-            raise self._dead()
+        fmu = self._running()
         try:
             if self._u_views:
                 self._inputs(u)
@@ -373,29 +359,15 @@ class FMUBlock(Block):
     def event_indicators(self, t, x, u, z):
         if not self.n_event_indicators:
             return
-        fmu = self._fmu
-        if fmu is None:
-            raise self._dead()
-        try:
-            self._set_txu(fmu, t, x, u)
-            fmu.get_event_indicators(t)
-        except FMUError:
-            self._fail()
-            raise
+        fmu = self._running()
+        self._at(fmu, t, x, u, FMUInstance.get_event_indicators)
         z[:] = fmu.z
 
     def handle_event(self, t, x, u) -> bool:
-        fmu = self._fmu
-        if fmu is None:
-            raise self._dead()
+        fmu = self._running()
         if self.kind != "me":
             return False
-        try:
-            self._set_txu(fmu, t, x, u)
-            changed = fmu.handle_event(t)
-        except FMUError:
-            self._fail()
-            raise
+        changed = self._at(fmu, t, x, u, FMUInstance.handle_event)
         if changed and self.nx:
             x[0][:] = fmu.x
         return changed
@@ -408,9 +380,4 @@ class FMUBlock(Block):
         fmu = self._fmu
         if fmu is None or not self._need_cis:
             return False
-        try:
-            self._set_txu(fmu, t, x, u)
-            return fmu.completed_integrator_step(t)
-        except FMUError:
-            self._fail()
-            raise
+        return self._at(fmu, t, x, u, FMUInstance.completed_integrator_step)

@@ -5,8 +5,8 @@ import os
 import re
 from pathlib import Path
 
-from .adapter import binary_platforms, kinds_offered, read_description
-from .block import settable_before_init, state_names, variable_unit
+from .description import (binary_platforms, kinds_offered, read_description, settable_before_init,
+                          state_names, variable_unit)
 
 
 def _shape(v) -> str:

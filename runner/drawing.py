@@ -8,7 +8,6 @@ back on a lane below the boxes and enter from the left. Used by ``fmuloop graph`
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Sequence
 
@@ -182,18 +181,5 @@ def draw_diagram(blocks: dict[str, tuple[str, list[str], list[str]]],
                     va="bottom", fontsize=6, color=col, zorder=4)
     if title:
         ax.text((xmax - 0.8) / 2, hi + 0.2, title, ha="center", fontsize=11)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    from fmuloop.runner.results import temp_next_to
-    fd, tmp = temp_next_to(path)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    from fmuloop.runner.plots import save_figure_atomic
+    return save_figure_atomic(fig, path, dpi=dpi)

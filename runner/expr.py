@@ -18,20 +18,21 @@ comprehensions, strings, comparisons, ...) raises :class:`DiagramError` saying w
 allowed and what is. Sizes are bounded (:data:`MAX_ELEMENTS`, :data:`MAX_TEXT`,
 :data:`MAX_NODES`), arithmetic overflow is an error, so no text can exhaust memory or time.
 
-The only code generation is that of :class:`TimeFunction`: its source is printed from the sympy
-tree (built from the whitelisted AST, never from the user's text), re-parsed and checked against
-its own whitelist (names ``t``, ``math``, locals; ``math.<function>`` calls; item assignments),
-and executed without builtins.
+The only code generation is that of :class:`TimeFunction` (:mod:`fmuloop.runner.timefunc`):
+its source is printed from the sympy tree (built from the whitelisted AST, never from the user's
+text), re-parsed and checked against its own whitelist (names ``t``, ``math``, locals;
+``math.<function>`` calls; item assignments), and executed without builtins.
 """
 from __future__ import annotations
 
 import ast
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from fmuloop.runner.errors import DiagramError
+from fmuloop.runner.timefunc import TimeFunction, time_symbol
 
 MAX_TEXT = 10_000          #: characters in one expression
 MAX_NODES = 2_000          #: AST nodes in one expression
@@ -377,7 +378,7 @@ class _Evaluator:
                                  f"has shape {v.shape}", node)
             return _sym_number(float(v.reshape(())), self, node)
         if isinstance(node, ast.Name):      # only t reaches here
-            return _T()
+            return time_symbol()
         if isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.USub):
                 return -self.sym(node.operand)
@@ -440,17 +441,6 @@ def _unary_sym(op) -> str:
     return {ast.Not: "not", ast.Invert: "~"}.get(type(op), type(op).__name__)
 
 
-_T_SYMBOL = None
-
-
-def _T():
-    global _T_SYMBOL
-    if _T_SYMBOL is None:
-        import sympy as sp
-        _T_SYMBOL = sp.Symbol("t", real=True)
-    return _T_SYMBOL
-
-
 def _sym_number(v: float, ev: _Evaluator, node):
     import sympy as sp
     if not math.isfinite(v):
@@ -487,11 +477,11 @@ def parse_value(obj: Any, where: str = "", *, file: str | None = None,
     return obj
 
 
-_CACHE: dict[tuple[str, ...], "TimeFunction"] = {}
+_CACHE: dict[tuple[str, ...], TimeFunction] = {}
 
 
 def time_function(text: str | Sequence[str | float], where: str = "", *,
-                  file: str | None = None, line: int | None = None) -> "TimeFunction":
+                  file: str | None = None, line: int | None = None) -> TimeFunction:
     """Compile a time expression (one string, a string holding a top-level list
     ``"[sin(t), cos(t)]"``, or a list of strings/numbers, one per component) into a
     :class:`TimeFunction` with exact first and second derivatives."""
@@ -534,148 +524,6 @@ def time_function(text: str | Sequence[str | float], where: str = "", *,
         _CACHE.clear()
     _CACHE[key] = f
     return f
-
-# ------------------------------------------------------------------------- time functions
-_GEN_NODES = (ast.Module, ast.FunctionDef, ast.arguments, ast.arg, ast.Assign, ast.Return,
-              ast.Tuple, ast.Name, ast.Load, ast.Store, ast.Constant, ast.BinOp, ast.UnaryOp,
-              ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd, ast.Call,
-              ast.Attribute, ast.Subscript, ast.IfExp, ast.Compare, ast.Eq)
-_MATH_FUNCS = {"sqrt", "exp", "log", "sin", "cos", "tan", "asin", "acos", "atan", "atan2",
-               "sinh", "cosh", "tanh", "fabs", "copysign", "pow", "pi", "e"}
-
-
-def _printer():
-    from sympy import S
-    from sympy.printing.pycode import PythonCodePrinter
-
-    class _Printer(PythonCodePrinter):
-        def _print_Float(self, e):
-            return repr(float(e))
-
-        def _print_Rational(self, e):
-            return repr(float(e))
-
-        def _print_Abs(self, e):
-            return f"math.fabs({self._print(e.args[0])})"
-
-        def _print_Pow(self, e, rational=False):
-            if e.exp.is_Integer or e.exp in (S.Half, -S.Half):
-                return super()._print_Pow(e, rational)
-            return f"math.pow({self._print(e.base)}, {self._print(e.exp)})"
-
-    return _Printer({"fully_qualified_modules": True, "strict": True})
-
-
-def _check_generated(src: str) -> None:
-    """Defence in depth: the generated source may only use its own small whitelist."""
-    for nd in ast.walk(ast.parse(src)):
-        ok = isinstance(nd, _GEN_NODES)
-        if isinstance(nd, ast.Name):
-            ok = nd.id in ("t", "math") or nd.id.startswith(("_c", "a"))
-        elif isinstance(nd, ast.Attribute):
-            ok = isinstance(nd.value, ast.Name) and nd.value.id == "math" \
-                and nd.attr in _MATH_FUNCS
-        elif isinstance(nd, ast.Call):
-            ok = isinstance(nd.func, ast.Attribute) and not nd.keywords
-        elif isinstance(nd, ast.Constant):
-            ok = type(nd.value) in (int, float)
-        elif isinstance(nd, ast.Subscript):
-            ok = isinstance(nd.slice, ast.Constant) and isinstance(nd.value, ast.Name)
-        if not ok:
-            raise RuntimeError(f"generated time-function code failed its own check at "
-                               f"{ast.dump(nd)[:80]}:\n{src}")
-
-
-class TimeFunction:
-    """Components q_i(t) (i < n) of a time expression with exact derivatives, compiled once.
-
-    ``exprs[k][i]`` is the sympy expression of d^k q_i / dt^k (k = 0, 1, 2; Dirac deltas of
-    ``abs``/``sign`` are dropped: derivatives hold almost everywhere). Evaluation raises
-    ``ValueError`` (math domain), ``OverflowError`` or ``ZeroDivisionError`` where the
-    expression is undefined; callers turn that into a ``NonFiniteError``.
-
-    Hot path: ``eval_into(t, q, dq, ddq)`` fills three preallocated (n,) arrays with one
-    generated Python function (common subexpressions shared); ``writer(slots)`` generates such a
-    function for any layout, e.g. ``[(0, 0), (1, 0), (2, 0), (0, 0), (1, n)]`` also fills
-    ``x = [q; dq]``; ``values(t)`` returns the 3n floats ``(q..., dq..., ddq...)``.
-    """
-
-    def __init__(self, texts: tuple[str, ...], exprs: list, where: str = "",
-                 file: str | None = None, line: int | None = None):
-        import sympy as sp
-        t = _T()
-        d0 = list(exprs)
-        d1 = [sp.diff(e, t) for e in d0]
-        d2 = [sp.diff(e, t) for e in d1]
-        d1, d2 = ([e.replace(sp.DiracDelta, lambda *a: sp.S.Zero) for e in d] for d in (d1, d2))
-        for k, d in enumerate((d0, d1, d2)):
-            for i, e in enumerate(d):
-                if e.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
-                    what = "the expression" if k == 0 else f"derivative {k}"
-                    raise DiagramError(f"time expression {texts[min(i, len(texts) - 1)]!r}: "
-                                       f"{what} of component {i} is undefined ({e}), e.g. a "
-                                       "division by zero", file=file, line=line,
-                                       where=where or None)
-        self.texts = texts
-        self.n = len(d0)
-        self.exprs = (tuple(d0), tuple(d1), tuple(d2))
-        self.constant = not any(e.has(t) for e in d0)
-        self.where = where
-        self.source = ""
-        self.eval_into: Callable[..., None] = self.writer([(0, 0), (1, 0), (2, 0)])
-        self.values: Callable[[float], tuple] = self._generate(
-            [(k, i) for k in range(3) for i in range(self.n)], None)
-
-    def __repr__(self) -> str:
-        return f"TimeFunction({list(self.texts)!r})"
-
-    def __reduce__(self):
-        return time_function, (list(self.texts), self.where)
-
-    def writer(self, slots: Sequence[tuple[int, int]]) -> Callable[..., None]:
-        """A generated ``w(t, a0, a1, ...)``: slot j = (order k, offset o) writes
-        d^k q_i/dt^k into ``a_j[o + i]`` for every component i."""
-        slots = [(int(k), int(o)) for k, o in slots]
-        if any(k not in (0, 1, 2) or o < 0 for k, o in slots):
-            raise ValueError(f"slots must be (order 0..2, offset >= 0), got {slots}")
-        return self._generate(sorted({(k, i) for k, _ in slots for i in range(self.n)}), slots)
-
-    def _generate(self, needed: list[tuple[int, int]], slots):
-        import sympy as sp
-        pr = _printer()
-        try:
-            reps, red = sp.cse([self.exprs[k][i] for k, i in needed],
-                               symbols=sp.numbered_symbols("_c"))
-            lines = [f"    {s} = {pr.doprint(e)}" for s, e in reps]
-            res = {ki: pr.doprint(e) for ki, e in zip(needed, red)}
-        except Exception as err:  # sympy's PrintMethodNotImplementedError and kin
-            raise DiagramError(f"time expression {list(self.texts)!r} cannot be compiled "
-                               f"({err})", where=self.where or None) from err
-        if slots is None:
-            args = ""
-            lines.append("    return (" + ", ".join(res[ki] for ki in needed) + ",)")
-        else:
-            args = "".join(f", a{j}" for j in range(len(slots)))
-            for j, (k, o) in enumerate(slots):
-                lines += [f"    a{j}[{o + i}] = {res[(k, i)]}" for i in range(self.n)]
-        src = f"def _w(t{args}):\n" + "\n".join(lines) + "\n"
-        _check_generated(src)
-        ns: dict[str, Any] = {"__builtins__": {}, "math": math}
-        exec(compile(src, "<fmuloop time function>", "exec"), ns)  # generated, checked code
-        self.source += src
-        return ns["_w"]
-
-    def value(self, t: float) -> np.ndarray:
-        """q(t), shape (n,) (allocates; not for the hot path)."""
-        return np.array(self.values(t)[:self.n], dtype=float)
-
-    def d1(self, t: float) -> np.ndarray:
-        """dq/dt at t, shape (n,)."""
-        return np.array(self.values(t)[self.n:2 * self.n], dtype=float)
-
-    def d2(self, t: float) -> np.ndarray:
-        """d^2q/dt^2 at t, shape (n,)."""
-        return np.array(self.values(t)[2 * self.n:], dtype=float)
 
 
 __all__ = ["evaluate", "parse_value", "time_function", "TimeFunction", "FUNCTIONS",

@@ -16,7 +16,6 @@ Figures are written atomically (temporary file then ``os.replace``).
 """
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -71,6 +70,14 @@ def _columns_of(name: str, logged: Sequence[str]) -> list[str] | None:
     return want if want and all(w in s for w in want) else None
 
 
+def _check_keys(spec: Any, allowed, where: str) -> None:
+    if isinstance(spec, Mapping):
+        bad = set(spec) - allowed
+        if bad:
+            raise DiagramError(f"unknown key(s) {sorted(bad)}; expected some of "
+                               f"{sorted(allowed)}", where=where)
+
+
 def check_plots(plots_spec: Sequence[Any] | None, logged_columns: Sequence[str],
                 stop_time: float | None = None) -> None:
     """Validate ``plots:`` against the logged columns; raise ``DiagramError`` for a plotted
@@ -79,11 +86,7 @@ def check_plots(plots_spec: Sequence[Any] | None, logged_columns: Sequence[str],
     from fmuloop.runner.metrics import check_window
     for i, fig in enumerate(plots_spec or []):
         where = f"plots[{i}]"
-        if isinstance(fig, Mapping):
-            bad = set(fig) - FIGURE_KEYS
-            if bad:
-                raise DiagramError(f"unknown key(s) {sorted(bad)}; expected some of "
-                                   f"{sorted(FIGURE_KEYS)}", where=where)
+        _check_keys(fig, FIGURE_KEYS, where)
         file = _get(fig, "file")
         if not file or not str(file).lower().endswith(".png"):
             raise DiagramError(f"'file' must be a PNG file name like tracking.png, got {file!r}",
@@ -93,11 +96,7 @@ def check_plots(plots_spec: Sequence[Any] | None, logged_columns: Sequence[str],
             raise DiagramError("a plot needs at least one entry in 'panels'", where=where)
         for j, p in enumerate(panels):
             pw = f"{where} ({file}) panel {j}"
-            if isinstance(p, Mapping):
-                bad = set(p) - PANEL_KEYS
-                if bad:
-                    raise DiagramError(f"unknown key(s) {sorted(bad)}; expected some of "
-                                       f"{sorted(PANEL_KEYS)}", where=pw)
+            _check_keys(p, PANEL_KEYS, pw)
             kind = _get(p, "kind") or "time"
             if kind not in ("time", "spectrum"):
                 raise DiagramError(f"kind {kind!r}; expected 'time' or 'spectrum'", where=pw)
@@ -240,21 +239,8 @@ def _panel(ax, p: Any, t: np.ndarray, signals) -> None:
 
 def save_figure_atomic(fig, path: Path, dpi: int = 120) -> Path:
     """``fig.savefig`` to a temporary PNG next to ``path``, then ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    from fmuloop.runner.results import temp_next_to
-    fd, tmp = temp_next_to(path)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    from fmuloop.runner.atomic import write_atomic
+    return write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi))
 
 
 def make_plots(plots_spec: Sequence[Any] | None, t: np.ndarray,

@@ -1,4 +1,4 @@
-"""Result files of a run: the streaming signal recorder and atomic writers.
+"""Result files of a run: the streaming signal recorder, its CSV format, read-back and exports.
 
 ``Recorder`` streams the logged signals to ``signals.csv`` while the run goes: each ``record``
 copies the live signal views into a preallocated chunk buffer; a full chunk is formatted in one
@@ -11,21 +11,21 @@ CSV layout: header ``t,plant.x[0],plant.x[1],...`` (one column per logged scalar
 flattened in C order), then one row per logged step. Numbers are written like C's ``%.10g``
 (10 significant digits, shortest of fixed/scientific, trailing zeros removed), time like
 ``%.12g``; ``precision=`` changes both (time keeps two more digits).
+
+The atomic writers live in :mod:`fmuloop.runner.atomic`; ``write_json_atomic``,
+``write_text_atomic``, ``write_bytes_atomic`` and ``temp_next_to`` stay importable from here.
 """
 from __future__ import annotations
 
-import json
-import math
 import os
 import re
-import signal
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
+from fmuloop.runner.atomic import (sigint_deferred, temp_next_to, unlink_quiet, write_atomic,
+                                   write_bytes_atomic, write_json_atomic, write_text_atomic)
 
 __all__ = ["Recorder", "write_json_atomic", "write_text_atomic", "write_bytes_atomic",
            "read_signals_csv", "group_columns", "format_rows", "merge_views", "temp_next_to"]
@@ -44,92 +44,6 @@ def format_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
         return b""
     row = ",".join(f"%.{int(d)}g" for d in digits) + "\n"
     return ((row * n) % tuple(block.ravel().tolist())).encode("ascii")
-
-
-# --------------------------------------------------------------------------- atomic writers
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
-
-
-def temp_next_to(path: Path, suffix: str = ".part") -> tuple[int, str]:
-    """``mkstemp`` in the folder of ``path`` (same file system, so ``os.replace`` is atomic),
-    with the usual permissions (0666 & ~umask, not mkstemp's 0600)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)
-    except (AttributeError, OSError):
-        pass
-    return fd, tmp
-
-
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``:
-    readers see the old file or the complete new one, never a partial one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = temp_next_to(path)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        _unlink_quiet(tmp)
-        raise
-    return path
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Atomically write UTF-8 ``text`` to ``path`` (see ``write_bytes_atomic``)."""
-    return write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def _jsonable(obj: Any) -> Any:
-    """numpy scalars/arrays to Python, non-finite floats to None (strict JSON has no NaN)."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> Path:
-    """Atomically write ``obj`` as strict JSON (numpy values converted, NaN/Inf written as
-    ``null``)."""
-    text = json.dumps(_jsonable(obj), indent=indent, allow_nan=False) + "\n"
-    return write_text_atomic(path, text)
-
-
-def _unlink_quiet(p: str | os.PathLike) -> None:
-    try:
-        os.unlink(p)
-    except OSError:
-        pass
-
-
-@contextmanager
-def _sigint_deferred():
-    """Defer SIGINT (Ctrl-C) while a chunk is written, so the bookkeeping of complete rows stays
-    consistent; the KeyboardInterrupt is raised right after. No-op off the main thread or where
-    ``pthread_sigmask`` does not exist."""
-    mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None:
-        yield
-        return
-    old = mask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        mask(signal.SIG_SETMASK, old)
 
 
 # --------------------------------------------------------------------------- column helpers
@@ -264,7 +178,6 @@ class Recorder:
         self._digits = np.full(ncol + 1, self.precision, dtype=np.int64)
         self._digits[0] = self.precision + 2
         # per-row destination views, built once: record() does no slicing
-        offs = np.concatenate([[0], np.cumsum(widths)]).astype(int) + 1
         self._rows = [self._buf[i, 1:] for i in range(cap)]
         runs = merge_views(self.views)             # per-scalar views of one port -> one view
         widths = [v.size for v in runs]
@@ -308,20 +221,15 @@ class Recorder:
             return
         n = self._n
         np.concatenate(self._vtuple, out=self._rows[n])
-        self._tl[n] = t
-        self._n = n = n + 1
-        if n == self._cap:
-            self._flush()
+        self._commit_row(n, t)
 
+    # variants of record() chosen in __init__; only the copy into row n differs
     def _record_one(self, step_index: int, t: float) -> None:
         if step_index % self.log_interval:
             return
         n = self._n
         self._rows[n][:] = self._v0
-        self._tl[n] = t
-        self._n = n = n + 1
-        if n == self._cap:
-            self._flush()
+        self._commit_row(n, t)
 
     def _record_few(self, step_index: int, t: float) -> None:
         if step_index % self.log_interval:
@@ -329,16 +237,17 @@ class Recorder:
         n = self._n
         for d, v in zip(self._dst[n], self._pairs_views):
             d[:] = v
-        self._tl[n] = t
-        self._n = n = n + 1
-        if n == self._cap:
-            self._flush()
+        self._commit_row(n, t)
 
     def _record_take(self, step_index: int, t: float) -> None:
         if step_index % self.log_interval:
             return
         n = self._n
         np.take(self._take[0], self._take[1], out=self._rows[n])
+        self._commit_row(n, t)
+
+    def _commit_row(self, n: int, t: float) -> None:
+        """Row ``n`` is filled: store its time; a full chunk is written out."""
         self._tl[n] = t
         self._n = n = n + 1
         if n == self._cap:
@@ -351,7 +260,7 @@ class Recorder:
             return
         block = self._buf[:n]
         block[:, 0] = self._tl[:n]
-        with _sigint_deferred():
+        with sigint_deferred():
             if self._f is not None:
                 data = format_rows(block, self._digits)
                 if self._dirty:                    # an earlier write broke off: drop its tail
@@ -401,20 +310,20 @@ class Recorder:
                 if err is None:
                     self._export_binary()
         except BaseException:
-            _unlink_quiet(self._part)
+            unlink_quiet(self._part)
             raise
         finally:
             if self._raw is not None:
                 if not self._raw.closed:
                     self._raw.close()
-                _unlink_quiet(self._raw_path)
+                unlink_quiet(self._raw_path)
         if err is not None and ok:
             raise err
 
     def _abandon(self) -> None:
         if self._f is not None and not self._f.closed:
             self._f.close()
-        _unlink_quiet(self._part)
+        unlink_quiet(self._part)
 
     def __enter__(self) -> "Recorder":
         return self
@@ -435,13 +344,13 @@ class Recorder:
                   for k, idx in group_columns(self.columns).items()}
         if "npz" in self.formats:
             p = self.path.with_suffix(".npz")
-            _save_atomic(p, lambda f: np.savez(f, t=t, **groups))
+            write_atomic(p, lambda f: np.savez(f, t=t, **groups))
             self.paths["npz"] = p
         if "mat" in self.formats:
             from scipy.io import savemat
             p = self.path.with_suffix(".mat")
             mdict = _mat_dict(t, groups, self.columns)
-            _save_atomic(p, lambda f: savemat(f, mdict, do_compression=True,
+            write_atomic(p, lambda f: savemat(f, mdict, do_compression=True,
                                               long_field_names=True))
             self.paths["mat"] = p
 
@@ -480,19 +389,6 @@ def _cut_to_complete_rows(path: Path, good: int) -> None:
                 tail = f.read(back)
                 cut -= back - (tail.rfind(b"\n") + 1)
             f.truncate(cut)
-
-
-def _save_atomic(path: Path, writer) -> None:
-    fd, tmp = temp_next_to(path)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            writer(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        _unlink_quiet(tmp)
-        raise
 
 
 def _mat_name(s: str) -> str:

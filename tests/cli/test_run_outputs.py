@@ -83,10 +83,13 @@ def test_interrupted_run_leaves_complete_files(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(CMD + ["run", str(f), "--out", str(out), "--no-plots"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # interrupt once the run is streaming rows (the first chunk reached the .part file)
+    part = out / "signals.csv.part"
     deadline = time.time() + 60
-    while not (out / "diagram.resolved.yaml").exists() and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(1.5)
+    while time.time() < deadline and not (part.exists() and part.stat().st_size > 10000):
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

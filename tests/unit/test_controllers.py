@@ -1,14 +1,14 @@
 """Unit tests of blocks/controllers.py: PDController and RISEController in isolation."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 from fmuloop.blocks.base import REGISTRY
 from fmuloop.blocks.controllers import PDController, RISEController
 from fmuloop.runner.errors import ParameterError
+
+from .nnref import mass as _mass, sigma as _sigma
 
 
 # ------------------------------------------------------------------ PD
@@ -47,18 +47,6 @@ def test_pd_zero_kd_allowed():
 
 
 # ------------------------------------------------------------------ RISE
-P = (3.473, 0.196, 0.242)
-
-
-def _mass(q2):
-    c2 = math.cos(q2)
-    return np.array([[P[0] + 2 * P[2] * c2, P[1] + P[2] * c2], [P[1] + P[2] * c2, P[1]]])
-
-
-def _sigma(xi):
-    return np.concatenate([[1.0], 1.0 / (1.0 + np.exp(-xi))])
-
-
 def _inputs(rng, L=15):
     return {"x": rng.normal(size=4), "x_d": rng.normal(size=4), "ddq_d": rng.normal(size=2),
             "W_hat": rng.uniform(-1, 1, (L + 1, 2)), "V_hat": rng.uniform(-1, 1, (4, L))}

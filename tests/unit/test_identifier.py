@@ -1,8 +1,6 @@
 """Unit tests of blocks/identifiers.py: DNNIdentifier in isolation (section 3.5, (3-11))."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -10,16 +8,7 @@ from fmuloop.blocks.base import REGISTRY
 from fmuloop.blocks.identifiers import DNNIdentifier
 from fmuloop.runner.errors import ParameterError
 
-P = (3.473, 0.196, 0.242)
-
-
-def _mass(q2):
-    c2 = math.cos(q2)
-    return np.array([[P[0] + 2 * P[2] * c2, P[1] + P[2] * c2], [P[1] + P[2] * c2, P[1]]])
-
-
-def _sigma(xi):
-    return np.concatenate([[1.0], 1.0 / (1.0 + np.exp(-xi))])
+from .nnref import mass as _mass, sigma as _sigma
 
 
 def _case(rng, L=15):

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from fmuloop.blocks.observers import DNNObserver, HighGainObserver, XianObserver
+from fmuloop.blocks.baseline_observers import HighGainObserver, XianObserver
+from fmuloop.blocks.observers import DNNObserver
 from fmuloop.runner.api import load_diagram, run_diagram
 from fmuloop.runner.errors import ParameterError
 

@@ -1,0 +1,130 @@
+"""What an FMU's model description says: pure functions over fmpy's ``ModelDescription``.
+
+``read_description`` reads and checks the modelDescription.xml of an .fmu file (without
+extracting or loading anything); the other functions answer questions about it (kinds offered,
+binary platforms, state order, units, states, settable variables). Used by the adapter
+(``FMUInstance``), the ``fmu`` block and ``fmuloop fmu info``.
+"""
+from __future__ import annotations
+
+import os
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from fmuloop.runner.errors import FMUError
+
+__all__ = ["read_description", "kinds_offered", "binary_platforms", "state_order",
+           "variable_unit", "state_names", "settable_before_init"]
+
+
+def _builtin_hint(path: Path) -> str:
+    """If ``path`` is where the bundled build writes a model (``build/fmus/<name>[_fmi3].fmu``),
+    the command that builds it."""
+    if path.suffix != ".fmu" or path.parent.name != "fmus" or path.parent.parent.name != "build":
+        return ""
+    try:
+        from fmuloop.fmus.build import builtin_models
+        models = set(builtin_models())
+    except Exception:  # noqa: BLE001 - a broken build module must not hide the real error
+        models = {"two_link_robot", "bouncing_ball", "faulty_robot"}
+    stem = path.stem
+    name = stem if stem.endswith("_pythonfmu") else stem.removesuffix("_fmi3")
+    if name not in models and not name.endswith("_pythonfmu"):
+        return ""
+    root = path.parent.parent.parent.resolve()
+    where = "" if Path.cwd().resolve() == root else f" (run it in {root}: it writes build/fmus/)"
+    return f"; it is a bundled FMU: build it with `fmuloop fmu build {name}`{where}"
+
+
+def read_description(path: str | os.PathLike, name: str = "fmu"):
+    """Read and check an FMU's modelDescription.xml; returns fmpy's ``ModelDescription``.
+
+    Raises ``FMUError`` for a missing file (with the build command for a bundled FMU), a file
+    that is not a zip/FMU, a corrupt model description or an FMI version other than 2.0/3.0."""
+    from fmpy import read_model_description
+
+    p = Path(path)
+    if not p.exists():
+        raise FMUError(name, f"file {str(p)!r} does not exist{_builtin_hint(p)}")
+    if p.is_dir():
+        raise FMUError(name, f"{str(p)!r} is a folder, expected an .fmu file")
+    if not zipfile.is_zipfile(p):
+        raise FMUError(name, f"{p.name} is not an FMU (not a zip archive)")
+    try:
+        with zipfile.ZipFile(p) as zf:
+            if "modelDescription.xml" not in zf.namelist():
+                raise FMUError(name, f"{p.name} is not an FMU: the zip has no modelDescription.xml "
+                                     "at its top level")
+            head = zf.read("modelDescription.xml")[:4096].decode("utf-8", "replace")
+    except zipfile.BadZipFile as err:
+        raise FMUError(name, f"{p.name} is a corrupt zip archive: {err}") from err
+    m = re.search(r"<fmiModelDescription\b[^>]*?\bfmiVersion\s*=\s*[\"']([^\"']*)", head)
+    if m and not (m.group(1).startswith("2.") or m.group(1).startswith("3.")):
+        raise FMUError(name, f"{p.name} is an FMI {m.group(1)} FMU; fmuloop supports FMI 2.0 "
+                             "and 3.0")
+    try:
+        md = read_model_description(str(p), validate=True)
+    except Exception as err:  # fmpy raises bare Exception / ValidationError / lxml errors
+        raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
+                             f"{' '.join(str(err).split())}") from err
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
+                             "FMI 2.0 and 3.0")
+    return md
+
+
+def kinds_offered(md) -> list[str]:
+    """The interfaces the FMU offers, model exchange first: a sublist of ``["me", "cs"]``."""
+    return [k for k, iface in (("me", md.modelExchange), ("cs", md.coSimulation)) if iface]
+
+
+def binary_platforms(path: str | os.PathLike, model_identifier: str) -> list[str]:
+    """Platform folders under ``binaries/`` that hold ``<modelIdentifier>.{so,dll,dylib}``."""
+    out = []
+    with zipfile.ZipFile(path) as zf:
+        for n in zf.namelist():
+            parts = n.split("/")
+            if (len(parts) == 3 and parts[0] == "binaries"
+                    and parts[2].rsplit(".", 1)[0] == model_identifier
+                    and parts[2].rsplit(".", 1)[-1] in ("so", "dll", "dylib")):
+                out.append(parts[1])
+    return sorted(set(out))
+
+
+def state_order(md) -> dict[int, int]:
+    """Value reference of each continuous state -> offset in the state vector (ModelStructure
+    order of the derivatives; FMI 3 array states take prod(shape) slots, mapped by first)."""
+    out, off = {}, 0
+    for unk in md.derivatives:
+        sv = unk.variable.derivative
+        n = int(np.prod(sv.shape)) if getattr(sv, "shape", None) else 1
+        if not hasattr(sv, "valueReference"):
+            return {}
+        out[sv.valueReference] = off if n == 1 else -1 - off   # negative: an array state
+        off += n
+    return out
+
+
+def variable_unit(v) -> str:
+    """The unit of a variable, else of its declared type, else ``""``."""
+    if v.unit:
+        return v.unit
+    if v.declaredType is not None and v.declaredType.unit:
+        return v.declaredType.unit
+    return ""
+
+
+def state_names(md) -> set[str]:
+    """Names of the continuous states (variables some derivative points to)."""
+    return {v.derivative.name for v in md.modelVariables if v.derivative is not None
+            and hasattr(v.derivative, "name")}
+
+
+def settable_before_init(v) -> bool:
+    """A start value may be given: not constant, not calculated, not the independent time."""
+    if v.variability == "constant" or v.causality in ("independent", "calculatedParameter"):
+        return False
+    return v.causality == "input" or v.initial in ("exact", "approx")

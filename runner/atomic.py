@@ -1,0 +1,115 @@
+"""Atomic file writes: a temporary file in the target's folder, then ``os.replace``.
+
+Readers see the old file or the complete new one, never a partial one. ``write_atomic`` is the
+one writer (``write_bytes_atomic``, ``write_text_atomic``, ``write_json_atomic``, the NPZ/MAT
+exports of the recorder and the figures of ``plots.py``/``drawing.py`` all go through it);
+``temp_next_to`` gives the temporary file; ``sigint_deferred`` holds Ctrl-C back while a
+bookkeeping-critical write runs.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, BinaryIO, Callable
+
+import numpy as np
+
+__all__ = ["write_atomic", "write_bytes_atomic", "write_text_atomic", "write_json_atomic",
+           "temp_next_to", "unlink_quiet", "sigint_deferred"]
+
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+def temp_next_to(path: Path, suffix: str = ".part") -> tuple[int, str]:
+    """``mkstemp`` in the folder of ``path`` (same file system, so ``os.replace`` is atomic),
+    with the usual permissions (0666 & ~umask, not mkstemp's 0600)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_UMASK)
+    except (AttributeError, OSError):
+        pass
+    return fd, tmp
+
+
+def unlink_quiet(p: str | os.PathLike) -> None:
+    """``os.unlink``, ignoring a file that is already gone (or cannot be removed)."""
+    try:
+        os.unlink(p)
+    except OSError:
+        pass
+
+
+def write_atomic(path: str | os.PathLike, writer: Callable[[BinaryIO], Any]) -> Path:
+    """Create the folder of ``path``, call ``writer(f)`` on a binary temporary file next to it,
+    fsync, and ``os.replace`` it onto ``path``. On any failure (also Ctrl-C) the temporary file
+    is removed and ``path`` is left as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = temp_next_to(path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            writer(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        unlink_quiet(tmp)
+        raise
+    return path
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``:
+    readers see the old file or the complete new one, never a partial one."""
+    return write_atomic(path, lambda f: f.write(data))
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Atomically write UTF-8 ``text`` to ``path`` (see ``write_bytes_atomic``)."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def _jsonable(obj: Any) -> Any:
+    """numpy scalars/arrays to Python, non-finite floats to None (strict JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> Path:
+    """Atomically write ``obj`` as strict JSON (numpy values converted, NaN/Inf written as
+    ``null``)."""
+    text = json.dumps(_jsonable(obj), indent=indent, allow_nan=False) + "\n"
+    return write_text_atomic(path, text)
+
+
+@contextmanager
+def sigint_deferred():
+    """Defer SIGINT (Ctrl-C) while a chunk is written, so the bookkeeping of complete rows stays
+    consistent; the KeyboardInterrupt is raised right after. No-op off the main thread or where
+    ``pthread_sigmask`` does not exist."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None:
+        yield
+        return
+    old = mask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, old)
