@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from .base import Block, Port, as_array, as_gain_vector, require_positive
 

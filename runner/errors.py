@@ -72,3 +72,7 @@ class FMUError(FmuloopError, RuntimeError):
         if t is not None:
             parts.append(f"at t = {t:.6g} s")
         super().__init__(": ".join([", ".join(parts), msg]) if msg else ", ".join(parts))
+
+
+class OutputError(FmuloopError, OSError):
+    """Results cannot be written (output folder not creatable, disk full, ...)."""

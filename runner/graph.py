@@ -125,7 +125,7 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
     # --- wires -> input views
     drivers: dict[tuple[str, str], Wire] = {}
     for w in wires:
-        for ref, side in ((w.src, "source"), (w.dst, "destination")):
+        for ref in (w.src, w.dst):
             if ref.block not in blocks:
                 raise lm.error(w.path, f"unknown block {ref.block!r} (blocks: "
                                        f"{', '.join(blocks)})", repr(w.text))

@@ -146,8 +146,8 @@ def merge_extends(data: dict, lm: LineMap, parent: dict, plm: LineMap) -> dict:
     and ``blocks`` merge by key (a block given in the child replaces the parent's block
     whole, so a plant can change type); ``connections``, ``log``, ``tables`` and ``plots``
     given in the child replace the parent's; ``description`` is the child's."""
-    out = {k: v for k, v in parent.items()}
-    for k, v in parent.items():
+    out = dict(parent)
+    for k in parent:
         if k not in data:
             _inherit(lm, plm, (k,))
     for k, v in data.items():

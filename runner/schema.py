@@ -12,7 +12,6 @@ from typing import Any, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, ValidationError
 
-from .errors import DiagramError
 from .loader import LineMap
 
 FIXED_STEP_SOLVERS = ("euler", "rk4")

@@ -7,17 +7,15 @@ metrics over what was run, the resolved diagram and the versions that made it.
 """
 from __future__ import annotations
 
-import math
 import platform
 import time
 from importlib import metadata
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from .api import Diagram, RunResult, build, resolve_ref
-from .errors import FmuloopError
+from .errors import FmuloopError, OutputError
 from .master import Interrupted, Master, Progress
 from .metrics import MetricSpec, Metrics, check_window
 from .results import Recorder, write_json_atomic, write_text_atomic
@@ -114,54 +112,18 @@ class RunSession:
         d, sim = self.d, self.d.spec.simulation
         blocks, plan = build(d)
         rec = None
-        prog = None
         try:
             cols, views = self._log_columns(plan)
             metrics = self._metrics(plan)
             if self.plots and self.out is not None:
                 self._check_plots(cols)
-            if self.out is not None:
-                self.out.mkdir(parents=True, exist_ok=True)
-                self._write_resolved()
-            rec = Recorder(self.out, cols, views, log_interval=sim.log_interval, fmt=sim.format)
-            on_record = _fan_out(rec, metrics)
-
-            prog = Progress(sim.start_time, sim.stop_time, enabled=self.progress)
+            rec = self._open_outputs(cols, views)
             master = Master(plan, t0=sim.start_time, t1=sim.stop_time, h=sim.step,
-                            solver=sim.solver, seed=sim.seed, on_record=on_record,
+                            solver=sim.solver, seed=sim.seed, on_record=_fan_out(rec, metrics),
                             solver_options={"rtol": sim.rtol, "atol": sim.atol,
-                                            "max_step": sim.max_step},
-                            progress=prog if self.progress else None)
-            wall = time.perf_counter()
-            ok = False
-            failure: BaseException | None = None
-            try:
-                master.start()
-                master.run()
-                ok = True
-            except KeyboardInterrupt as err:
-                failure = Interrupted(f"interrupted at t = {master.t:.6g} s; results up to "
-                                      "there were written")
-                failure.__cause__ = err
-            except BaseException as err:
-                failure = err
-            finally:
-                wall = time.perf_counter() - wall
-                prog.close()
-                try:
-                    master.stop()
-                except BaseException as err:
-                    failure = failure or err
-            rec.close(ok=ok)
-            mvals = metrics.results()
-            files = []
-            if self.out is not None:
-                files.append(write_json_atomic(self.out / "metrics.json", mvals))
-                info = {"status": "ok" if ok else f"failed: {failure}",
-                        "t_end": master.t, "steps": master.n, "wall_time_s": wall,
-                        "events": [{"t": te, "kind": k} for te, k in master.events],
-                        "versions": versions(), "diagram": d.file}
-                files.append(write_json_atomic(self.out / "run.json", info))
+                                            "max_step": sim.max_step})
+            failure, wall = self._integrate(master)
+            files = self._publish(rec, metrics, master, failure, wall)
             if failure is not None:
                 if isinstance(failure, FmuloopError) and self.out is not None:
                     failure.args = (str(failure) + f" [partial results in {self.out}]",)
@@ -171,11 +133,73 @@ class RunSession:
                 from .plots import make_plots, signal_lookup
                 files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t,
                                     signal_lookup(cols, signals), self.out)
-            return RunResult(t, signals, mvals, self.out, files, wall, master.n, master.events,
-                             self.notes)
+            return RunResult(t, signals, metrics.results(), self.out, files, wall, master.n,
+                             master.events, self.notes)
         finally:
             if rec is not None and not rec.closed:
                 rec.close(ok=False)
+
+    def _open_outputs(self, cols, views) -> Recorder:
+        """Create the output folder, write the resolved diagram, open the recorder."""
+        sim = self.d.spec.simulation
+        try:
+            if self.out is not None:
+                self.out.mkdir(parents=True, exist_ok=True)
+                self._write_resolved()
+            return Recorder(self.out, cols, views, log_interval=sim.log_interval,
+                            fmt=sim.format)
+        except OSError as err:
+            raise OutputError(f"cannot write results to {self.out}: {err}") from err
+
+    def _integrate(self, master: Master) -> tuple[BaseException | None, float]:
+        """Start, run and stop the master; return the failure (if any) and the wall time.
+        Blocks are always stopped (FMU instances freed)."""
+        sim = self.d.spec.simulation
+        prog = Progress(sim.start_time, sim.stop_time, enabled=self.progress)
+        master.progress = prog if self.progress else None
+        failure: BaseException | None = None
+        wall = time.perf_counter()
+        try:
+            master.start()
+            master.run()
+        except KeyboardInterrupt as err:
+            failure = Interrupted(f"interrupted at t = {master.t:.6g} s; results up to there "
+                                  "were written")
+            failure.__cause__ = err
+        except OSError as err:
+            failure = err if isinstance(err, FmuloopError) else OutputError(
+                f"writing results to {self.out} failed at t = {master.t:.6g} s: {err}")
+            failure.__cause__ = err
+        except BaseException as err:
+            failure = err
+        finally:
+            wall = time.perf_counter() - wall
+            prog.close()
+            try:
+                master.stop()
+            except BaseException as err:
+                failure = failure or err
+        return failure, wall
+
+    def _publish(self, rec, metrics, master, failure, wall) -> list[Path]:
+        """Close the signal file and write metrics.json and run.json (also after a failure:
+        everything up to the last good step)."""
+        files = []
+        try:
+            rec.close(ok=failure is None)
+            if self.out is None:
+                return files
+            files.append(write_json_atomic(self.out / "metrics.json", metrics.results()))
+            info = {"status": "ok" if failure is None else f"failed: {failure}",
+                    "t_end": master.t, "steps": master.n, "wall_time_s": wall,
+                    "events": [{"t": te, "kind": k} for te, k in master.events],
+                    "versions": versions(), "diagram": self.d.file}
+            files.append(write_json_atomic(self.out / "run.json", info))
+        except OSError as err:
+            if failure is not None:         # report the first problem, the run's own
+                return files
+            raise OutputError(f"cannot write results to {self.out}: {err}") from err
+        return files
 
     def _write_resolved(self) -> None:
         d = self.d

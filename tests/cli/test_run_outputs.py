@@ -134,3 +134,12 @@ def test_graph_command_draws_png(tmp_path):
     p = subprocess.run(CMD + ["graph", str(f), "-o", str(png)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_unwritable_output_folder_is_a_clear_error(tmp_path):
+    f = write(tmp_path)
+    (tmp_path / "file").write_text("x")
+    p = subprocess.run(CMD + ["run", str(f), "--out", str(tmp_path / "file" / "out")],
+                       capture_output=True, text=True)
+    assert p.returncode == 1 and "Traceback" not in p.stderr
+    assert "cannot write results" in p.stderr and "file/out" in p.stderr

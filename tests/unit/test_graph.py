@@ -2,7 +2,6 @@
 reported with their ports."""
 from __future__ import annotations
 
-import random
 
 import pytest
 from hypothesis import given, settings
