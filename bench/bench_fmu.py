@@ -12,7 +12,8 @@ if missing). One "step" = set the 2 torque inputs, doStep(t, 1 ms), get the 4 ou
 (c)  model exchange: ``FMUBlock.output`` + ``FMUBlock.derivative`` once (one solver stage)
 
 (d)  the whole engine (``run_diagram``) on a diagram source -> CS FMU, nothing logged: the
-     same work as (a) plus the master's schedule, checks and recording hooks
+     same work as (a) plus the master's schedule, checks and recording hooks (marginal cost
+     per step: runs of n and 2n steps, so loading the FMU and building the plan cancel)
 (e)  the same with the plant's 4 outputs logged (in memory)
 
 Then the native plant against the FMU plant inside the engine, on diagrams/pd_robot.yaml
@@ -52,7 +53,8 @@ def _interleaved(loops: dict, steps: int, rounds: int) -> dict:
         for k, fn in loops.items():
             t0 = time.perf_counter()
             fn(steps)
-            best[k] = min(best[k], (time.perf_counter() - t0) / steps * 1e6)
+            el = fn.last if getattr(fn, "marginal", False) else time.perf_counter() - t0
+            best[k] = min(best[k], el / steps * 1e6)
     return best
 
 
@@ -178,12 +180,24 @@ def source_to_fmu(path: Path, log: bool) -> dict:
 
 
 def engine_loop(diagram: dict | Path, overrides=()):
-    """us/step of run_diagram (build included; best of the rounds)."""
+    """The whole engine through ``run_diagram``. Setup (loading and instantiating the FMU,
+    building the plan: a few ms) is taken out by timing runs of n and 2n steps and charging
+    only the difference: the marginal cost per step. ``loop(n)`` runs 2n + n steps; the
+    reported time is rescaled by _interleaved's division by n."""
     from fmuloop.runner.api import load_diagram, run_diagram
 
-    def loop(n):
+    def timed(n):
         d = load_diagram(diagram, [f"simulation.stop_time={n * 1e-3:g}", *overrides])
+        t0 = time.perf_counter()
         run_diagram(d, plots=False)
+        return time.perf_counter() - t0
+
+    def loop(n):
+        marginal = timed(2 * n) - timed(n)          # seconds for n steps, setup cancelled
+        # _interleaved times this whole call; sleep-free correction: report via attribute
+        loop.last = marginal
+    loop.last = 0.0
+    loop.marginal = True
     return loop, lambda: None
 
 
