@@ -2,6 +2,7 @@
 
     fmuloop run DIAGRAM [--out DIR] [--set KEY=VALUE ...] [--no-plots]
     fmuloop validate DIAGRAM [--set KEY=VALUE ...]
+    fmuloop sweep DIAGRAM SWEEP [--out DIR] [--workers N] [--scheduler ADDRESS] [--plots]
     fmuloop graph DIAGRAM -o FILE.png
     fmuloop schema [-o FILE.json]
     fmuloop blocks
@@ -14,10 +15,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from .errors import FmuloopError
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return n
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -38,6 +50,16 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     diagram_cmd("validate", "check a diagram without running it")
+    w = diagram_cmd("sweep", "run a grid or list of parameter variants in parallel; one "
+                    "summary table")
+    w.add_argument("sweep", help="sweep YAML file (grid: / variants: / metrics:)")
+    w.add_argument("--out", "-o", help="output folder (default: results/<diagram name>-sweep)")
+    w.add_argument("--workers", "-j", type=_positive_int, metavar="N",
+                   help="local worker processes (default: the number of CPUs)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this "
+                   "scheduler (e.g. tcp://10.0.0.5:8786) instead of local processes; needs "
+                   "pip install 'fmuloop[dask]' and an output folder the workers share")
+    w.add_argument("--plots", action="store_true", help="also write each variant's plots")
     g = diagram_cmd("graph", "draw the block diagram as a PNG")
     g.add_argument("-o", "--output", required=True, help="PNG file to write")
     s = sub.add_parser("schema", help="print the diagram JSON Schema")
@@ -71,6 +93,43 @@ def _run(a) -> int:
     if d.spec.tables:
         print(format_tables([t.model_dump() for t in d.spec.tables], res.metrics))
     print(f"results written to {out}/")
+    return 0
+
+
+def _sweep(a) -> int:
+    from .sweep import check_variants, format_summary, load_sweep, run_sweep, write_summary
+
+    if a.scheduler is not None and a.workers is not None:
+        raise FmuloopError("--workers is for local processes; with --scheduler the Dask "
+                           "cluster's workers run the variants")
+    sweep = load_sweep(a.sweep)
+    d, metric_names = check_variants(sweep, a.diagram, a.overrides)
+    out = Path(a.out) if a.out else Path("results") / f"{d.name}-sweep"
+    n, count = len(sweep.variants), [0]
+    where = f"the Dask cluster at {a.scheduler}" if a.scheduler else \
+        f"{min(n, a.workers or os.cpu_count() or 1)} local process(es)"
+    print(f"fmuloop: sweep: {n} variant(s) of {d.file} on {where}", file=sys.stderr)
+
+    def report(v, r):
+        count[0] += 1
+        extra = f" ({r['wall']:.1f} s)" if r["status"] == "ok" else f": {r['message']}"
+        print(f"fmuloop: sweep: [{count[0]}/{n}] {v.name} {r['status']}{extra}",
+              file=sys.stderr)
+
+    rows, interrupted = run_sweep(sweep, a.diagram, a.overrides, out, workers=a.workers,
+                                  scheduler=a.scheduler, plots=a.plots, on_result=report)
+    files = write_summary(out, rows, sweep.keys, metric_names)
+    print(format_summary(rows, sweep.keys, metric_names))
+    failed = [r["variant"] for r in rows if r["status"] != "ok"]
+    print(f"summary written to {files[0]} and {files[1].name}; runs in {out}/<variant>/")
+    if interrupted:
+        print(f"fmuloop: sweep interrupted; {n - len(failed)} of {n} variant(s) finished",
+              file=sys.stderr)
+        return 130
+    if failed:
+        print(f"fmuloop: error: {len(failed)} of {n} variant(s) failed: {', '.join(failed)}",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -149,8 +208,8 @@ def _fmu(a) -> int:
     return 0
 
 
-COMMANDS = {"run": _run, "validate": _validate, "graph": _graph, "schema": _schema,
-            "blocks": _blocks, "fmu": _fmu}
+COMMANDS = {"run": _run, "validate": _validate, "sweep": _sweep, "graph": _graph,
+            "schema": _schema, "blocks": _blocks, "fmu": _fmu}
 
 
 def main(argv: list[str] | None = None) -> int:
