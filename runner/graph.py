@@ -97,6 +97,17 @@ def _check_shape(name: str, what: str, shp: tuple) -> None:
         raise WiringError(f"block {name!r}: {what} has invalid shape {shp}")
 
 
+def _check_end(w: Wire, ref: PortRef, have: dict, other: dict, kind: str, lm: LineMap) -> None:
+    """The wire's end ``ref`` must be a port of the right direction (``kind``)."""
+    if ref.port in have[ref.block]:
+        return
+    opposite = "input" if kind == "output" else "output"
+    hint = f" (it is an {opposite}: wires go output -> input)" \
+        if ref.port in other[ref.block] else ""
+    raise lm.error(w.path, f"{ref.block!r} has no {kind} port {ref.port!r}{hint}; "
+                           f"{kind}s: {', '.join(have[ref.block]) or 'none'}", repr(w.text))
+
+
 def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan:
     """Allocate buffers, resolve every wire to a view, and order the blocks."""
     # --- shapes and buffers
@@ -129,18 +140,8 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
             if ref.block not in blocks:
                 raise lm.error(w.path, f"unknown block {ref.block!r} (blocks: "
                                        f"{', '.join(blocks)})", repr(w.text))
-        if w.src.port not in outs[w.src.block]:
-            hint = " (it is an input: wires go output -> input)" \
-                if w.src.port in ins[w.src.block] else ""
-            raise lm.error(w.path, f"{w.src.block!r} has no output port {w.src.port!r}{hint}; "
-                                   f"outputs: {', '.join(outs[w.src.block]) or 'none'}",
-                           repr(w.text))
-        if w.dst.port not in ins[w.dst.block]:
-            hint = " (it is an output: wires go output -> input)" \
-                if w.dst.port in outs[w.dst.block] else ""
-            raise lm.error(w.path, f"{w.dst.block!r} has no input port {w.dst.port!r}{hint}; "
-                                   f"inputs: {', '.join(ins[w.dst.block]) or 'none'}",
-                           repr(w.text))
+        _check_end(w, w.src, outs, ins, "output", lm)
+        _check_end(w, w.dst, ins, outs, "input", lm)
         if not w.dst.whole:
             raise lm.error(w.path, f"{w.dst} : a destination must be a whole input port; "
                                    "gather signals with a 'mux' block", repr(w.text))
