@@ -123,8 +123,15 @@ class Master:
         self._eval_derivs = straight_line(self._derivs)
         self._eval_stage = straight_line(self._cont_out + self._derivs)
         self._eval_outputs = straight_line(self._cont_out)
-        self._run_pass = tuple(straight_line(p) for p in self._passes)
-        self._run_updates = tuple(straight_line(u) if u else None for u in self._updates)
+        compiled: dict = {}             # the hit pattern repeats only a few distinct passes
+
+        def once(calls):
+            key = tuple((id(c[0].__self__), c[0].__name__) for c in calls)
+            if key not in compiled:
+                compiled[key] = straight_line(calls)
+            return compiled[key]
+        self._run_pass = tuple(once(p) for p in self._passes)
+        self._run_updates = tuple(once(u) if u else None for u in self._updates)
 
     # ------------------------------------------------------------------ setup
     def start(self) -> None:
