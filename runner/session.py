@@ -128,13 +128,13 @@ class RunSession:
                 if isinstance(failure, FmuloopError) and self.out is not None:
                     failure.args = (str(failure) + f" [partial results in {self.out}]",)
                 raise failure
-            t, signals = rec.arrays()
+            result = RunResult(rec.arrays, metrics.results(), self.out, files, wall, master.n,
+                               master.t, master.events, self.notes)
             if self.plots and self.out is not None and d.spec.plots:
                 from .plots import make_plots, signal_lookup
-                files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots], t,
-                                    signal_lookup(cols, signals), self.out)
-            return RunResult(t, signals, metrics.results(), self.out, files, wall, master.n,
-                             master.events, self.notes)
+                files += make_plots([p.model_dump(exclude_none=True) for p in d.spec.plots],
+                                    result.t, signal_lookup(cols, result.signals), self.out)
+            return result
         finally:
             if rec is not None and not rec.closed:
                 rec.close(ok=False)

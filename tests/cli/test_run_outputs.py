@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +144,25 @@ def test_unwritable_output_folder_is_a_clear_error(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 1 and "Traceback" not in p.stderr
     assert "cannot write results" in p.stderr and "file/out" in p.stderr
+
+
+def test_memory_stays_flat_for_a_long_run_to_disk(tmp_path):
+    """Peak RSS of a 100 s run (100k logged rows of 8 columns) equals that of a 2 s run: the
+    signals stream to disk and are not read back unless asked for."""
+    code = """
+import resource, sys
+from fmuloop.runner.api import load_diagram, run_diagram
+r = run_diagram(load_diagram(sys.argv[1], ['simulation.stop_time=' + sys.argv[2]]),
+                out_dir=sys.argv[3], plots=False)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+    diagram = str(Path(__file__).resolve().parents[2] / "diagrams" / "pd_robot.yaml")
+    peak = {}
+    for T in ("2", "100"):
+        p = subprocess.run([sys.executable, "-c", code, diagram, T, str(tmp_path / T)],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr
+        peak[T] = int(p.stdout.split()[-1])
+    rows = sum(1 for _ in open(tmp_path / "100" / "signals.csv")) - 1
+    assert rows == 100001
+    assert peak["100"] - peak["2"] < 10 * 1024, peak      # KiB: < 10 MB growth for 50x the rows
