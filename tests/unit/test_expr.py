@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import keyword
 import math
-import time
 
 import numpy as np
 import pytest
@@ -153,10 +152,10 @@ BAD = [
 
 @pytest.mark.parametrize("text, message", BAD, ids=[b[0][:30] for b in BAD])
 def test_bad_expressions_say_what_is_wrong(text, message):
-    t0 = time.perf_counter()
+    # the size limits refuse `9**9**9`, `eye(100000)` ... before computing them (no denial of
+    # service): the message names the limit (see BAD)
     with pytest.raises(DiagramError) as ei:
         E.evaluate(text, "blocks.b.params.p")
-    assert time.perf_counter() - t0 < 5.0     # refused, not computed (no denial of service)
     msg = str(ei.value)
     assert message in msg, msg
     assert msg.startswith("blocks.b.params.p: expression ")

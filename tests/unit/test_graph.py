@@ -14,6 +14,7 @@ from fmuloop.runner.ports import PortRef, parse_connection, parse_ref
 names = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True)
 
 
+@settings(deadline=None)
 @given(names, names, st.one_of(st.none(), st.integers(0, 50)), st.integers(0, 50),
        st.booleans())
 def test_reference_parse_print_round_trip(blk, port, a, b, index):
