@@ -98,26 +98,43 @@ class Metrics:
 
     ``record(t)`` once per integration step (every step, after the outputs at ``t`` are
     evaluated, including the initial time); ``results()`` at any time after.
+
+    Internally the components of all metrics are laid out grouped by accumulator (sum of
+    squares for rms, sum for mean, running max for max_abs, last value for the final kinds), so
+    each accumulator updates one contiguous slice: one or two numpy calls per accumulator per
+    step, with a ``where=`` mask only while the metrics sharing it have different windows open.
     """
+
+    _GROUPS = ("sq", "sum", "max", "last")
+    _GROUP_OF = {"rms": "sq", "mean": "sum", "max_abs": "max", "final": "last",
+                 "final_abs": "last", "drift_norm": "last"}
 
     def __init__(self, specs: Sequence[MetricSpec]):
         self.specs = list(specs)
         names = [s.name for s in self.specs]
         if len(set(names)) != len(names):
             raise ValueError("Metrics: duplicate metric names")
-        widths = [s.signal.size for s in self.specs]
-        offs = np.concatenate([[0], np.cumsum(widths)]).astype(int)
-        self._slices = [slice(int(offs[i]), int(offs[i + 1])) for i in range(len(widths))]
-        n = int(offs[-1])
-        self._n = n
+        # layout: metrics ordered by accumulator group (stable), each metric one slice
+        order = sorted(range(len(self.specs)),
+                       key=lambda i: self._GROUPS.index(self._GROUP_OF[self.specs[i].kind]))
+        self._slices: list[slice] = [slice(0, 0)] * len(self.specs)
+        off = 0
+        self._group_range = {g: [None, None] for g in self._GROUPS}
+        for i in order:
+            w = self.specs[i].signal.size
+            self._slices[i] = slice(off, off + w)
+            g = self._group_range[self._GROUP_OF[self.specs[i].kind]]
+            g[0] = off if g[0] is None else g[0]
+            g[1] = off + w
+            off += w
+        n = self._n = off
         has_ref = any(s.reference is not None for s in self.specs)
         from fmuloop.runner.results import merge_views     # adjacent views -> one copy each
-        views = merge_views([s.signal for s in self.specs])
+        views = merge_views([self.specs[i].signal for i in order])
         if has_ref:
             self._zeros = np.zeros(n)
-            views += merge_views([s.reference if s.reference is not None
-                                  else self._zeros[self._slices[i]]
-                                  for i, s in enumerate(self.specs)])
+            views += merge_views([self.specs[i].reference if self.specs[i].reference is not None
+                                  else self._zeros[self._slices[i]] for i in order])
         self._views = tuple(views)
         self._g = np.zeros(sum(v.size for v in self._views))
         self._e = self._g[:n] if not has_ref else np.zeros(n)
@@ -129,16 +146,16 @@ class Metrics:
         self.acc_max = np.zeros(n)
         self.first = np.full(n, np.nan)
         self.last = np.full(n, np.nan)
-        kind = np.array([s.kind for s in self.specs for _ in range(s.signal.size)], dtype=object)
-        self._member = {k: (kind == k) for k in ("rms", "mean", "max_abs")}
-        self._member["last"] = np.isin(kind, ["final", "final_abs", "drift_norm"]) \
-            if n else np.zeros(0, bool)
         self._active = np.zeros(n, dtype=bool)
-        self._m_sq = np.zeros(n, bool)
-        self._m_sum = np.zeros(n, bool)
-        self._m_max = np.zeros(n, bool)
-        self._m_last = np.zeros(n, bool)
-        self._need_sq = self._need_sum = self._need_max = self._need_last = False
+        # per group: (e slice, tmp slice, accumulator slice, active-mask slice)
+        acc = {"sq": self.acc_sq, "sum": self.acc_sum, "max": self.acc_max, "last": self.last}
+        self._grp = {}
+        for g, (lo, hi) in self._group_range.items():
+            if lo is None:
+                lo = hi = 0
+            self._grp[g] = (self._e[lo:hi], self._tmp[lo:hi], acc[g][lo:hi],
+                            self._active[lo:hi])
+        self._mode = {g: 0 for g in self._GROUPS}     # 0 idle, 1 all active, 2 partly active
         self._any_active = False
         # window events: (threshold, metric index, is_open); t >= threshold fires
         ev = []
@@ -175,19 +192,37 @@ class Metrics:
             for sl in self._pending_first:
                 self.first[sl] = e[sl]
             self._pending_first = []
-        if self._need_sq:
-            np.multiply(e, e, out=self._tmp)
-            np.add(self.acc_sq, self._tmp, out=self.acc_sq, where=self._m_sq)
-        if self._need_sum:
-            np.add(self.acc_sum, e, out=self.acc_sum, where=self._m_sum)
-        if self._need_max:
-            np.abs(e, out=self._tmp)
-            np.maximum(self.acc_max, self._tmp, out=self.acc_max, where=self._m_max)
-        if self._need_last:
-            np.copyto(self.last, e, where=self._m_last)
+        mode, grp = self._mode, self._grp
+        m = mode["sq"]
+        if m:
+            es, tmp, acc, act = grp["sq"]
+            np.multiply(es, es, out=tmp)
+            if m == 1:
+                acc += tmp
+            else:
+                np.add(acc, tmp, out=acc, where=act)
+        m = mode["sum"]
+        if m:
+            es, tmp, acc, act = grp["sum"]
+            if m == 1:
+                acc += es
+            else:
+                np.add(acc, es, out=acc, where=act)
+        m = mode["max"]
+        if m:
+            es, tmp, acc, act = grp["max"]
+            np.abs(es, out=tmp)
+            np.maximum(acc, tmp, out=acc, where=act if m == 2 else True)
+        m = mode["last"]
+        if m:
+            es, tmp, acc, act = grp["last"]
+            if m == 1:
+                acc[...] = es
+            else:
+                np.copyto(acc, es, where=act)
 
     def _advance(self, t: float) -> None:
-        """Open/close the windows whose edge ``t`` has passed; refresh the masks."""
+        """Open/close the windows whose edge ``t`` has passed; refresh the group modes."""
         ev = self._events
         while self._ev_i < len(ev) and t >= ev[self._ev_i][0]:
             _, i, is_open = ev[self._ev_i]
@@ -203,12 +238,8 @@ class Metrics:
                 self._active[sl] = False
             self._ev_i += 1
         self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
-        np.logical_and(self._active, self._member["rms"], out=self._m_sq)
-        np.logical_and(self._active, self._member["mean"], out=self._m_sum)
-        np.logical_and(self._active, self._member["max_abs"], out=self._m_max)
-        np.logical_and(self._active, self._member["last"], out=self._m_last)
-        self._need_sq, self._need_sum = bool(self._m_sq.any()), bool(self._m_sum.any())
-        self._need_max, self._need_last = bool(self._m_max.any()), bool(self._m_last.any())
+        for g, (es, tmp, acc, act) in self._grp.items():
+            self._mode[g] = 0 if act.size == 0 or not act.any() else (1 if act.all() else 2)
         self._any_active = bool(self._active.any())
 
     # ---------------------------------------------------------------- report
