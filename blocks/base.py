@@ -17,6 +17,7 @@ declaration order) and fill them in place:
 
 * ``output(t, x, u, y)`` and ``derivative(t, x, u, dx)`` are pure: they must not mutate ``self``;
 * ``update(t, x, u)`` (sampled blocks only) changes held discrete state;
+* ``accept(t, x, u)`` (optional) runs at every grid point after the outputs: input history;
 * ``start(t0, rng)`` resets held state and returns initial continuous states (missing: zeros);
 * ``initialize(t0, x, u)`` (optional) sets initial states from the initial inputs;
 * ``stop()`` releases resources (always called, also after a failure).
@@ -137,6 +138,11 @@ class Block:
 
     def update(self, t, x, u) -> None:
         """Sampled blocks: advance held state at a sample hit (after all outputs)."""
+
+    def accept(self, t, x, u) -> None:
+        """Optional: called at every grid point of the run after all outputs (and before the
+        sampled updates), with the inputs valid; blocks that keep a history of their inputs
+        (delay lines) store it here. Not called inside solver stages."""
 
     def stop(self) -> None:
         """Release resources; called once at the end of every run, also after a failure."""

@@ -19,6 +19,7 @@ FAMILIES = (
     "fmuloop.blocks.baseline_observers",
     "fmuloop.blocks.estimators",
     "fmuloop.blocks.noise",
+    "fmuloop.blocks.delays",
     "fmuloop.fmus.block",
 )
 

@@ -175,6 +175,8 @@ def make_block(d: Diagram, name: str) -> Block:
                            lm.line(("blocks", name)), f"block {name!r}") from err
     if getattr(blk, "inherit_sample_period", False) and blk.sample_period is None:
         blk.sample_period = d.spec.simulation.step
+    if getattr(blk, "uses_grid_step", False):
+        blk.grid_step = d.spec.simulation.step
     return blk
 
 

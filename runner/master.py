@@ -6,8 +6,9 @@ Semantics (like Simulink/Scicos):
   by the chosen solver; inside each solver stage the continuous blocks' outputs are evaluated in
   feedthrough order, then their derivatives;
 * at grid point ``t_n = t0 + n h`` all outputs are evaluated (sampled blocks whose sample hit is
-  ``n % m == 0`` included, others held), the signals are recorded, then the hitting sampled
-  blocks (and co-simulation FMUs) ``update``;
+  ``n % m == 0`` included, others held), the signals are recorded, blocks keeping an input
+  history ``accept`` the grid point (delay lines), then the hitting sampled blocks (and
+  co-simulation FMUs) ``update``;
 * time events, state events (sign changes of event indicators, located by bisection on the
   step) and step events of model-exchange FMUs are handled inside the step;
 * after every step one finiteness check of states and signals; a NaN/Inf stops the run with a
@@ -131,6 +132,10 @@ class Master:
                 compiled[key] = straight_line(calls)
             return compiled[key]
         self._run_pass = tuple(once(p) for p in self._passes)
+        base_accept = Block.accept
+        accepting = tuple((s.blk.accept, s.x, s.u) for s in self.plan.slots
+                          if type(s.blk).accept is not base_accept)
+        self._run_accept = straight_line(accepting) if accepting else None
         self._run_updates = tuple(once(u) if u else None for u in self._updates)
 
     # ------------------------------------------------------------------ setup
@@ -173,6 +178,7 @@ class Master:
     def _run(self) -> None:
         plan, h, t0, N = self.plan, self.h, self.t0, self.N
         run_pass, run_updates, L = self._run_pass, self._run_updates, self._L
+        run_accept = self._run_accept
         solver, on_record = self.solver, self.on_record
         values = plan.values
         zeros = np.zeros(values.size)
@@ -196,6 +202,8 @@ class Master:
             on_record(n, t)
             if n == N:
                 break
+            if run_accept is not None:
+                run_accept(t)
             if has_sampled:
                 ups = run_updates[n % L]
                 if ups is not None:

@@ -238,7 +238,7 @@ class Metrics:
                 self._active[sl] = False
             self._ev_i += 1
         self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
-        for g, (es, tmp, acc, act) in self._grp.items():
+        for g, (_e, _tmp, _acc, act) in self._grp.items():
             self._mode[g] = 0 if act.size == 0 or not act.any() else (1 if act.all() else 2)
         self._any_active = bool(self._active.any())
 

@@ -1,0 +1,139 @@
+"""Delay lines: a signal delayed by a time-varying delay, from its stored history (Chapter 6)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fmuloop.runner.errors import NonFiniteError, SolverError
+
+from .base import Block, Port, as_count
+from .sources import _EVAL_ERRORS, _compile
+
+
+class DelayLine(Block):
+    """Time-varying input delay u_tau(t) = u(t - tau(t)) from the stored input history.
+
+    Equations
+    ---------
+    u_tau(t) = u(t - tau(t)), the plant-side delayed input of (6-1)/(6-52); u(s) = 0 for s before
+    the start time; tau(t) > 0 with |tau'(t)| < max_rate (Assumption 6.2: 1/3).
+
+    Ports
+    -----
+    u : (n,) the signal to delay.  u_tau : (n,) the delayed signal (no direct feedthrough).
+
+    States
+    ------
+    none; the history of u at the grid points is held (``accept`` hook of the block contract).
+
+    Parameters
+    ----------
+    n : int >= 1, width.
+    tau_ms : str, the delay in milliseconds as a time expression, e.g. "2*sin(t/10) + 10".
+    max_rate : float in (0, 1), bound on |tau'(t)| (default 1/3, Assumption 6.2).
+
+    Choices
+    -------
+    * History is kept at the simulation grid points and interpolated linearly between them.
+    * The delay must be at least one simulation step (then u_tau never reads the current
+      input, so the block has no feedthrough and breaks algebraic loops); a shorter delay
+      stops the run with an error naming the block and the time.
+    * tau(t) > 0 and |tau'(t)| < max_rate are checked at every grid point with the exact
+      derivative of the expression (``params.max_rate``); a violation stops the run.
+    """
+
+    in_ports = {"u": Port("n")}
+    out_ports = {"u_tau": Port("n")}
+    feedthrough = {}
+    uses_grid_step = True
+
+    def __init__(self, *, n: int = 2, tau_ms: str = "10", max_rate: float = 1.0 / 3.0):
+        self.n = as_count(self, "n", n)
+        self.fn = _compile(self, "tau_ms", tau_ms)
+        if self.fn.n != 1:
+            raise self.param_error("tau_ms", "must be one expression (the same delay for "
+                                             "every channel)")
+        if not 0.0 < float(max_rate) < 1.0:
+            raise self.param_error("max_rate", f"must be in (0, 1), got {max_rate!r}")
+        self.max_rate = float(max_rate)
+        self.grid_step: float | None = None          # set by the runner (simulation.step)
+        self._hist = np.zeros((0, self.n))
+        self._t0 = 0.0
+        self._count = 0                               # grid points stored
+
+    def start(self, t0, rng):
+        if not self.grid_step:
+            raise SolverError(f"block {self.name!r}: the delay line needs the simulation step")
+        self._t0 = float(t0)
+        tau0 = self._tau(t0)[0]
+        cap = 16 + 2 * int(math.ceil(max(tau0, self.grid_step) / self.grid_step))
+        self._hist = np.zeros((cap, self.n))
+        self._count = 0
+        return None
+
+    def _tau(self, t: float) -> tuple[float, float]:
+        """(tau(t), tau'(t)) in seconds and s/s."""
+        try:
+            v = self.fn.values(t)
+        except _EVAL_ERRORS as err:
+            raise NonFiniteError(self.name, f"delay tau_ms = {self.fn.texts[0]!r} ({err})",
+                                 t) from err
+        return 1e-3 * v[0], 1e-3 * v[1]
+
+    def output(self, t, x, u, y):
+        out = y[0]
+        tau = self._tau(t)[0]
+        if not tau > 0.0:
+            self._bound_error(t, tau, None)
+        s = (t - tau - self._t0) / self.grid_step       # position in grid steps
+        r = round(s)
+        if abs(s - r) < 1e-9:                            # on a grid point up to rounding
+            s = float(r)
+        if s < 0.0:
+            out[:] = 0.0                                 # inputs before the start are zero
+            return
+        k = int(s)
+        frac = s - k
+        last = self._count - 1
+        if k > last or (k == last and frac > 1e-9):
+            raise SolverError(f"block {self.name!r}: delay {1e3 * tau:.6g} ms at t = {t:.6g} s "
+                              f"is shorter than the simulation step "
+                              f"{1e3 * self.grid_step:g} ms; choose a smaller step")
+        cap = self._hist.shape[0]
+        if last - k >= cap - 1:
+            raise SolverError(f"block {self.name!r}: history too short at t = {t:.6g} s")
+        a = self._hist[k % cap]
+        if frac <= 1e-12:
+            out[:] = a
+        else:
+            b = self._hist[(k + 1) % cap]
+            np.subtract(b, a, out=out)
+            out *= frac
+            out += a
+
+    def accept(self, t, x, u):
+        """Store u(t) at grid point t; check the delay bounds; grow the history if needed."""
+        tau, dtau = self._tau(t)
+        if not tau > 0.0 or not abs(dtau) < self.max_rate:
+            self._bound_error(t, tau, dtau)
+        need = int(math.ceil(tau / self.grid_step)) + 4
+        cap = self._hist.shape[0]
+        if need >= cap:
+            self._grow(max(2 * cap, need + 16))
+        self._hist[self._count % self._hist.shape[0]] = u[0]
+        self._count += 1
+
+    def _bound_error(self, t: float, tau: float, dtau: float | None):
+        rate = "" if dtau is None else f", tau' = {dtau:.4g}"
+        raise SolverError(f"block {self.name!r}: at t = {t:.6g} s the delay tau = "
+                          f"{1e3 * tau:.6g} ms{rate}; required tau > 0 and |tau'| < "
+                          f"{self.max_rate:.4g} (Assumption 6.2)")
+
+    def _grow(self, cap: int) -> None:
+        """Reallocate the ring (rare: only when the delay grows past the capacity)."""
+        old, n_old = self._hist, self._hist.shape[0]
+        new = np.zeros((cap, self.n))
+        for k in range(max(0, self._count - n_old), self._count):
+            new[k % cap] = old[k % n_old]
+        self._hist = new
