@@ -101,11 +101,14 @@ class Metrics:
 
     Internally the components of all metrics are laid out grouped by accumulator (sum of
     squares for rms, sum for mean, running max for max_abs, last value for the final kinds), so
-    each accumulator updates one contiguous slice: one or two numpy calls per accumulator per
-    step, with a ``where=`` mask only while the metrics sharing it have different windows open.
+    each accumulator updates one contiguous slice: one or two numpy calls per active
+    accumulator per step, masked only while the metrics sharing it have different windows open.
     """
 
     _GROUPS = ("sq", "sum", "max", "last")
+    #: per group: pre-transform (0 none, 1 square, 2 abs) and how it combines into its
+    #: accumulator (None: the last value replaces it)
+    _OPS = {"sq": (1, np.add), "sum": (0, np.add), "max": (2, np.maximum), "last": (0, None)}
     _GROUP_OF = {"rms": "sq", "mean": "sum", "max_abs": "max", "final": "last",
                  "final_abs": "last", "drift_norm": "last"}
 
@@ -155,7 +158,7 @@ class Metrics:
                 lo = hi = 0
             self._grp[g] = (self._e[lo:hi], self._tmp[lo:hi], acc[g][lo:hi],
                             self._active[lo:hi])
-        self._mode = {g: 0 for g in self._GROUPS}     # 0 idle, 1 all active, 2 partly active
+        self._ops: tuple = ()       # (pre, e, tmp, acc, where, combine) of active groups
         self._any_active = False
         # window events: (threshold, metric index, is_open); t >= threshold fires
         ev = []
@@ -192,34 +195,20 @@ class Metrics:
             for sl in self._pending_first:
                 self.first[sl] = e[sl]
             self._pending_first = []
-        mode, grp = self._mode, self._grp
-        m = mode["sq"]
-        if m:
-            es, tmp, acc, act = grp["sq"]
-            np.multiply(es, es, out=tmp)
-            if m == 1:
-                acc += tmp
+        # the active accumulators, prepared by _advance: no dict lookups per step
+        for pre, es, tmp, acc, where, combine in self._ops:
+            if pre == 1:
+                np.multiply(es, es, out=tmp)
+                v = tmp
+            elif pre == 2:
+                np.abs(es, out=tmp)
+                v = tmp
             else:
-                np.add(acc, tmp, out=acc, where=act)
-        m = mode["sum"]
-        if m:
-            es, tmp, acc, act = grp["sum"]
-            if m == 1:
-                acc += es
+                v = es
+            if combine is None:
+                np.copyto(acc, v, where=where)
             else:
-                np.add(acc, es, out=acc, where=act)
-        m = mode["max"]
-        if m:
-            es, tmp, acc, act = grp["max"]
-            np.abs(es, out=tmp)
-            np.maximum(acc, tmp, out=acc, where=act if m == 2 else True)
-        m = mode["last"]
-        if m:
-            es, tmp, acc, act = grp["last"]
-            if m == 1:
-                acc[...] = es
-            else:
-                np.copyto(acc, es, where=act)
+                combine(acc, v, out=acc, where=where)
 
     def _advance(self, t: float) -> None:
         """Open/close the windows whose edge ``t`` has passed; refresh the group modes."""
@@ -238,8 +227,13 @@ class Metrics:
                 self._active[sl] = False
             self._ev_i += 1
         self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
-        for g, (_e, _tmp, _acc, act) in self._grp.items():
-            self._mode[g] = 0 if act.size == 0 or not act.any() else (1 if act.all() else 2)
+        ops = []
+        for g, (es, tmp, acc, act) in self._grp.items():
+            if act.size == 0 or not act.any():
+                continue
+            pre, combine = self._OPS[g]
+            ops.append((pre, es, tmp, acc, True if act.all() else act, combine))
+        self._ops = tuple(ops)
         self._any_active = bool(self._active.any())
 
     # ---------------------------------------------------------------- report
