@@ -57,7 +57,7 @@ def structure_key(source: str, code_digest: str, signature: str) -> str:
     own = "".join(Path(m.__file__).read_text() for m in (codegen, jit, sys.modules[__name__]))
     parts = [f"format {FORMAT}", source, code_digest, signature, own,
              f"python {platform.python_version()} {sys.implementation.cache_tag}",
-             f"numba {numba.__version__} numpy {numpy.__version__}",
+             f"numba {numba.__version__} numpy {numpy.__version__} opt {jit.opt_level()}",
              f"cpu {ll.get_host_cpu_name()} {ll.get_host_cpu_features().flatten()}"]
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()
 

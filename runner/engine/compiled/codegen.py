@@ -8,10 +8,14 @@ their hits, then one step of the explicit Runge-Kutta tableau (stage 0 reuses th
 ``t_n``; each later stage evaluates the continuous outputs in visit order, then the
 derivatives).
 
-Every (block, method) gets a small call function that carves the block's views out of the
-buffers (``values``, ``DX``, and ``zeros`` for unconnected inputs) at the plan's offsets and
-calls its kernels; the loop calls those with the block's ``(p, w)``. So the loop's machine code
-stays small (numba passes a tuple of views as 7 values per array).
+The loop is one function, ``chunk``: every kernel is called from it directly, so numba builds,
+optimises and emits the loop's machine code once (a call function per block, or a wrapper
+around the loop, is one more library that numba optimises and emits again with everything it
+calls: the Chapter 4 loop compiled 35 s that way against 15-18 s now). The view tuples of each
+(block, method) are carved out of the buffers (``values``, ``DX``, and ``zeros`` for unconnected
+inputs) once, before the loop (views never move); a block's ``(p, w)`` is taken from ``data``
+at the call, where numba keeps it in registers (a variable that lives across the loop's blocks
+is a stack slot that LLVM's SROA pass must split, seconds on a diagram this size).
 
 What the source contains is the diagram's *structure*: which kernels are called on which views
 in which order. Everything else is data passed in: the blocks' parameter and work tuples,
@@ -95,7 +99,9 @@ class _Source:
         self.defs: list[str] = []
         self.lines: list[str] = []
         self.depth = 0
-        self.callers: dict[tuple[int, str], tuple[str, int]] = {}
+        self.view_names: dict[str, str] = {}            # "values[a:b], ..." -> its name
+        self.arguments: dict[tuple[int, str], str] = {}  # (slot, method) -> kernel arguments
+        self.prologue: list[str] = []                     # name = (views, ...) before the loop
 
     def __call__(self, line: str) -> None:
         self.lines.append("    " * self.depth + line)
@@ -135,43 +141,38 @@ class _Source:
         e = f"{name}[{off}:{off + v.size}]"
         return e if v.ndim == 1 else f"{e}.reshape({tuple(v.shape)})"
 
-    def caller(self, i: int, method: str) -> tuple[str, int]:
-        """(name, number of kernels) of the call function of slot i's method: it returns 0, or
-        k + 1 when kernel k returned a failing status."""
+    def args(self, i: int, method: str) -> str:
+        """The arguments after ``t`` of slot i's ``method`` kernels: its view tuples (named,
+        carved out in the prologue) and its ``(p, w)``."""
         key = (i, method)
-        if key in self.callers:
-            return self.callers[key]
-        s = self.plan.slots[i]
-        fns = kernel_functions(s.blk, method)
-        name = f"{method}_{i}"
-        lines = ["@njit(error_model='numpy', _nrt=False)",
-                 f"def {name}(t, values, DX, zeros, p, w):"]
-        for a in _ARGS[method]:
-            views = [self.view(v, a == "u") for v in getattr(s, a)]
-            lines.append(f"    {a} = ({''.join(e + ', ' for e in views)})")
-        args = ", ".join(["t", *_ARGS[method], "p", "w"])
-        for k, fn in enumerate(fns):
-            lines += [f"    if failed({self.kernel(fn)}({args})):", f"        return {k + 1}"]
-        lines += ["    return 0", "", ""]
-        self.defs += lines
-        self.callers[key] = (name, len(fns))
-        return self.callers[key]
+        if key not in self.arguments:
+            s = self.plan.slots[i]
+            names = []
+            for a in _ARGS[method]:
+                views = "".join(self.view(v, a == "u") + ", " for v in getattr(s, a))
+                if views not in self.view_names:
+                    self.view_names[views] = f"v{len(self.view_names)}"
+                    self.prologue.append(f"{self.view_names[views]} = ({views})")
+                names.append(self.view_names[views])
+            self.arguments[key] = ", ".join([*names, f"data[{i}][0]", f"data[{i}][1]"])
+        return self.arguments[key]
 
     def call(self, i: int, method: str, t: str, stage: int | None, ret: str = "") -> None:
         """Call slot i's method (a sampled block only at its hits); on a failing status return
         FAILED with its site, or ``ret``."""
-        if not kernel_functions(self.plan.slots[i].blk, method):
+        fns = kernel_functions(self.plan.slots[i].blk, method)
+        if not fns:
             return
-        name, nk = self.caller(i, method)
         sampled = self.plan.slots[i].sampled
         if sampled:
             self(f"if n % periods[{i}] == 0:")
             self.depth += 1
         site = len(self.out.sites)
-        self.out.sites += [Site(i, method, stage)] * nk
-        self(f"st = {name}({t}, values, DX, zeros, p_{i}, w_{i})")
-        self("if st != 0:")
-        self(f"    return {ret or f'n, r, FAILED, {site} + st - 1, {t}'}")
+        self.out.sites += [Site(i, method, stage)] * len(fns)
+        args = self.args(i, method)
+        for k, fn in enumerate(fns):
+            self(f"if failed({self.kernel(fn)}({t}, {args})):")
+            self(f"    return {ret or f'n, r, FAILED, {site + k}, {t}'}")
         if sampled:
             self.depth -= 1
 
@@ -186,20 +187,13 @@ def generate(plan) -> LoopSource:
     derivs = [i for i, s in enumerate(slots) if s.x and not s.sampled]
     w.out.accepting = [i for i, s in enumerate(slots) if kernel_functions(s.blk, "accept")]
 
-    w("@njit(cache=True, error_model='numpy', nogil=True)")
+    w("# no reference counting in the loop (see jit.KERNEL_OPTIONS): the caller owns the")
+    w("# arguments")
+    w("@njit(cache=True, error_model='numpy', nogil=True, _nrt=False)")
     w(f"def chunk({_SIG}):")
-    w(f"    return _loop({_SIG})")
-    w("")
-    w("")
-    w("# no reference counting in the loop (see jit.KERNEL_OPTIONS): chunk, its caller, owns")
-    w("# the arguments")
-    w("@njit(error_model='numpy', _nrt=False)")
-    w(f"def _loop({_SIG}):")
     w.depth = 1
-    w(f"({''.join(f'data_{i}, ' for i in range(len(slots)))}) = data")
-    for i in range(len(slots)):
-        w(f"p_{i}, w_{i} = data_{i}")
     w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")
+    at = len(w.lines)                        # the view tuples go here (known at the end)
     w("r = 0")
     w("st = 0")
     w("t = t0")
@@ -243,6 +237,7 @@ def generate(plan) -> LoopSource:
     consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
                                          ("MORE", MORE), ("SERVICE", SERVICE),
                                          ("FAILED", FAILED))]
+    w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
     return w.out
 

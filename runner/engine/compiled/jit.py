@@ -10,6 +10,8 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
   assignment, BLAS dot and clip are slow on tiny arrays; array expressions allocate);
 * ``failed(status)``: ``False`` for a kernel that returns nothing, ``status != 0`` for one
   that returns an int (the generated loop checks every call with it);
+* ``loop_options()``: numba's LLVM optimisation level 2 while a step loop compiles (unless
+  ``NUMBA_OPT`` is set): level 3 took 40 % longer on the Chapter 4 loop and ran it no faster;
 * ``jitable(fn)`` makes a kernel and every package function it calls by name compilable from
   the generated loop (``numba.extending.register_jitable``); ``code_digest(fns)`` hashes their
   byte code, so a changed kernel means a new cache entry.
@@ -19,7 +21,9 @@ from __future__ import annotations
 import hashlib
 import marshal
 import math
+import os
 import types as pytypes
+from contextlib import contextmanager
 
 from numba import types
 from numba.extending import overload, overload_method, register_jitable
@@ -172,6 +176,29 @@ def _flat_into(dst, off, a):
                 k += 1
         return k
     return flat2
+
+
+#: numba's LLVM optimisation level for the step loop when NUMBA_OPT does not say
+LOOP_OPT = 2
+
+
+def opt_level() -> int:
+    """The optimisation level a step loop is compiled at (part of its cache key)."""
+    from numba.core import config
+    return int(config.OPT) if "NUMBA_OPT" in os.environ else LOOP_OPT
+
+
+@contextmanager
+def loop_options():
+    """Compile at ``opt_level()``: numba reads ``config.OPT`` when it builds a pass manager
+    and leaves a value set in its config module alone (config.py); restored after."""
+    from numba.core import config
+    old = config.OPT
+    config.OPT = type(old)(opt_level())
+    try:
+        yield
+    finally:
+        config.OPT = old
 
 
 def failed(status) -> bool:

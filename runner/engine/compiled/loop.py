@@ -56,7 +56,7 @@ class CompiledMaster(Master):
 
     def _prepare(self) -> None:
         from fmuloop.runner.engine.compiled.cache import load_or_build, structure_key
-        from fmuloop.runner.engine.compiled.jit import code_digest
+        from fmuloop.runner.engine.compiled.jit import code_digest, loop_options
         import numba
 
         plan = self.plan
@@ -81,7 +81,9 @@ class CompiledMaster(Master):
         sig = str(numba.typeof(blocks)) + "|" + "|".join(str(numba.typeof(a))
                                                           for a in self._static)
         key = structure_key(self._src.text, code_digest(self._src.kernels), sig)
-        loaded = load_or_build(key, self._src.text, lambda fn: self._call(fn, 1, 0, -1, blocks))
+        with loop_options():
+            loaded = load_or_build(key, self._src.text,
+                                   lambda fn: self._call(fn, 1, 0, -1, blocks))
         self._chunk = loaded.chunk
         self.info = {"backend": "compiled", "cache": "built" if loaded.built else "loaded",
                      "prepare_s": round(loaded.seconds, 3), "key": key[:16]}
