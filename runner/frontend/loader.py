@@ -3,7 +3,9 @@ overrides (as texts ``key=value`` or from Python values) and the merge of an ``e
 parent."""
 from __future__ import annotations
 
+import copy
 import re
+from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -79,9 +81,25 @@ def as_overrides(overrides: Any) -> list[str]:
     return items
 
 
+#: parsed diagram files by (name, text), the most recent few (a sweep reads its diagram once
+#: per variant, and again in every worker)
+_PARSED: OrderedDict[tuple[str, str], tuple[Any, LineMap]] = OrderedDict()
+_PARSED_MAX = 8
+
+
 def read_diagram_file(path: str | Path) -> tuple[Any, LineMap]:
-    """Read and parse a diagram file (size-limited, see ``safe_yaml``)."""
-    return load_yaml(read_text(path, "diagram"), str(path))
+    """Read and parse a diagram file (size-limited, see ``safe_yaml``). A file read again with
+    the same text is parsed once: the caller gets a copy of its tree and line map."""
+    file = str(path)
+    key = (file, read_text(path, "diagram"))
+    parsed = _PARSED.get(key)
+    if parsed is None:
+        parsed = _PARSED[key] = load_yaml(key[1], file)
+        while len(_PARSED) > _PARSED_MAX:
+            _PARSED.popitem(last=False)
+    else:
+        _PARSED.move_to_end(key)
+    return copy.deepcopy(parsed)
 
 
 def load_value(raw: str, what: str) -> Any:

@@ -19,7 +19,6 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 from __future__ import annotations
 
 import hashlib
-import marshal
 import math
 import os
 import types as pytypes
@@ -244,10 +243,29 @@ def jitable(fn):
 
 
 def code_digest(fns) -> str:
-    """sha256 of the byte code (and constants, names) of ``fns`` and their callees."""
+    """sha256 of the byte code (and constants, names) of ``fns`` and their callees: the same
+    in every process and at any time (``marshal.dumps`` is not: it flags objects by their
+    reference counts, which numba's compiling changes, so a sweep's workers computed another
+    key than the process that had compiled the loop, and compiled it again)."""
     h = hashlib.sha256()
     for fn in fns:
         for f in callees(fn):
             h.update(f"{f.__module__}.{f.__qualname__}\0".encode())
-            h.update(marshal.dumps(f.__code__))
+            _hash_code(h, f.__code__)
     return h.hexdigest()
+
+
+def _hash_code(h, co: pytypes.CodeType) -> None:
+    """Feed what a code object computes into ``h``: byte code, names, signature, constants
+    (nested code objects recursively, sets in sorted order)."""
+    h.update(co.co_code)
+    h.update(repr((co.co_names, co.co_varnames, co.co_freevars, co.co_cellvars,
+                   co.co_argcount, co.co_posonlyargcount, co.co_kwonlyargcount,
+                   co.co_flags)).encode())
+    for c in co.co_consts:
+        if isinstance(c, pytypes.CodeType):
+            _hash_code(h, c)
+        elif isinstance(c, frozenset):
+            h.update(repr(sorted(map(repr, c))).encode())
+        else:
+            h.update(f"{type(c).__name__}:{c!r}\0".encode())
