@@ -41,7 +41,8 @@ CASES = {
                  lambda T: fused_numba.pd_robot(stop_time=T)),
     "fig3_2": (ROOT / "diagrams" / "ch3_identifier_rise.yaml", 2000, 4000,
                lambda T: fused_numba.ch3(stop_time=T)),
-    "ch4": (ROOT / "diagrams" / "ch4_observer.yaml", 1000, 4000, None),
+    "ch4": (ROOT / "diagrams" / "ch4_observer.yaml", 1000, 4000,
+            lambda T: fused_numba.ch4(stop_time=T)),
 }
 SWEEP = (ROOT / "diagrams" / "ch4_observer.yaml", ROOT / "diagrams" / "ch4_snr_sweep.yaml")
 
