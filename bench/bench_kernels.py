@@ -32,7 +32,7 @@ def compiled_loop(kernel):
     from fmuloop.runner.engine.compiled.jit import failed, jitable
     jitable(kernel)
 
-    @njit(error_model="numpy")
+    @njit(error_model="numpy", _nrt=False)     # as the compiled loop: no reference counts
     def loop(n, t, a, b, c, p, w):
         s = 0
         for i in range(n):
@@ -40,7 +40,7 @@ def compiled_loop(kernel):
                 s += 1
         return s
 
-    @njit(error_model="numpy")
+    @njit(error_model="numpy", _nrt=False)
     def loop2(n, t, a, b, p, w):
         s = 0
         for i in range(n):

@@ -174,3 +174,37 @@ def test_cache_folder_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert cache.cache_root() == tmp_path / "home" / ".cache" / "fmuloop"
+
+
+def test_a_kernels_key_does_not_follow_reference_counts():
+    """``code_digest`` is the same whoever else holds a kernel's constants. numba's compiling
+    holds them: ``marshal.dumps`` then flags them (its output follows reference counts), and
+    a sweep's workers, forked after their parent compiled the loop, computed another key and
+    compiled it again."""
+    import marshal
+
+    from fmuloop.runner.engine.compiled.jit import code_digest
+
+    ns = {"__name__": "fmuloop.probe"}
+    exec(compile("def k(x):\n    return x * 2.5 + 1.25\n", "<probe>", "exec"), ns)
+    k = ns["k"]
+    before, dumped = code_digest([k]), marshal.dumps(k.__code__)
+    held = [c for c in k.__code__.co_consts if isinstance(c, float)]   # noqa: F841
+    assert marshal.dumps(k.__code__) != dumped          # the trap the key must not fall in
+    assert code_digest([k]) == before
+
+
+def test_a_process_that_compiled_a_loop_loads_it_again(tmp_path, monkeypatch):
+    """In the process that compiled it (a sweep's parent, whose workers fork from it) the
+    same structure has the same key: its second run loads (pd_robot: the robot's kernels hold
+    the float constants that numba's compiling refers to)."""
+    from fmuloop.runner.app.api import load_diagram, run_diagram
+
+    monkeypatch.setenv("FMULOOP_CACHE_DIR", str(tmp_path / "cache"))
+    path = Path(__file__).resolve().parents[2] / "diagrams" / "pd_robot.yaml"
+    infos = [run_diagram(load_diagram(path, ["simulation.backend=compiled", "plots=[]",
+                                             "simulation.stop_time=0.01",
+                                             f"blocks.ctrl.params.kp={kp}"]),
+                         out_dir=None, plots=False).backend for kp in (20, 30)]
+    assert [i["cache"] for i in infos] == ["built", "loaded"], infos
+    assert infos[0]["key"] == infos[1]["key"]

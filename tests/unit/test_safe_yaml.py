@@ -90,3 +90,21 @@ def test_overrides(setting, expected):
     data = {"a": {}, "l": [1, {"x": 2}]}
     apply_override(data, setting)
     assert data == expected
+
+
+def test_a_diagram_file_read_again_is_its_current_text_and_a_fresh_copy(tmp_path):
+    """Diagram files are parsed once per text (a sweep reads its diagram once per variant):
+    an edited file is read anew, and changing a returned tree (as --set does) does not
+    change what the next read returns."""
+    from fmuloop.runner.frontend.loader import read_diagram_file
+
+    f = tmp_path / "d.yaml"
+    f.write_text("blocks:\n  c: {type: constant, params: {value: [1.0]}}\n")
+    data, lm = read_diagram_file(f)
+    data["blocks"]["c"]["params"]["value"] = [9.0]
+    lm.lines[("added",)] = 99
+    again, lm2 = read_diagram_file(f)
+    assert again["blocks"]["c"]["params"]["value"] == [1.0] and ("added",) not in lm2.lines
+    assert lm2.line(("blocks", "c")) == 2
+    f.write_text("blocks:\n  c: {type: constant, params: {value: [2.0]}}\n")
+    assert read_diagram_file(f)[0]["blocks"]["c"]["params"]["value"] == [2.0]

@@ -7,13 +7,13 @@ it is restarted from the current state, so no step straddles a discontinuity.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import _ivp
 
 from fmuloop.errors import SolverError
 from .base import Solver, Status
 
-METHODS = {"RK45": _ivp.RK45, "RK23": _ivp.RK23, "DOP853": _ivp.DOP853, "Radau": _ivp.Radau,
-           "BDF": _ivp.BDF, "LSODA": _ivp.LSODA}
+#: the solve_ivp methods by name (scipy.integrate, slow to import, is imported by the first
+#: solver made: every run of a fixed-step diagram goes without it)
+METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 class ScipySolver(Solver):
@@ -21,7 +21,8 @@ class ScipySolver(Solver):
                  max_step=None, t_final=np.inf, **options):
         super().__init__(X, DX, eval_derivs, eval_stage)
         self.name = method
-        self.cls = METHODS[method]
+        from scipy.integrate import _ivp
+        self.cls = getattr(_ivp, method)
         self.opts = {"rtol": rtol, "atol": atol}
         if max_step is not None:
             self.opts["max_step"] = max_step
