@@ -45,6 +45,18 @@ def activation_slope_into(kind, xi, sc, out):
         np.subtract(1.0, out, out)
 
 
+def activation_slope_from(kind, s, out):
+    """The slope of ``activation_slope_into`` from the activation's own values s = s(xi)
+    (without the bias row): s (1 - s) for the sigmoid, 1 - s^2 for tanh; the same numbers,
+    without computing s(xi) again."""
+    if kind == 0:
+        np.subtract(1.0, s, out)
+        np.multiply(out, s, out)
+    else:
+        np.multiply(s, s, out)
+        np.subtract(1.0, out, out)
+
+
 def project_rate(W, tau, q, GW):
     """The smooth projection of ``nn.SmoothProjection`` applied to the rate ``tau`` in place:
     tau -= min(f, 2) <W, tau> / <W, Gamma W> Gamma W when f(W) > 0 and <W, tau> > 0, with
@@ -92,7 +104,7 @@ def layer_rates(W, V, z, e, dW, dV, lp, lw):
     np.multiply(dW, gw, dW)
     project_rate(W, dW, qw, GW)
     dot_into(W[1:], e, wrow)
-    activation_slope_into(kind, xi, sc, sd)
+    activation_slope_from(kind, s[1:], sd)
     np.multiply(wrow, sd, wrow)
     outer_into(z, wrow, dV)
     np.multiply(dV, gv, dV)

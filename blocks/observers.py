@@ -7,7 +7,7 @@ import numpy as np
 from .base import Block, Kernels, Port, as_array, as_gain_vector, as_int, require_positive
 from .kernelops import copy_into, dot_into, flat_into, outer_into, sgn
 from .nn import ACTIVATIONS, Activation, AdaptiveLayer, SmoothProjection, require_inside
-from .nnkernels import (activation_into, activation_slope_into, layer_forward, layer_rates,
+from .nnkernels import (activation_into, activation_slope_from, layer_forward, layer_rates,
                         project_rate)
 
 
@@ -81,8 +81,7 @@ def dnn_observer_derivative(t, x, u, dx, p, w):
     dot_into(W_g, e, wg)
     for i in range(m):                                     # V_gi' = proj[Gv xhat u_i ...]
         r0, r1 = i * nx, (i + 1) * nx
-        dot_into(xh, V_g[r0:r1], xi_g)
-        activation_slope_into(kind, xi_g, sc_g, sd_g)
+        activation_slope_from(kind, sg[i][1:], sd_g)       # at the sigma_gi of v above
         np.multiply(wg[i * L1 + 1:(i + 1) * L1], sd_g, wgi)
         np.multiply(wgi, uu[i], wgi)
         dVi = dV_g[r0:r1]
