@@ -11,7 +11,7 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 * ``failed(status)``: ``False`` for a kernel that returns nothing, ``status != 0`` for one
   that returns an int (the generated loop checks every call with it);
 * ``loop_options()``: numba's LLVM optimisation level 2 while a step loop compiles (unless
-  ``NUMBA_OPT`` is set): level 3 took 25-40 % longer on the Chapter 4 loop and ran it about as
+  ``NUMBA_OPT`` is set): level 3 took 15-40 % longer on the Chapter 4 loop and ran it about as
   fast (17.5-17.9 against 18.5-19.6 us/step, within the machine's noise);
 * ``jitable(fn)`` makes a kernel and every package function it calls by name compilable from
   the generated loop (``numba.extending.register_jitable``); ``code_digest(fns)`` hashes their
