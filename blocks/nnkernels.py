@@ -37,12 +37,9 @@ def activation_slope_into(kind, xi, sc, out):
     is scratch of the size of xi."""
     if kind == 0:
         expit(xi, sc)
-        np.subtract(1.0, sc, out)
-        np.multiply(out, sc, out)
     else:
         np.tanh(xi, sc)
-        np.multiply(sc, sc, out)
-        np.subtract(1.0, out, out)
+    activation_slope_from(kind, sc, out)
 
 
 def activation_slope_from(kind, s, out):
