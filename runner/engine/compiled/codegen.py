@@ -194,6 +194,7 @@ def generate(plan) -> LoopSource:
     w(f"def chunk({_SIG}):")
     w.depth = 1
     w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")
+    w("bits = values.view(np.int64)")
     at = len(w.lines)                        # the view tuples go here (known at the end)
     w("r = 0")
     w("st = 0")
@@ -206,10 +207,12 @@ def generate(plan) -> LoopSource:
     w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
     for i in visits:
         w.call(i, "output", "t", None)
-    w("z = 0.0                              # one reduction: NaN * 0 and Inf * 0 are NaN")
+    w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
+    w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
+    w("bad = 0")
     w("for i in range(nv):")
-    w("    z += values[i] * 0.0")
-    w("if z != z:")
+    w("    bad |= (bits[i] & EXPONENT) == EXPONENT")
+    w("if bad:")
     w("    return n, r, NONFINITE, -1, t")
     w("buf[r, 0] = t")
     w("for i in range(ni):")
@@ -237,7 +240,8 @@ def generate(plan) -> LoopSource:
     w("return n, r, MORE, -1, t")
     consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
                                          ("MORE", MORE), ("SERVICE", SERVICE),
-                                         ("FAILED", FAILED))]
+                                         ("FAILED", FAILED),
+                                         ("EXPONENT", "0x7FF0000000000000"))]
     w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
     return w.out
@@ -256,12 +260,7 @@ def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
     w("for s in range(1, S):")
     w.depth += 1
     w("ts = t + C[s] * h")
-    w("for i in range(nx):")
-    w("    acc = 0.0")
-    w("    for j in range(s):")
-    w("        if A[s, j] != 0.0:")
-    w("            acc += K[j, i] * (A[s, j] * h)")
-    w("    X[i] = acc + x0[i]")
+    _combine(w, "A[s, j] * h", "s", skip_zero=True)
     for i in cont:
         w.call(i, "output", "ts", 1)
     for i in derivs:
@@ -269,8 +268,22 @@ def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
     w("for i in range(nx):")
     w("    K[s, i] = DX[i]")
     w.depth -= 1
+    _combine(w, "B[j] * h", "S")
+
+
+def _combine(w: _Source, coef: str, stages: str, skip_zero: bool = False) -> None:
+    """X = (sum_j K[j] * coef_j) + x0 over j < ``stages``, the sum in stage order, as
+    whole-row passes over contiguous rows (which LLVM vectorises; per element with a loop
+    over the stages inside it does not)."""
     w("for i in range(nx):")
-    w("    acc = 0.0")
-    w("    for j in range(S):")
-    w("        acc += K[j, i] * (B[j] * h)")
-    w("    X[i] = acc + x0[i]")
+    w("    X[i] = 0.0")
+    w("for j in range(%s):" % stages)
+    w(f"    c = {coef}")
+    if skip_zero:
+        w("    if c == 0.0:")
+        w("        continue")
+    w("    Kj = K[j]")
+    w("    for i in range(nx):")
+    w("        X[i] += Kj[i] * c")
+    w("for i in range(nx):")
+    w("    X[i] += x0[i]")
