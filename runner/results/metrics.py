@@ -188,13 +188,16 @@ class Metrics:
         self._views = tuple(views)
         # record_rows gets the live views only (not the zero references of metrics without
         # one): their columns in the layout of _g
-        zeros, keep, cols, off = getattr(self, "_zeros", None), [], [], 0
+        zeros, keep, off = getattr(self, "_zeros", None), [], 0
+        refd: list[int] = []                 # e columns with a live reference, in G's order
         for v in self._views:
             if zeros is None or not np.shares_memory(v, zeros):
                 keep.append(v)
-                cols.extend(range(off, off + v.size))
+                if off >= n:
+                    refd.extend(range(off - n, off - n + v.size))
             off += v.size
-        self._row_views, self._row_cols = tuple(keep), np.array(cols, dtype=np.intp)
+        self._row_views = tuple(keep)
+        self._refd = np.array(refd, dtype=np.intp)
         self._g = np.zeros(sum(v.size for v in self._views))
         self._e = self._g[:n] if not has_ref else np.zeros(n)
         self._ref = has_ref
@@ -275,10 +278,6 @@ class Metrics:
         """Accumulate a chunk of samples at once: ``G[i]`` holds the values of
         ``sample_views()`` concatenated, at time ``t[i]`` (increasing); the same as calling
         ``record(t[i])`` with those values live, row by row."""
-        if self._row_cols.size != self._g.size:
-            full = np.zeros((len(t), self._g.size))
-            full[:, self._row_cols] = G
-            G = full
         i, m = 0, len(t)
         while i < m:
             if t[i] >= self._next:
@@ -290,16 +289,31 @@ class Metrics:
             self.t_last = float(t[j - 1])
             i = j
 
+    def _errors(self, G: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """Columns lo:hi of the error e = signal - reference (the reference 0 where a metric
+        has none) of the rows ``G``: G holds the n signal columns, then the live reference
+        columns of the e columns ``_refd``; a view where no column in lo:hi has a reference."""
+        n, k = self._n, self._refd
+        es = G[:, lo:hi]
+        a, b = int(np.searchsorted(k, lo)), int(np.searchsorted(k, hi))
+        if a == b:
+            return es
+        if k[b - 1] - k[a] == b - a - 1:                  # one run of columns: slices
+            es = es.copy()
+            es[:, k[a] - lo:k[b - 1] - lo + 1] -= G[:, n + a:n + b]
+            return es
+        es = es.copy()
+        es[:, k[a:b] - lo] -= G[:, n + a:n + b]
+        return es
+
     def _accumulate(self, G: np.ndarray) -> None:
         """``record``'s accumulation for the rows of ``G`` (the windows do not change)."""
-        n = self._n
-        e = G[:, :n] - G[:, n:] if self._ref else G[:, :n]
         if self._pending_first:
             for sl in self._pending_first:
-                self.first[sl] = e[0, sl]
+                self.first[sl] = self._errors(G[:1], sl.start, sl.stop)[0]
             self._pending_first = []
         for pre, lo, hi, acc, where, combine in self._ops_rows:
-            es = e[:, lo:hi]
+            es = self._errors(G, lo, hi)
             if combine is None:
                 np.copyto(acc, es[-1], where=where)
             elif pre == 1:

@@ -170,3 +170,42 @@ def test_tables_print_reference_rows_and_check_them():
     bad = [dict(spec[0], reference={"stedy": [0.1, 0.2]})]
     with pytest.raises(DiagramError, match="must name a row"):
         check_tables(bad, list(metrics))
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 2000])
+def test_record_rows_in_chunks_equals_record_per_step(chunk):
+    """The compiled loop's path (``record_rows`` on chunks of sample rows) gives what
+    ``record`` gives step by step, with metrics with and without a reference interleaved in
+    every group (the references of some columns are live, of the others zero)."""
+    buf, q, r, s, fill = _signals()
+
+    def specs():
+        return [MetricSpec("rms_e", "rms", q, r, window=(0.5, 7.5)),
+                MetricSpec("rms_s", "rms", s),
+                MetricSpec("rms_q1", "rms", q[1:2], r[0:1], window=(1.0, 9.0)),
+                MetricSpec("norm_q", "rms_norm", q, window=(0.2, 3.0)),
+                MetricSpec("max_e", "max_abs", q, r),
+                MetricSpec("max_s", "max_abs", s, window=(2.0, 4.0)),
+                MetricSpec("mean_e", "mean", q[0:1], r[1:2], window=(1.0, 7.5)),
+                MetricSpec("mean_s", "mean", s),
+                MetricSpec("final_e", "final", q, r, window=(1.0, 7.5)),
+                MetricSpec("final_s", "final", s),
+                MetricSpec("drift", "drift_norm", q, window=(1.0, 7.5)),
+                MetricSpec("drift_s", "drift_norm", s)]
+    n = 10001
+    want = _run(specs(), buf, fill, n)
+    m = Metrics(specs())
+    views = m.sample_views()
+    rows, ts = [], []
+    for k in range(n):
+        t = k * H
+        fill(t)
+        rows.append(np.concatenate(views))
+        ts.append(t)
+    G, T = np.array(rows), np.array(ts)
+    for i in range(0, n, chunk):
+        m.record_rows(T[i:i + chunk], G[i:i + chunk])
+    got, exp = m.results(), want.results()
+    assert got.keys() == exp.keys() and m.samples() == want.samples()
+    for k, v in exp.items():
+        np.testing.assert_allclose(got[k], v, rtol=1e-12, atol=1e-15, err_msg=k)
