@@ -40,6 +40,13 @@ def outer_into(a, b, out) -> None:
     np.multiply(a.reshape(-1, 1), b, out)
 
 
+def outer_rows_into(a, b, g, out) -> None:
+    """out = (a b^T) * g, the outer product with its rows scaled: vectors a (r,), b (c,), g an
+    (r, 1) column, out (r, c); out[i, j] = (a[i] b[j]) g[i] (one pass compiled)."""
+    np.multiply(a.reshape(-1, 1), b, out)
+    np.multiply(out, g, out)
+
+
 def flat_into(dst, off: int, a) -> int:
     """dst[off:off + a.size] = a in C order (a 1-D or 2-D); returns off + a.size."""
     end = off + a.size

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import expit
 
-from .kernelops import dot_into, inner, outer_into, sub_scaled_into
+from .kernelops import dot_into, inner, outer_rows_into, sub_scaled_into
 
 ACTIVATION_KIND = {"sigmoid": 0, "tanh": 1}
 PROJ_IDENTITY, PROJ_ROWS, PROJ_FULL = 0, 1, 2
@@ -97,12 +97,10 @@ def layer_rates(W, V, z, e, dW, dV, lp, lw):
     ``layer_sigma``/``layer_forward``."""
     kind, gw, gv, qw, qv = lp
     xi, s, sd, wrow, sc, GW, GV = lw
-    outer_into(s, e, dW)
-    np.multiply(dW, gw, dW)
+    outer_rows_into(s, e, gw, dW)
     project_rate(W, dW, qw, GW)
     dot_into(W[1:], e, wrow)
     activation_slope_from(kind, s[1:], sd)
     np.multiply(wrow, sd, wrow)
-    outer_into(z, wrow, dV)
-    np.multiply(dV, gv, dV)
+    outer_rows_into(z, wrow, gv, dV)
     project_rate(V, dV, qv, GV)

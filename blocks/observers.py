@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array, as_gain_vector, as_int, require_positive
-from .kernelops import copy_into, dot_into, flat_into, outer_into, sgn
+from .kernelops import copy_into, dot_into, flat_into, outer_rows_into, sgn
 from .nn import ACTIVATIONS, Activation, AdaptiveLayer, SmoothProjection, require_inside
 from .nnkernels import (activation_into, activation_slope_from, layer_forward, layer_rates,
                         project_rate)
@@ -76,8 +76,7 @@ def dnn_observer_derivative(t, x, u, dx, p, w):
         return
     layer_rates(W_f, V_f, xh, e, dW_f, dV_f, fp, fw)       # W_f', V_f'
     gwg, gvg, qwg, qvg = gp[1], gp[2], gp[3], gp[4]
-    outer_into(sgu, e, dW_g)                               # W_gi' = proj[Gw sigma_gi u_i e^T]
-    np.multiply(dW_g, gwg, dW_g)
+    outer_rows_into(sgu, e, gwg, dW_g)                     # W_gi' = proj[Gw sigma_gi u_i e^T]
     dot_into(W_g, e, wg)
     for i in range(m):                                     # V_gi' = proj[Gv xhat u_i ...]
         r0, r1 = i * nx, (i + 1) * nx
@@ -85,8 +84,7 @@ def dnn_observer_derivative(t, x, u, dx, p, w):
         np.multiply(wg[i * L1 + 1:(i + 1) * L1], sd_g, wgi)
         np.multiply(wgi, uu[i], wgi)
         dVi = dV_g[r0:r1]
-        outer_into(xh, wgi, dVi)
-        np.multiply(dVi, gvg, dVi)
+        outer_rows_into(xh, wgi, gvg, dVi)
         project_rate(V_g[r0:r1], dVi, qvg, GVg)
         project_rate(W_g[i * L1:(i + 1) * L1], dW_g[i * L1:(i + 1) * L1], qwg, GWg)
 

@@ -208,3 +208,35 @@ def test_a_process_that_compiled_a_loop_loads_it_again(tmp_path, monkeypatch):
                          out_dir=None, plots=False).backend for kp in (20, 30)]
     assert [i["cache"] for i in infos] == ["built", "loaded"], infos
     assert infos[0]["key"] == infos[1]["key"]
+
+
+def test_chunks_call_the_entry_point_not_the_dispatcher(tmp_path, monkeypatch):
+    """After the loop is loaded, its chunks are called through the machine code's entry point
+    (numba's dispatcher would type every argument again at each call), and give the same
+    results as the dispatcher."""
+    from fmuloop.runner.app.api import load_diagram, run_diagram
+    from fmuloop.runner.engine.compiled.loop import CompiledMaster
+
+    monkeypatch.setenv("FMULOOP_CACHE_DIR", str(tmp_path / "cache"))
+    f = tmp_path / "tiny.yaml"
+    f.write_text(TINY)
+    called, results = [], []
+    orig = CompiledMaster._call
+
+    def spy(self, fn, *args):
+        called.append(type(fn).__name__)
+        return orig(self, fn, *args)
+
+    monkeypatch.setattr(CompiledMaster, "_call", spy)
+    for entry in (True, False):
+        if not entry:          # the dispatcher for every chunk: the reference
+            monkeypatch.setattr(CompiledMaster, "_entry", lambda self, blocks: self._chunk)
+        called.clear()
+        res = run_diagram(load_diagram(f, ["simulation.backend=compiled",
+                                           "simulation.stop_time=12"]), out_dir=None,
+                          plots=False)
+        results.append(res.metrics)
+        chunks = called[1:] if res.backend["cache"] == "built" else called
+        assert len(chunks) > 2, called
+        assert set(chunks) == ({"builtin_function_or_method"} if entry else {"CPUDispatcher"})
+    assert results[0] == results[1]

@@ -9,7 +9,7 @@ import pytest
 from fmuloop.blocks.baseline_controllers import PIDController, pid_controller_output
 from fmuloop.blocks.controllers import PDController, pd_controller_output
 from fmuloop.blocks.kernelops import (clip_into, copy_into, dot_into, flat_into, inner, sgn,
-                                      outer_into, sub_scaled_into)
+                                      outer_into, outer_rows_into, sub_scaled_into)
 from fmuloop.blocks.kernels import kernel_functions, method_calls
 from fmuloop.blocks.nnkernels import PROJ_FULL, PROJ_IDENTITY, PROJ_ROWS, project_rate
 from fmuloop.blocks.noise import MeasurementNoise
@@ -110,7 +110,8 @@ def test_array_operations_agree_in_numba():
 
 
 def test_network_operations_agree_in_numba():
-    """inner, sub_scaled_into, outer_into, flat_into, sgn and the smooth projection in all
+    """inner, sub_scaled_into, outer_into, outer_rows_into, flat_into, sgn and the smooth
+    projection in all
     three metrics (identity, row scaling, full matrix), compiled against CPython."""
     pytest.importorskip("numba")
     from numba import njit
@@ -121,11 +122,12 @@ def test_network_operations_agree_in_numba():
         jit.jitable(f)
 
     @njit
-    def run(W, T1, T2, T3, q1, q2, q3, GW, a, b, out, flat, v):
+    def run(W, T1, T2, T3, q1, q2, q3, GW, a, b, out, flat, v, rows):
         project_rate(W, T1, q1, GW)
         project_rate(W, T2, q2, GW)
         project_rate(W, T3, q3, GW)
         outer_into(a, b, out)
+        outer_rows_into(a, b, G, rows)
         k = flat_into(flat, 1, W)
         sub_scaled_into(out, 0.5, out.copy())
         return inner(W, T1), inner(a, a), k, sgn(v[0]), sgn(v[1]), sgn(v[2])
@@ -144,12 +146,15 @@ def test_network_operations_agree_in_numba():
 
     def both(fn):
         args = [W, tau.copy(), tau.copy(), tau.copy(), *qs, np.zeros((3, 2)), a, b,
-                np.zeros((3, 2)), np.zeros(8), v]
+                np.zeros((3, 2)), np.zeros(8), v, np.zeros((3, 2))]
         return args, fn(*args)
     got_args, got = both(run)
     want_args, want = both(run.py_func)
     for g, w in zip(got_args[1:4] + got_args[8:10], want_args[1:4] + want_args[8:10]):
         np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-14)
+    # the row-scaled outer product: the same numbers bit for bit, (a_i b_j) g_i
+    np.testing.assert_array_equal(got_args[-1], want_args[-1])
+    np.testing.assert_array_equal(want_args[-1], (np.outer(a, b)) * G)
     np.testing.assert_allclose(got[:2], want[:2], rtol=1e-13)
     assert got[2] == want[2] == 7 and got[3:5] == (1.0, 0.0) and np.isnan(got[5])
     # the projection changed the rates, each differently (three metrics)

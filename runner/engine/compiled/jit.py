@@ -6,8 +6,9 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
   plain floats in CPython) unpacks the array there;
 * ``scipy.special.expit(x, out)``, the overflow-free logistic function, elementwise;
 * ``blocks.kernelops.copy_into`` / ``dot_into`` / ``clip_into`` / ``inner`` /
-  ``sub_scaled_into`` / ``outer_into`` / ``flat_into`` as plain loops (numba's slice
-  assignment, BLAS dot and clip are slow on tiny arrays; array expressions allocate);
+  ``sub_scaled_into`` / ``outer_into`` / ``outer_rows_into`` / ``flat_into`` as plain loops
+  (numba's slice assignment, BLAS dot and clip are slow on tiny arrays; array expressions
+  allocate);
 * ``failed(status)``: ``False`` for a kernel that returns nothing, ``status != 0`` for one
   that returns an int (the generated loop checks every call with it);
 * ``loop_options()``: numba's LLVM optimisation level 2 while a step loop compiles (unless
@@ -39,7 +40,7 @@ _PACKAGE = "fmuloop."
 #: package functions with a numba implementation of their own (not compiled from Python)
 _OWN = {id(kernelops.copy_into), id(kernelops.dot_into), id(kernelops.clip_into),
         id(kernelops.inner), id(kernelops.sub_scaled_into), id(kernelops.outer_into),
-        id(kernelops.flat_into)}
+        id(kernelops.flat_into), id(kernelops.outer_rows_into)}
 _registered: set[int] = set(_OWN)
 
 
@@ -156,6 +157,16 @@ def _outer_into(a, b, out):
             ai = a[i]
             for j in range(b.shape[0]):
                 out[i, j] = ai * b[j]
+    return impl
+
+
+@overload(kernelops.outer_rows_into, jit_options=KERNEL_OPTIONS)
+def _outer_rows_into(a, b, g, out):
+    def impl(a, b, g, out):
+        for i in range(a.shape[0]):
+            ai, gi = a[i], g[i, 0]
+            for j in range(b.shape[0]):
+                out[i, j] = (ai * b[j]) * gi
     return impl
 
 

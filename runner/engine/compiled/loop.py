@@ -96,6 +96,16 @@ class CompiledMaster(Master):
     def _call(self, fn, n, n_end, resume, blocks):
         return fn(n, n_end, resume, self.t0, self.h, self.N, blocks, *self._static)
 
+    def _entry(self, blocks):
+        """The machine code's entry point for the types of these arguments, or the dispatcher
+        if it has none: a call through numba's dispatcher types every argument again (1.4 ms
+        for the nested tuples of the Chapter 4 diagram, 0.7 us per step of a chunk of 2000),
+        the entry point only unboxes them."""
+        fn = self._chunk
+        args = (0, 0, -1, self.t0, self.h, self.N, blocks, *self._static)
+        cres = fn.overloads.get(tuple(fn.typeof_pyval(a) for a in args))
+        return fn if cres is None else cres.entry_point
+
     # ------------------------------------------------------------------ run
     def _run(self) -> None:
         if self._chunk is None:
@@ -107,10 +117,11 @@ class CompiledMaster(Master):
         t0, h, N = self.t0, self.h, self.N
         self._initialize(t0)
         blocks = self._blocks()
+        chunk = self._entry(blocks)
         n, resume = 0, -1
         while True:
             first = n if resume < 0 else n + 1
-            n, rows, status, which, t = self._call(self._chunk, n, min(first + CHUNK - 1, N),
+            n, rows, status, which, t = self._call(chunk, n, min(first + CHUNK - 1, N),
                                                    resume, blocks)
             resume = -1
             if rows:
@@ -130,6 +141,7 @@ class CompiledMaster(Master):
                 s = self.plan.slots[self._src.accepting[which]]
                 s.blk.accept(self.t, s.x, s.u)
                 blocks, resume = self._blocks(), which + 1
+                chunk = self._entry(blocks)
                 continue
             self._failed(self._src.sites[which], t)
 
