@@ -42,8 +42,9 @@ blocks:
   high_gain:                                                              # [2]; dxhat = z
     type: high_gain_observer
     params: {alpha1: 0.6, alpha2: 25, eps1: 0.01, eps2: 0.015}
-  # Dynamic filter (4-6)-(4-8): k, alpha must equal the observer's. xtilde(0) = 0 since
-  # x(0) = xhat(0) = 0 (the noise at t = 0, ~4e-4 rad, is ignored).
+  # Dynamic filter (4-6)-(4-8): k, alpha must equal the observer's. p(0) = (k + alpha) xtilde(0)
+  # with xtilde(0) the observer's xtilde at t = 0: x(0) = xhat(0) = 0, so it is the noise of the
+  # first sample (~4e-4 rad; 14x that in p(0)), not 0 (set xtilde0 to fix it).
   filter: {type: dynamic_filter, params: {k: $k, alpha: $alpha}}   # p(0) = (k+alpha) xtilde(0) from its input
   # DNN observer, 4.6 gains: k = alpha = 7, gamma = 8, beta1 = 6, Gamma_wf = Gamma_wg = 3 I_8,
   # Gamma_v = 3 I_2, 7 hidden neurons, weights U[-1, 1], xhat(0) = 0. proj_bound 10: the
