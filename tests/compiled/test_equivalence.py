@@ -88,3 +88,33 @@ def test_delay_line_grew_and_delays(all_blocks):
     assert int(np.ceil(tau / 1e-3)) + 4 >= 26
     np.testing.assert_allclose(ud[k], [np.interp(t[k] - tau, t, u[:, j]) for j in range(2)],
                                rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("blocks, what", [
+    # the state overflows to +inf (no NaN anywhere: x' = 1000 x from 1e300)
+    ("sys: {type: state_space, params: {A: [[1000.0]], B: [[0.0]], x0: [1.0e+300]}}",
+     "state x[0]"),
+    # an output overflows to -inf while every state stays finite
+    ("sys: {type: gain, params: {k: [-1.0e+308]}}", "output y[0]")])
+def test_a_first_inf_is_caught_as_nan_is(blocks, what):
+    """The finiteness check sees an infinity that no NaN accompanies, in a state or only in an
+    output, at the same step and naming the same place in both backends."""
+    from fmuloop.errors import NonFiniteError
+
+    text = ("simulation: {stop_time: 0.1, step: 1.0e-3, solver: rk4}\n"       # c: 0, then 10
+            "blocks:\n  c: {type: step, params: {time: 0.005, before: 0, after: [10.0], n: 1}}\n"
+            f"  {blocks}\n"
+            "connections:\n  - c.y -> sys.u\nlog: [sys.y]\n")
+    early = run_diagram(load_text(text, overrides=["simulation.backend=compiled",
+                                                   "simulation.stop_time=0.002"]),
+                        out_dir=None, plots=False)
+    assert early.backend["backend"] == "compiled", early.backend     # before it diverges
+    errs = []
+    for backend in ("interpreted", "compiled"):
+        with pytest.raises(NonFiniteError) as ei:
+            run_diagram(load_text(text, overrides=[f"simulation.backend={backend}"]),
+                        out_dir=None, plots=False)
+        errs.append(ei.value)
+    a, c = errs
+    assert (a.block, a.what, a.t) == (c.block, c.what, c.t) and a.what == what
+    assert a.t == pytest.approx(0.013 if what.startswith("state") else 0.005)
