@@ -179,7 +179,8 @@ def run_sweep(sweep: Sweep, diagram: str, overrides: list[str], out: Path, *,
     tasks = []
     for v in sweep.variants:
         args = (where(v), overrides + v.overrides(), str(opath / v.name), plots, timeout)
-        prior = completed_run(args[2], load_diagram(args[0], args[1]).data) if resume else None
+        prior = completed_run(args[2], lambda a=args: load_diagram(a[0], a[1]).data) \
+            if resume else None
         if prior is not None:
             done(v.index, prior)
         else:

@@ -283,12 +283,13 @@ def open_pool(workers: int | None, scheduler: str | None, n_tasks: int | None = 
 
 
 # --------------------------------------------------------------------------- resuming
-def completed_run(run_dir: str | os.PathLike, data: dict) -> dict | None:
+def completed_run(run_dir: str | os.PathLike, data: dict | Callable[[], dict]) -> dict | None:
     """The outcome of a run already in ``run_dir`` (a sweep rerun into the same --out): its
     ``run.json`` says ``ok`` or ``terminated`` (a block ended it early: a finished run, ok in
     the summary, as when it ran) and its ``diagram.resolved.yaml`` is the diagram ``data`` the
     variant would run now; otherwise None (the variant runs again: one that failed, crashed,
-    timed out or was interrupted has not finished)."""
+    timed out or was interrupted has not finished). ``data`` may be a callable that loads it,
+    called only when ``run.json`` says finished (a fresh --out loads no diagram here)."""
     import json
     from pathlib import Path
 
@@ -297,8 +298,14 @@ def completed_run(run_dir: str | os.PathLike, data: dict) -> dict | None:
     d = Path(run_dir)
     try:
         info = json.loads((d / "run.json").read_text(encoding="utf-8"))
-        if info.get("status") not in ("ok", "terminated"):
-            return None
+        finished = info.get("status") in ("ok", "terminated")
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not finished:
+        return None
+    if callable(data):
+        data = data()                    # its errors are the caller's, as when given data
+    try:
         if yaml.safe_load((d / "diagram.resolved.yaml").read_text(encoding="utf-8")) != data:
             return None
         metrics = json.loads((d / "metrics.json").read_text(encoding="utf-8"))

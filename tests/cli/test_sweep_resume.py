@@ -53,3 +53,34 @@ def test_rerun_skips_what_finished_and_reruns_the_rest(tmp_path):
     # --fresh runs everything
     fresh = sweep(tmp_path, SWEEP, "--fresh")
     assert skipped(fresh) == [] and fresh.stderr.count(" ok (") == 2
+
+
+def test_completed_run_loads_the_diagram_only_for_a_finished_run(tmp_path):
+    """The resume check of a fresh --out loads no diagram (a sweep of n variants would load
+    each once more for nothing); the loader runs once a run.json says finished, and its
+    errors are the caller's."""
+    from fmuloop.runner.app.sweep_workers import completed_run
+
+    calls = []
+
+    def data():
+        calls.append(1)
+        return {"a": 1}
+    assert completed_run(tmp_path / "never", data) is None
+    (tmp_path / "run.json").write_text(json.dumps({"status": "failed: x"}))
+    assert completed_run(tmp_path, data) is None and calls == []
+    (tmp_path / "run.json").write_text(json.dumps({"status": "ok", "wall_time_s": 0.5}))
+    (tmp_path / "diagram.resolved.yaml").write_text("# resolved\na: 1\n")
+    (tmp_path / "metrics.json").write_text(json.dumps({"m": 2.0}))
+    r = completed_run(tmp_path, data)
+    assert calls == [1] and r["status"] == "ok" and r["resumed"] and r["metrics"] == {"m": 2.0}
+    assert completed_run(tmp_path, {"a": 2}) is None
+
+    def broken():
+        raise ValueError("not a diagram")
+    try:
+        completed_run(tmp_path, broken)
+    except ValueError as err:
+        assert "not a diagram" in str(err)
+    else:
+        raise AssertionError("the loader's error was swallowed")
