@@ -19,6 +19,7 @@ exactly what ``fmuloop validate`` refuses.
 """
 from __future__ import annotations
 
+import functools
 import platform
 import time
 from importlib import metadata
@@ -38,6 +39,13 @@ from fmuloop.runner.results.recorder import Recorder, write_json_atomic, write_t
 
 
 def versions() -> dict[str, str]:
+    """Python, platform and package versions for ``run.json`` (a fresh dict each call)."""
+    return dict(_versions())
+
+
+@functools.cache
+def _versions() -> dict[str, str]:
+    # read once per process: the package metadata costs ~10 ms, every run of a sweep worker
     out = {"python": platform.python_version(), "platform": platform.platform()}
     for pkg in ("fmuloop", "numpy", "scipy", "fmpy", "pydantic", "sympy", "matplotlib"):
         try:

@@ -210,3 +210,14 @@ def test_profile_times_every_block_and_solver_stage(tmp_path):
                                                                 "master"))]
     assert 99.0 <= sum(rows[k][2] for k in phases) <= 101.0       # phases add up to the run
     assert (out / "profile.png").stat().st_size > 10000
+
+
+def test_versions_are_read_once_and_returned_as_a_fresh_dict():
+    """run.json's versions: the package metadata is read once per process (a sweep worker
+    writes many runs); a caller that changes the dict does not change the next one."""
+    from fmuloop.runner.app.session import versions
+
+    a = versions()
+    assert "python" in a and "numpy" in a
+    a["numpy"] = "changed"
+    assert versions()["numpy"] != "changed" and versions() == versions()
