@@ -10,7 +10,10 @@ importing the runner. The only code
 generation of fmuloop is here: the source is printed from the sympy tree (built from the
 whitelisted AST, never from the user's text), re-parsed and checked against its own whitelist
 (names ``t``, ``math``, locals; ``math.<function>`` calls; item assignments), and executed
-without builtins.
+without builtins. A function generates each piece of code once (``code``); ``on_code(f)``
+hears when there is new code (once ``f`` is complete, then at each new kernel), and
+``TimeFunction.from_code`` rebuilds a time function from its code without importing sympy (the
+runner keeps the code on disk: runner/frontend/timecode.py), checking each source again.
 """
 from __future__ import annotations
 
@@ -85,6 +88,31 @@ def _check_generated(src: str) -> None:
                                f"{ast.dump(nd)[:80]}:\n{src}")
 
 
+def _derivatives(texts: tuple[str, ...], exprs: list, where: str, file: str | None,
+                 line: int | None) -> tuple:
+    """(d0, d1, d2): the expressions and their first two derivatives (Dirac deltas dropped);
+    ``DiagramError`` where one is undefined or complex."""
+    import sympy as sp
+    t = time_symbol()
+    d0 = list(exprs)
+    d1 = [sp.diff(e, t) for e in d0]
+    d2 = [sp.diff(e, t) for e in d1]
+    d1, d2 = ([e.replace(sp.DiracDelta, lambda *a: sp.S.Zero) for e in d] for d in (d1, d2))
+    for k, d in enumerate((d0, d1, d2)):
+        for i, e in enumerate(d):
+            what = "the expression" if k == 0 else f"derivative {k}"
+            text = texts[min(i, len(texts) - 1)]
+            if e.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+                raise DiagramError(f"time expression {text!r}: {what} of component {i} is "
+                                   f"undefined ({e}), e.g. a division by zero", file=file,
+                                   line=line, where=where or None)
+            if e.has(sp.I):
+                raise DiagramError(f"time expression {text!r}: {what} of component {i} is "
+                                   f"complex ({e}), e.g. the square root of a negative "
+                                   "number", file=file, line=line, where=where or None)
+    return (tuple(d0), tuple(d1), tuple(d2))
+
+
 class TimeFunction:
     """Components q_i(t) (i < n) of a time expression with exact derivatives, compiled once.
 
@@ -104,34 +132,51 @@ class TimeFunction:
     """
 
     def __init__(self, texts: tuple[str, ...], exprs: list, where: str = "",
-                 file: str | None = None, line: int | None = None):
-        import sympy as sp
-        t = time_symbol()
-        d0 = list(exprs)
-        d1 = [sp.diff(e, t) for e in d0]
-        d2 = [sp.diff(e, t) for e in d1]
-        d1, d2 = ([e.replace(sp.DiracDelta, lambda *a: sp.S.Zero) for e in d] for d in (d1, d2))
-        for k, d in enumerate((d0, d1, d2)):
-            for i, e in enumerate(d):
-                what = "the expression" if k == 0 else f"derivative {k}"
-                text = texts[min(i, len(texts) - 1)]
-                if e.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
-                    raise DiagramError(f"time expression {text!r}: {what} of component {i} is "
-                                       f"undefined ({e}), e.g. a division by zero", file=file,
-                                       line=line, where=where or None)
-                if e.has(sp.I):
-                    raise DiagramError(f"time expression {text!r}: {what} of component {i} is "
-                                       f"complex ({e}), e.g. the square root of a negative "
-                                       "number", file=file, line=line, where=where or None)
+                 file: str | None = None, line: int | None = None, *,
+                 on_code: Callable[["TimeFunction"], None] | None = None):
+        self._exprs = _derivatives(texts, exprs, where, file, line)
+        self._exprs_of = None
+        self._start(texts, len(self._exprs[0]), not any(e.has(time_symbol())
+                                                         for e in self._exprs[0]),
+                    where, {}, on_code)
+
+    @classmethod
+    def from_code(cls, texts: tuple[str, ...], n: int, constant: bool, code: dict[str, str],
+                  exprs_of: Callable[[], list], where: str = "", *,
+                  on_code: Callable[["TimeFunction"], None] | None = None) -> "TimeFunction":
+        """A time function from the code it generated before (``code``: its ``code``, generation
+        key -> source; every source is checked again before it runs),
+        without sympy: ``exprs`` and code not in ``code`` come from ``exprs_of()`` (the
+        sympy expressions of ``texts``) when first needed."""
+        for src in code.values():
+            _check_generated(src)              # RuntimeError: not code this module generated
+        self = cls.__new__(cls)
+        self._exprs, self._exprs_of = None, exprs_of
+        self._start(texts, n, constant, where, dict(code), on_code)
+        return self
+
+    def _start(self, texts, n, constant, where, code, on_code) -> None:
         self.texts = texts
-        self.n = len(d0)
-        self.exprs = (tuple(d0), tuple(d1), tuple(d2))
-        self.constant = not any(e.has(t) for e in d0)
+        self.n = n
+        self.constant = constant
         self.where = where
         self.source = ""
+        self.code: dict[str, str] = code     # generation key -> source, each generated once
+        self._on_code = None                 # told once the function is complete
+        known = len(code)
         self.eval_into: Callable[..., None] = self.writer([(0, 0), (1, 0), (2, 0)])
         self.values: Callable[[float], tuple] = self._generate(
             [(k, i) for k in range(3) for i in range(self.n)], None)
+        self._on_code = on_code
+        if on_code is not None and len(code) > known:
+            on_code(self)
+
+    @property
+    def exprs(self) -> tuple:
+        """``exprs[k][i]``: the sympy expression of d^k q_i / dt^k (see the class docstring)."""
+        if self._exprs is None:
+            self._exprs = _derivatives(self.texts, self._exprs_of(), self.where, None, None)
+        return self._exprs
 
     def __repr__(self) -> str:
         return f"TimeFunction({list(self.texts)!r})"
@@ -164,6 +209,24 @@ class TimeFunction:
                                          for n, (_, j, _) in enumerate(slots)]))
 
     def _generate(self, needed: list[tuple[int, int]], slots, head=None):
+        key = repr((needed, slots, head))
+        src = self.code.get(key)
+        if src is None:
+            src = self._print(needed, slots, head)
+        _check_generated(src)
+        if key not in self.code:
+            self.code[key] = src
+            if self._on_code is not None:
+                self._on_code(self)
+        ns: dict[str, Any] = {"__builtins__": {}, "math": math}
+        exec(compile(src, "<fmuloop time function>", "exec"), ns)  # generated, checked code
+        self.source += src
+        fn = ns["_w"]
+        fn.__fmuloop_source__ = src
+        return fn
+
+    def _print(self, needed: list[tuple[int, int]], slots, head) -> str:
+        """The source of ``_generate``'s function, printed from the sympy expressions."""
         import sympy as sp
         pr = _printer()
         try:
@@ -183,14 +246,7 @@ class TimeFunction:
                 lines += [f"    a{j}[{o + i}] = {res[(k, i)]}" for i in range(self.n)]
         if head is not None:                       # a kernel: the arrays come from a tuple
             args, lines = head[0], head[1] + lines
-        src = f"def _w({args}):\n" + "\n".join(lines) + "\n"
-        _check_generated(src)
-        ns: dict[str, Any] = {"__builtins__": {}, "math": math}
-        exec(compile(src, "<fmuloop time function>", "exec"), ns)  # generated, checked code
-        self.source += src
-        fn = ns["_w"]
-        fn.__fmuloop_source__ = src
-        return fn
+        return f"def _w({args}):\n" + "\n".join(lines) + "\n"
 
     def value(self, t: float) -> np.ndarray:
         """q(t), shape (n,) (allocates; not for the hot path)."""

@@ -32,6 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from fmuloop.errors import DiagramError
+from fmuloop.runner.frontend import timecode
 from fmuloop.timefunc import TimeFunction, time_symbol
 
 MAX_TEXT = 10_000          #: characters in one expression
@@ -505,6 +506,26 @@ def time_function(text: str | Sequence[str | float], where: str = "", *,
     key = tuple(comps)
     if key in _CACHE:
         return _CACHE[key]
+    f = None
+    hit = timecode.load(key)
+    if hit is not None:             # compiled before: no sympy (runner/frontend/timecode.py)
+        try:
+            f = TimeFunction.from_code(key, hit["n"], hit["constant"], hit["code"],
+                                       lambda: _time_exprs(comps, where, file, line), where,
+                                       on_code=timecode.record)
+        except RuntimeError:        # not code TimeFunction generated: compiled again below
+            f = None
+    if f is None:
+        f = TimeFunction(key, _time_exprs(comps, where, file, line), where, file, line,
+                         on_code=timecode.record)
+    if len(_CACHE) > 256:
+        _CACHE.clear()
+    _CACHE[key] = f
+    return f
+
+
+def _time_exprs(comps: list[str], where: str, file: str | None, line: int | None) -> list:
+    """The sympy expressions of the components ``comps`` of a time expression."""
     exprs = []
     for i, c in enumerate(comps):
         w = f"{where}[{i}]" if len(comps) > 1 else where
@@ -519,11 +540,7 @@ def time_function(text: str | Sequence[str | float], where: str = "", *,
         if not parts:
             raise ev.error("an empty list has no components")
         exprs.extend(ev.sym(p) for p in parts)
-    f = TimeFunction(tuple(comps), exprs, where, file, line)
-    if len(_CACHE) > 256:
-        _CACHE.clear()
-    _CACHE[key] = f
-    return f
+    return exprs
 
 
 __all__ = ["evaluate", "parse_value", "time_function", "TimeFunction", "FUNCTIONS",
