@@ -187,14 +187,18 @@ class Metrics:
                                   else self._zeros[self._slices[i]] for i in order])
         self._views = tuple(views)
         # record_rows gets the live views only (not the zero references of metrics without
-        # one): their columns in the layout of _g
-        zeros, keep, cols, off = getattr(self, "_zeros", None), [], [], 0
+        # one): their columns in the layout of _g, as runs (first column in _g, first column
+        # in a sample, width), copied into one buffer of rows kept across calls (its zero
+        # reference columns are never written)
+        zeros, keep, runs, off, src = getattr(self, "_zeros", None), [], [], 0, 0
         for v in self._views:
             if zeros is None or not np.shares_memory(v, zeros):
                 keep.append(v)
-                cols.extend(range(off, off + v.size))
+                runs.append((off, src, v.size))
+                src += v.size
             off += v.size
-        self._row_views, self._row_cols = tuple(keep), np.array(cols, dtype=np.intp)
+        self._row_views, self._row_runs = tuple(keep), tuple(runs)
+        self._rows_full = np.zeros((0, off)) if src != off else None
         self._g = np.zeros(sum(v.size for v in self._views))
         self._e = self._g[:n] if not has_ref else np.zeros(n)
         self._ref = has_ref
@@ -275,9 +279,12 @@ class Metrics:
         """Accumulate a chunk of samples at once: ``G[i]`` holds the values of
         ``sample_views()`` concatenated, at time ``t[i]`` (increasing); the same as calling
         ``record(t[i])`` with those values live, row by row."""
-        if self._row_cols.size != self._g.size:
-            full = np.zeros((len(t), self._g.size))
-            full[:, self._row_cols] = G
+        if self._rows_full is not None:        # the zero references' columns stay zero
+            if len(self._rows_full) < len(t):
+                self._rows_full = np.zeros((len(t), self._g.size))
+            full = self._rows_full[:len(t)]
+            for dst, src, w in self._row_runs:
+                full[:, dst:dst + w] = G[:, src:src + w]
             G = full
         i, m = 0, len(t)
         while i < m:

@@ -170,3 +170,48 @@ def test_tables_print_reference_rows_and_check_them():
     bad = [dict(spec[0], reference={"stedy": [0.1, 0.2]})]
     with pytest.raises(DiagramError, match="must name a row"):
         check_tables(bad, list(metrics))
+
+
+def test_record_rows_reuses_its_buffer_for_zero_references_exactly():
+    """The compiled loop's chunks (``record_rows``): the zero references of metrics without
+    one live in a buffer kept across calls (chunks growing, shrinking and growing past it);
+    the results are those of a fresh zero buffer per chunk bit for bit, and those of
+    ``record`` row by row up to rounding (sums taken per chunk)."""
+    from fmuloop.runner.results.metrics import KINDS
+
+    buf, q, r, s, fill = _signals()
+
+    def specs():
+        out = [MetricSpec("rms_e", "rms", q, r, window=(0.1, 0.7)),
+               MetricSpec("rms_q", "rms", q, window=(0.2, 0.9)),
+               MetricSpec("max_s", "max_abs", s),
+               MetricSpec("mean_e", "mean", q[1:2], r[0:1], window=(0.05, 0.6))]
+        return out + [MetricSpec(f"k_{k}", k, q) for k in sorted(KINDS)
+                      if k not in ("rms", "max_abs", "mean")]
+    n = 1000
+    live = _run(specs(), buf, fill, n)
+    reused, fresh = Metrics(specs()), Metrics(specs())
+    views = reused.sample_views()
+    assert reused._rows_full is not None          # some metrics have no reference
+    rows = np.zeros((n, sum(v.size for v in views)))
+    t = np.arange(n) * H
+    for k in range(n):
+        fill(t[k])
+        rows[k] = np.concatenate(views)
+    i = 0
+    for size in (1, 7, 300, 2, 450, 240):
+        reused.record_rows(t[i:i + size], rows[i:i + size])
+        fresh._rows_full = np.zeros((size, fresh._g.size))
+        fresh.record_rows(t[i:i + size], rows[i:i + size])
+        i += size
+    assert i == n
+    written = np.zeros(reused._g.size, dtype=bool)
+    for dst, _, w in reused._row_runs:
+        written[dst:dst + w] = True
+    assert not written.all() and not reused._rows_full[:, ~written].any()
+    a, b, c = live.results(), reused.results(), fresh.results()
+    assert a.keys() == b.keys() == c.keys()
+    for name in a:
+        x, y, z = (np.asarray(v[name], dtype=float) for v in (a, b, c))
+        np.testing.assert_array_equal(y, z, err_msg=name)
+        np.testing.assert_allclose(y, x, rtol=1e-13, atol=1e-15, err_msg=name)
