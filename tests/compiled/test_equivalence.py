@@ -88,3 +88,35 @@ def test_delay_line_grew_and_delays(all_blocks):
     assert int(np.ceil(tau / 1e-3)) + 4 >= 26
     np.testing.assert_allclose(ud[k], [np.interp(t[k] - tau, t, u[:, j]) for j in range(2)],
                                rtol=1e-9, atol=1e-9)
+
+
+def test_chunks_after_the_first_skip_the_dispatcher_with_the_same_results(monkeypatch):
+    """After a chunk's typed call the loop calls the overload's machine code directly (no
+    typing of the block tuples per chunk), typed again after a Python accept (the delay line
+    grows): the same rows and metrics bit for bit as every chunk through the dispatcher."""
+    from fmuloop.runner.engine.compiled import loop
+
+    def run():
+        return run_diagram(load_text(ALL_BLOCKS, "all_blocks.yaml",
+                                     ["simulation.backend=compiled"]), out_dir=None,
+                           plots=False)
+    monkeypatch.setattr(loop, "CHUNK", 128)           # many chunks, some after an accept
+    calls = []
+    real_call = loop.CompiledMaster._call
+
+    def call(self, fn, *args):
+        if self._chunk is not None:                    # not the cache's warm-up call
+            calls.append(fn is self._chunk)
+        return real_call(self, fn, *args)
+    monkeypatch.setattr(loop.CompiledMaster, "_call", call)
+    direct = run()
+    assert calls.count(False) > 5 and calls.count(True) >= 2   # first, after an accept
+    monkeypatch.setattr(loop, "_direct", lambda fn: None)
+    calls.clear()
+    typed = run()
+    assert all(calls)
+    assert np.array_equal(direct.t, typed.t)
+    for k in typed.signals:
+        assert np.array_equal(direct.signals[k], typed.signals[k], equal_nan=True), k
+    assert direct.metrics == typed.metrics
+    assert loop._direct(lambda: 0) is None

@@ -107,12 +107,12 @@ class CompiledMaster(Master):
         t0, h, N = self.t0, self.h, self.N
         self._initialize(t0)
         blocks = self._blocks()
-        n, resume = 0, -1
+        n, resume, direct = 0, -1, None
         while True:
             first = n if resume < 0 else n + 1
-            n, rows, status, which, t = self._call(self._chunk, n, min(first + CHUNK - 1, N),
-                                                   resume, blocks)
-            resume = -1
+            n, rows, status, which, t = self._call(direct or self._chunk, n,
+                                                   min(first + CHUNK - 1, N), resume, blocks)
+            resume, direct = -1, _direct(self._chunk)
             if rows:
                 self._emit(first, rows)
                 self.n, self.t = first + rows - 1, t0 + (first + rows - 1) * h
@@ -129,7 +129,7 @@ class CompiledMaster(Master):
             if status == codegen.SERVICE:              # the block's Python accept, then on
                 s = self.plan.slots[self._src.accepting[which]]
                 s.blk.accept(self.t, s.x, s.u)
-                blocks, resume = self._blocks(), which + 1
+                blocks, resume, direct = self._blocks(), which + 1, None   # typed again
                 continue
             self._failed(self._src.sites[which], t)
 
@@ -148,6 +148,17 @@ class CompiledMaster(Master):
         getattr(s.blk, site.method)(t, *(getattr(s, v) for v in KERNEL_VIEWS[site.method]))
         raise SolverError(f"block {s.name!r}: its compiled {site.method} kernel reported a "
                           f"failure at t = {t:.6g} s that its Python method does not")
+
+
+def _direct(fn):
+    """The machine code of ``fn``'s one compiled overload, called without the dispatcher's
+    typing of the arguments (~1.4 ms a call for the block tuples of a large diagram); None
+    when ``fn`` has several (or is no dispatcher). For calls with arguments of the types of
+    the call that chose it (its unboxing refuses an array of another type)."""
+    overloads = getattr(fn, "overloads", None)
+    if not overloads or len(overloads) != 1:
+        return None
+    return next(iter(overloads.values())).entry_point
 
 
 class _CtrlC:
