@@ -24,6 +24,7 @@ Exit codes: 0 ok, 1 a user error (one message, no traceback), 2 a usage error (o
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -249,6 +250,18 @@ COMMANDS = {"run": _run, "validate": _validate, "sweep": batch_cli.sweep,
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command ``argv`` (default: the program's arguments); return its exit code.
+    Called as the program (no ``argv``), it then freezes what is left (``gc.freeze``): the
+    interpreter's collections at exit skip those objects, which cost 0.2-0.3 s at the end of
+    every compiled run or sweep (numba's and LLVM's objects); every file is closed by then."""
+    try:
+        return _main_with_warnings(argv)
+    finally:
+        if argv is None:
+            gc.freeze()
+
+
+def _main_with_warnings(argv: list[str] | None) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("default", FmuloopWarning)
         others = warnings.showwarning

@@ -221,3 +221,25 @@ def test_versions_are_read_once_and_returned_as_a_fresh_dict():
     assert "python" in a and "numpy" in a
     a["numpy"] = "changed"
     assert versions()["numpy"] != "changed" and versions() == versions()
+
+
+def test_the_program_freezes_what_is_left_at_exit_and_in_process_calls_do_not(tmp_path):
+    """``fmuloop`` as the program (``main()``) freezes the objects left before the
+    interpreter exits (its final collections skipped them: 0.2-0.3 s of a compiled run's
+    exit); the exit code and every file are as before. ``main(argv)`` from Python does not."""
+    import gc
+
+    from fmuloop.runner.app import cli
+
+    d = tmp_path / "d.yaml"
+    d.write_text(GOOD)
+    code = ("import gc, sys\nfrom fmuloop.runner.app import cli\n"
+            f"sys.argv = ['fmuloop', 'run', {str(d)!r}, '--out', {str(tmp_path / 'o')!r}, "
+            "'--no-plots']\nrc = cli.main()\nprint(gc.get_freeze_count() > 0, rc)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.stdout.split()[-2:] == ["True", "0"], p.stderr
+    assert json.loads((tmp_path / "o" / "run.json").read_text())["status"] == "ok"
+    before = gc.get_freeze_count()
+    assert cli.main(["validate", str(d)]) == 0
+    assert gc.get_freeze_count() == before
