@@ -5,18 +5,20 @@ the parent of a sweep before anything runs).
 An entry ``<root>/timefunc/<hash>.json`` holds, for one tuple of component texts, the number of
 components, whether they are constant, and every piece of code generated for them (generation
 key -> source, see ``TimeFunction.from_code``; a kernel a block asked for is added when first
-generated). ``<hash>`` covers the texts, the sympy version and the source of the two modules
-the code depends on (core/timefunc.py, runner/frontend/expr.py): an edit of either, or another
-sympy, starts new entries. Only texts that compiled (every check of ``time_function`` passed)
-get an entry. An unreadable, foreign or tampered entry is ignored (a source that fails the
-generated-code whitelist is never run); a cache folder that cannot be written costs only the
-speed. ``root`` is the compiled loops' (engine/compiled/cache.py: ``$FMULOOP_CACHE_DIR``, ...).
+generated). ``<hash>`` covers the texts, the sympy and Python versions and the source of the
+two modules the code depends on (core/timefunc.py, runner/frontend/expr.py): an edit of
+either, or another sympy, starts new entries. Only texts that compiled (every check of
+``time_function`` passed) get an entry. An unreadable, foreign or tampered entry is ignored
+(a source that fails the generated-code whitelist is never run); a cache folder that cannot be
+written costs only the speed. ``root`` is the compiled loops' (engine/compiled/cache.py:
+``$FMULOOP_CACHE_DIR``, ...).
 """
 from __future__ import annotations
 
 import functools
 import hashlib
 import json
+import platform
 from pathlib import Path
 
 FORMAT = 1                        #: bumped when the entry layout changes
@@ -33,7 +35,9 @@ def _code_version() -> str:
         sympy = "?"
     own = "".join(Path(f).read_text(encoding="utf-8")                  # expr.py: this folder's
                   for f in (timefunc.__file__, Path(__file__).with_name("expr.py")))
-    return hashlib.sha256(f"format {FORMAT}\0sympy {sympy}\0{own}".encode()).hexdigest()
+    python = platform.python_version()
+    return hashlib.sha256(f"format {FORMAT}\0sympy {sympy}\0python {python}\0{own}"
+                          .encode()).hexdigest()
 
 
 def entry_path(texts: tuple[str, ...]) -> Path:
