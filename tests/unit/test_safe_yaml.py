@@ -2,6 +2,8 @@
 line numbers; the limits refuse what exceeds them at the line where it happens."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import yaml
 
@@ -108,3 +110,22 @@ def test_a_diagram_file_read_again_is_its_current_text_and_a_fresh_copy(tmp_path
     assert lm2.line(("blocks", "c")) == 2
     f.write_text("blocks:\n  c: {type: constant, params: {value: [2.0]}}\n")
     assert read_diagram_file(f)[0]["blocks"]["c"]["params"]["value"] == [2.0]
+
+
+def test_a_copied_line_map_is_independent_and_equal():
+    """``read_diagram_file`` hands out copies of a parsed file: the line map's copy has its
+    own dicts (what a caller records does not reach the cache) and the same lines."""
+    import copy
+
+    from fmuloop.runner.frontend.loader import read_diagram_file
+
+    path = Path(__file__).resolve().parents[2] / "diagrams" / "ch4_observer.yaml"
+    tree, lm = read_diagram_file(path)
+    tree2, lm2 = read_diagram_file(path)
+    assert lm2 is not lm and lm2.lines == lm.lines and lm2.files == lm.files
+    assert lm2.file == lm.file and tree2 == tree and tree2 is not tree
+    lm.lines[("new",)] = 1
+    lm.files[("new",)] = "x.yaml"
+    assert ("new",) not in read_diagram_file(path)[1].lines
+    c = copy.deepcopy(lm)
+    assert c.lines == lm.lines and c.lines is not lm.lines and c.line(("new", "x")) == 1
