@@ -118,3 +118,34 @@ def test_a_first_inf_is_caught_as_nan_is(blocks, what):
     a, c = errs
     assert (a.block, a.what, a.t) == (c.block, c.what, c.t) and a.what == what
     assert a.t == pytest.approx(0.013 if what.startswith("state") else 0.005)
+
+
+def test_chunks_skip_the_dispatcher_with_the_same_results(monkeypatch):
+    """The loop calls its machine code's entry point for the argument types (no typing of the
+    block tuples per chunk; looked up again after a Python accept, where the delay line grows):
+    the same rows and metrics bit for bit as every chunk through the dispatcher."""
+    from fmuloop.runner.engine.compiled import loop
+
+    def run():
+        return run_diagram(load_text(ALL_BLOCKS, "all_blocks.yaml",
+                                     ["simulation.backend=compiled"]), out_dir=None,
+                           plots=False)
+    monkeypatch.setattr(loop, "CHUNK", 128)           # many chunks, some after an accept
+    calls = []
+    real_call = loop.CompiledMaster._call
+
+    def call(self, fn, *args):
+        if self._chunk is not None:                    # not the cache's warm-up call
+            calls.append(fn is self._chunk)
+        return real_call(self, fn, *args)
+    monkeypatch.setattr(loop.CompiledMaster, "_call", call)
+    direct = run()
+    assert len(calls) > 5 and not any(calls)
+    monkeypatch.setattr(loop.CompiledMaster, "_entry", lambda self, blocks: self._chunk)
+    calls.clear()
+    typed = run()
+    assert len(calls) > 5 and all(calls)
+    assert np.array_equal(direct.t, typed.t)
+    for k in typed.signals:
+        assert np.array_equal(direct.signals[k], typed.signals[k], equal_nan=True), k
+    assert direct.metrics == typed.metrics
