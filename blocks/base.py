@@ -75,8 +75,9 @@ as *kernel functions* that both the interpreted master and the generated machine
   the array itself), NumPy ufuncs with a positional ``out`` (``np.add(a, b, out)``),
   ``copy_into(dst, src)`` and ``dot_into(A, x, out)`` of :mod:`fmuloop.blocks.kernelops`
   instead of slice assignment and ``np.dot`` (slow in numba on tiny arrays),
-  ``scipy.special.expit(x, out)``, and ``rng.standard_normal()``. It allocates nothing (in
-  compiled code it runs without reference counting, so an allocation does not compile) and
+  ``sigmoid_into(x, out)`` (scipy.special.expit), and ``rng.standard_normal()``. It allocates
+  nothing (in compiled code it runs without reference counting, so an allocation does not
+  compile) and
   calls other module-level functions of the package by their plain name (the compiled backend
   compiles those too). Functions generated from source (time expressions) carry their text
   as ``__fmuloop_source__``. ``bench/bench_kernels.py`` times every kernel in both forms.

@@ -14,6 +14,18 @@ def copy_into(dst, src) -> None:
     dst[...] = src
 
 
+_expit = None
+
+
+def sigmoid_into(x, out) -> None:
+    """out = 1 / (1 + exp(-x)) elementwise, without overflow: ``scipy.special.expit``, imported
+    at the first call (scipy.special costs about 0.15 s of every process that imports it)."""
+    global _expit
+    if _expit is None:
+        from scipy.special import expit as _expit
+    _expit(x, out)
+
+
 def clip_into(x, lower, upper, out) -> None:
     """out = min(max(x, lower), upper) elementwise (1-D; a NaN passes through)."""
     np.maximum(x, lower, out=out)

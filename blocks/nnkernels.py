@@ -14,9 +14,8 @@ GV)``.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import expit
 
-from .kernelops import dot_into, inner, outer_rows_into, sub_scaled_into
+from .kernelops import dot_into, inner, outer_rows_into, sigmoid_into, sub_scaled_into
 
 ACTIVATION_KIND = {"sigmoid": 0, "tanh": 1}
 PROJ_IDENTITY, PROJ_ROWS, PROJ_FULL = 0, 1, 2
@@ -24,10 +23,10 @@ PROJ_IDENTITY, PROJ_ROWS, PROJ_FULL = 0, 1, 2
 
 def activation_into(kind, xi, out):
     """sigma(xi) with a bias row: out[0] = 1, out[1:] = s(xi); s = sigmoid (kind 0, the
-    overflow-free ``expit``) or tanh (kind 1)."""
+    overflow-free ``sigmoid_into``) or tanh (kind 1)."""
     out[0] = 1.0
     if kind == 0:
-        expit(xi, out[1:])
+        sigmoid_into(xi, out[1:])
     else:
         np.tanh(xi, out[1:])
 
@@ -36,7 +35,7 @@ def activation_slope_into(kind, xi, sc, out):
     """ds_i/dxi_i, the non-zero part of sigma'(xi) (its Jacobian is [0; diag(out)]); ``sc``
     is scratch of the size of xi."""
     if kind == 0:
-        expit(xi, sc)
+        sigmoid_into(xi, sc)
     else:
         np.tanh(xi, sc)
     activation_slope_from(kind, sc, out)

@@ -160,3 +160,21 @@ def test_network_operations_agree_in_numba():
     # the projection changed the rates, each differently (three metrics)
     assert not np.allclose(want_args[1], tau) and not np.allclose(want_args[1], want_args[2])
     assert not np.allclose(want_args[2], want_args[3])
+
+
+def test_the_block_library_imports_scipy_special_only_for_a_sigmoid():
+    """Importing every block type does not import scipy.special (about 0.15 s of every
+    process); the first sigmoid does, and gives scipy's expit exactly."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; import fmuloop.blocks.registry as r; r.all_block_types(); "
+            "a = 'scipy.special' in sys.modules; "
+            "from fmuloop.blocks.nnkernels import activation_into; "
+            "x = np.array([-800.0, -1.5, 0.0, 2.0, 40.0]); o = np.empty(6); "
+            "activation_into(0, x, o); from scipy.special import expit; "
+            "print(a, 'scipy.special' in sys.modules, bool((o[1:] == expit(x)).all()), o[0])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True", "True", "1.0"]

@@ -4,7 +4,8 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 
 * ``ndarray.tolist()`` is the array itself in compiled code, so ``q1, q2 = q.tolist()`` (fast
   plain floats in CPython) unpacks the array there;
-* ``scipy.special.expit(x, out)``, the overflow-free logistic function, elementwise;
+* ``blocks.kernelops.sigmoid_into(x, out)`` (``scipy.special.expit`` in CPython), the
+  overflow-free logistic function, elementwise;
 * ``blocks.kernelops.copy_into`` / ``dot_into`` / ``clip_into`` / ``inner`` /
   ``sub_scaled_into`` / ``outer_into`` / ``outer_rows_into`` / ``flat_into`` as plain loops
   (numba's slice assignment, BLAS dot and clip are slow on tiny arrays; array expressions
@@ -28,7 +29,6 @@ from contextlib import contextmanager
 
 from numba import types
 from numba.extending import overload, overload_method, register_jitable
-from scipy.special import expit
 
 from fmuloop.blocks import kernelops
 
@@ -40,7 +40,8 @@ _PACKAGE = "fmuloop."
 #: package functions with a numba implementation of their own (not compiled from Python)
 _OWN = {id(kernelops.copy_into), id(kernelops.dot_into), id(kernelops.clip_into),
         id(kernelops.inner), id(kernelops.sub_scaled_into), id(kernelops.outer_into),
-        id(kernelops.flat_into), id(kernelops.outer_rows_into)}
+        id(kernelops.flat_into), id(kernelops.outer_rows_into),
+        id(kernelops.sigmoid_into)}
 _registered: set[int] = set(_OWN)
 
 
@@ -49,8 +50,8 @@ def _tolist(a):
     return lambda a: a
 
 
-@overload(expit, jit_options=KERNEL_OPTIONS)
-def _expit(x, out):
+@overload(kernelops.sigmoid_into, jit_options=KERNEL_OPTIONS)
+def _sigmoid_into(x, out):
     def impl(x, out):
         for i in range(x.size):
             v = x[i]
