@@ -208,3 +208,31 @@ def test_a_process_that_compiled_a_loop_loads_it_again(tmp_path, monkeypatch):
                          out_dir=None, plots=False).backend for kp in (20, 30)]
     assert [i["cache"] for i in infos] == ["built", "loaded"], infos
     assert infos[0]["key"] == infos[1]["key"]
+
+
+def test_only_the_loops_own_function_passes_run_at_level_0(monkeypatch):
+    """``loop_options`` lowers the function passes of the loop's library alone (numba names
+    it after the generated function), while the loop compiles, and restores numba after."""
+    from numba.core import codegen as numba_codegen, config
+
+    from fmuloop.runner.engine.compiled import codegen, jit
+
+    seen = []
+    lib = numba_codegen.CPUCodeLibrary
+    monkeypatch.setattr(lib, "_optimize_functions",
+                        lambda self, module: seen.append((self.name, int(config.OPT))))
+    original = lib._optimize_functions
+
+    class Library:
+        def __init__(self, name):
+            self.name = name
+
+    assert jit.LOOP_NAME == codegen.FUNCTION
+    with jit.loop_options():
+        level = int(config.OPT)
+        for name in (codegen.FUNCTION, "two_link_robot_output"):
+            lib._optimize_functions(Library(name), None)
+    lib._optimize_functions(Library(codegen.FUNCTION), None)
+    assert seen == [(codegen.FUNCTION, 0), ("two_link_robot_output", level),
+                    (codegen.FUNCTION, int(config.OPT))]
+    assert level == jit.opt_level() and lib._optimize_functions is original

@@ -29,6 +29,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from fmuloop.runner.engine.compiled import codegen
 from fmuloop.runner.results.atomic import write_json_atomic, write_text_atomic
 
 ENV_DIR = "FMULOOP_CACHE_DIR"
@@ -53,7 +54,7 @@ def structure_key(source: str, code_digest: str, signature: str) -> str:
     import numba
     import numpy
 
-    from fmuloop.runner.engine.compiled import codegen, jit
+    from fmuloop.runner.engine.compiled import jit
     own = "".join(Path(m.__file__).read_text() for m in (codegen, jit, sys.modules[__name__]))
     parts = [f"format {FORMAT}", source, code_digest, signature, own,
              f"python {platform.python_version()} {sys.implementation.cache_tag}",
@@ -123,7 +124,7 @@ def _import(entry: Path, key: str):
     name = f"fmuloop_step_{key[:24]}"
     mod = sys.modules.get(name)
     if mod is not None and Path(mod.__file__) == entry / SOURCE:
-        return mod.chunk
+        return getattr(mod, codegen.FUNCTION)
     spec = importlib.util.spec_from_file_location(name, entry / SOURCE)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
@@ -132,7 +133,7 @@ def _import(entry: Path, key: str):
     except BaseException:
         sys.modules.pop(name, None)
         raise
-    return mod.chunk
+    return getattr(mod, codegen.FUNCTION)
 
 
 def load_or_build(key: str, source: str, warm_up) -> Loaded:

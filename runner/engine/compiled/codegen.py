@@ -43,6 +43,8 @@ DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
 
 _ARGS = {"output": ("x", "u", "y"), "derivative": ("x", "u", "dx"), "update": ("x", "u"),
          "accept": ("x", "u")}
+#: the generated loop function's name (numba names its library after it, jit._light_passes)
+FUNCTION = "chunk"
 _SIG = "n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, C"
 
 
@@ -191,7 +193,7 @@ def generate(plan) -> LoopSource:
     w("# no reference counting in the loop (see jit.KERNEL_OPTIONS): the caller owns the")
     w("# arguments")
     w("@njit(cache=True, error_model='numpy', nogil=True, _nrt=False)")
-    w(f"def chunk({_SIG}):")
+    w(f"def {FUNCTION}({_SIG}):")
     w.depth = 1
     w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")
     w("bits = values.view(np.int64)")

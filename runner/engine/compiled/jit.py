@@ -14,7 +14,8 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
   that returns an int (the generated loop checks every call with it);
 * ``loop_options()``: numba's LLVM optimisation level 2 while a step loop compiles (unless
   ``NUMBA_OPT`` is set): level 3 took 15-40 % longer on the Chapter 4 loop and ran it about as
-  fast (17.5-17.9 against 18.5-19.6 us/step, within the machine's noise);
+  fast (17.5-17.9 against 18.5-19.6 us/step, within the machine's noise); the loop
+  function's own function passes, before inlining, at level 0 (``_light_passes``);
 * ``jitable(fn)`` makes a kernel and every package function it calls by name compilable from
   the generated loop (``numba.extending.register_jitable``); ``code_digest(fns)`` hashes their
   byte code, so a changed kernel means a new cache entry.
@@ -31,6 +32,7 @@ from numba import types
 from numba.extending import overload, overload_method, register_jitable
 
 from fmuloop.blocks import kernelops
+from fmuloop.runner.engine.compiled import codegen
 
 #: jit options of every kernel: IEEE semantics of numpy (1/0 = inf, no exception), and no
 #: reference counting (numba's NRT): kernels allocate nothing and get borrowed views, and the
@@ -200,17 +202,68 @@ def opt_level() -> int:
     return int(config.OPT) if "NUMBA_OPT" in os.environ else LOOP_OPT
 
 
+#: the name numba gives the library of the generated loop: its function's
+LOOP_NAME = codegen.FUNCTION
+
+
 @contextmanager
 def loop_options():
     """Compile at ``opt_level()``: numba reads ``config.OPT`` when it builds a pass manager
-    and leaves a value set in its config module alone (config.py); restored after."""
+    and leaves a value set in its config module alone (config.py); restored after. The
+    loop function's own passes: ``_light_passes``."""
     from numba.core import config
     old = config.OPT
     config.OPT = type(old)(opt_level())
+    undo = _light_passes()
     try:
         yield
     finally:
+        undo()
         config.OPT = old
+
+
+def _light_passes():
+    """Run the function passes over the loop function at level 0; return what undoes this.
+
+    numba runs LLVM's function passes over every function it lowers, then links in what the
+    function calls and runs the module passes (inlining, then every function pass again) over
+    the whole. For the loop function, not yet inlined (30 kernel calls on Chapter 4, each with
+    its flattened tuples of arrays), the first of those took 5.6 of 18 s, mostly SROA over the
+    unpacked tuples, which the module passes do again after inlining. At level 0 the
+    Chapter 4 loop compiled in 6.2-7.3 s instead of 11.1-11.5 s and ran 3.5 % slower
+    (8.82-9.03 against 8.52-8.70 us/step, both loops in one process, in either order). The
+    kernels' own passes and the loop's module passes stay at ``opt_level()``; nothing changes
+    what the code computes.
+
+    Wraps numba's private ``CPUCodeLibrary._optimize_functions`` (numba 0.68); a numba
+    without it keeps its own passes. The loop's library is recognised by its name, which numba
+    takes from the loop function's (``LOOP_NAME``)."""
+    from numba.core import codegen as numba_codegen, config
+    lib = getattr(numba_codegen, "CPUCodeLibrary", None)
+    name = "_optimize_functions"
+    functions = getattr(lib, name, None)
+    if not callable(functions):
+        return lambda: None
+    own = name in lib.__dict__
+
+    def optimize_functions(self, ll_module):
+        if self.name != LOOP_NAME:
+            return functions(self, ll_module)
+        level = config.OPT
+        config.OPT = type(level)(0)
+        try:
+            return functions(self, ll_module)
+        finally:
+            config.OPT = level
+
+    setattr(lib, name, optimize_functions)
+
+    def undo():
+        if own:
+            setattr(lib, name, functions)
+        else:
+            delattr(lib, name)
+    return undo
 
 
 def failed(status) -> bool:
