@@ -25,8 +25,6 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-import yaml
-
 from fmuloop.errors import DiagramError, FmuloopError, OutputError
 from fmuloop.runner.app.compile import Compiled, checked_plots, compile_diagram
 from fmuloop.runner.app.result import RunResult
@@ -34,6 +32,7 @@ from fmuloop.runner.app.supervise import Supervisor, foreign_blocks, remove_left
 from fmuloop.runner.engine.master import Interrupted
 from fmuloop.runner.engine.progress import Progress
 from fmuloop.runner.frontend.diagram import Diagram
+from fmuloop.runner.frontend.loader import dump_text
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.results.recorder import Recorder, write_json_atomic, write_text_atomic
 
@@ -275,5 +274,5 @@ class RunSession:
     def _write_resolved(self) -> None:
         d = self.d
         text = (f"# resolved diagram of {d.file or '<dict>'} (after --set overrides)\n"
-                + yaml.safe_dump(d.data, sort_keys=False))
+                + dump_text(d.data))
         write_text_atomic(self.out / "diagram.resolved.yaml", text)

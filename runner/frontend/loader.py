@@ -37,6 +37,16 @@ def yaml_text(value: Any) -> str:
     return text[:-4].rstrip() if text.endswith("\n...") else text
 
 
+#: libyaml's emitter where PyYAML was built with it: the same text on every bundled diagram,
+#: 4x faster (the resolved diagram of each sweep variant: 6 against 24 ms for Chapter 4)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+def dump_text(data: Any) -> str:
+    """``data`` (plain data) as block YAML, keys in their order, that parses back to it."""
+    return yaml.dump(data, Dumper=_DUMPER, sort_keys=False)
+
+
 def override_text(key: str, value: Any) -> str:
     """The ``--set`` string that sets ``key`` to ``value``."""
     return f"{key}={yaml_text(value)}"

@@ -9,7 +9,7 @@ import yaml
 
 from fmuloop.errors import DiagramError
 from fmuloop.runner.frontend import safe_yaml
-from fmuloop.runner.frontend.loader import apply_override
+from fmuloop.runner.frontend.loader import apply_override, dump_text
 from fmuloop.runner.frontend.safe_yaml import control_character, load_yaml
 
 PLAIN = """\
@@ -129,3 +129,27 @@ def test_a_copied_line_map_is_independent_and_equal():
     assert ("new",) not in read_diagram_file(path)[1].lines
     c = copy.deepcopy(lm)
     assert c.lines == lm.lines and c.lines is not lm.lines and c.line(("new", "x")) == 1
+
+
+@pytest.mark.parametrize("data", [
+    {"blocks": {"n": {"type": "noise", "params": {"snr_db": 50, "seed": None}}},
+     "text": "Θ̂ and ẋ (4-1)", "odd": ["yes", "no", "null", "1e3", "", " lead", "a: b", "#"],
+     "floats": [1e-300, -0.0, 1.5e300, 0.1], "long": "w" * 300 + " " + "x" * 300,
+     "lines": "one\ntwo\n", "nested": [[1, [2, {"a": [3]}]]]},
+    {"z": 1, "a": 2},                    # key order kept
+])
+def test_dump_text_parses_back_to_the_data(data):
+    """The resolved diagram's writer (libyaml's emitter when PyYAML has it) keeps every value
+    and the key order."""
+    text = dump_text(data)
+    back, _ = load_yaml(text)
+    assert back == data and list(back) == list(data)
+
+
+def test_dump_text_writes_the_bundled_diagrams_as_pyyaml_does():
+    from fmuloop.runner.frontend.diagram import load_diagram
+
+    root = Path(__file__).resolve().parents[2] / "diagrams"
+    for name in ("ch3_identifier_rise", "ch4_observer", "ch5_ofb", "ch6_delay"):
+        d = load_diagram(root / f"{name}.yaml")
+        assert dump_text(d.data) == yaml.safe_dump(d.data, sort_keys=False), name
