@@ -49,6 +49,20 @@ def test_validate_says_which_backend_a_diagram_gets(ext):
                 "solver (compiled: euler, rk4))"}
 
 
+def test_without_numba_a_diagram_runs_interpreted_and_validate_says_so(monkeypatch, capsys):
+    """Whether numba is there is looked up, not imported (``fmuloop validate`` stays fast)."""
+    import importlib.util
+
+    from fmuloop.runner.app.cli import main
+
+    find = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "numba" else find(name, *a))
+    assert main(["validate", PD, "--backend", "compiled"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == \
+        "backend: interpreted (numba is not installed (pip install numba))"
+
+
 def test_a_block_without_kernels_runs_interpreted_with_one_note(tmp_path, ext):
     p = cli("run", ext, "--backend", "compiled", "--no-plots", "--out", str(tmp_path / "o"),
             "--set", "simulation.stop_time=0.02")

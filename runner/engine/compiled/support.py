@@ -3,6 +3,8 @@ kernels (blocks.base) and a fixed-step solver; otherwise the run is interpreted 
 says which block or setting prevents compilation. Checked without importing numba."""
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 
 from fmuloop.blocks.base import KERNEL_METHODS, Block, kernel_functions, overrides
@@ -46,9 +48,7 @@ def plan_obstacle(plan, solver: str, views: list[np.ndarray] = ()) -> str | None
     for v in views:
         if value_offset(plan.values, v) is None:
             return "a logged signal or metric is not in the signal buffer"
-    try:
-        import numba  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("numba") is None:
         return "numba is not installed (pip install numba)"
     return None
 
