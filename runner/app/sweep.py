@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import difflib
 import os
+import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -131,8 +132,9 @@ def _check_table_columns(sweep: Sweep, v: Variant, d: Any, widths: dict[str, int
 
 def _warm_compiled(diagram: str, overrides: list[str]) -> None:
     """With the compiled backend, build or load the step loop of the first variant in this
-    process (one grid step, nothing written) before the local workers fork: they inherit it
-    instead of each loading it from the cache (or waiting while one compiles it). A variant
+    process (one grid step, nothing written), and the compiled CSV writer
+    (``results/fast_rows.py``), before the local workers fork: they inherit both instead of
+    each loading them from the cache (or waiting while one compiles them). A variant
     that fails here fails again, with its error, in the worker that runs it."""
     from fmuloop.runner.app.api import load_diagram, run_diagram
 
@@ -144,6 +146,9 @@ def _warm_compiled(diagram: str, overrides: list[str]) -> None:
                 one = f"simulation.stop_time={sim.start_time + sim.step!r}"
                 run_diagram(load_diagram(diagram, [*overrides, one]), out_dir=None,
                             plots=False)
+                if "numba" in sys.modules:            # it did compile: the CSV writer too
+                    from fmuloop.runner.results import fast_rows
+                    fast_rows.warm_up()
     except Exception:  # noqa: BLE001 -- reported by the worker that runs the variant
         pass
 

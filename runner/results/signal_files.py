@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -25,10 +26,16 @@ _COL = re.compile(r"^(?P<prefix>.+?)(\[(?P<index>[0-9]+)\])?$")
 def format_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
     """CSV text (ASCII bytes) of the rows of ``block`` (n, c): column j written with C's
     ``%.{digits[j]}g``, comma separated, one line per row. One ``%`` call formats the whole
-    chunk (~0.2 us per number; a vectorised numpy formatter measured no faster)."""
+    chunk (~0.2 us per number; a vectorised numpy formatter measured no faster). Where numba
+    is loaded already (the compiled backend) and no column has more than
+    ``fast_rows.MAX_DIGITS`` digits, ``fast_rows`` writes the same bytes about 4x faster."""
     n = block.shape[0]
     if n == 0:
         return b""
+    if "numba" in sys.modules:
+        from fmuloop.runner.results import fast_rows
+        if 1 <= int(np.min(digits)) and int(np.max(digits)) <= fast_rows.MAX_DIGITS:
+            return fast_rows.format_rows(block, digits)
     row = ",".join(f"%.{int(d)}g" for d in digits) + "\n"
     return ((row * n) % tuple(block.ravel().tolist())).encode("ascii")
 
