@@ -12,7 +12,8 @@ cache folder, then again. A diagram without a fused loop here shows ``-`` for it
 
 ``--sweep``: the wall time of ``fmuloop sweep diagrams/ch4_observer.yaml
 diagrams/ch4_snr_sweep.yaml`` (12 runs of 10 s) end to end, interpreted, compiled with an empty
-cache folder (cold: the first worker compiles) and compiled again (warm), same worker count.
+cache folder (cold: the first worker compiles) and compiled again (warm), same worker count,
+with fmuloop's byte code compiled first (``byte_compile``).
 """
 from __future__ import annotations
 
@@ -82,8 +83,24 @@ def start_times(path: Path) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def byte_compile() -> None:
+    """Byte-compile fmuloop's modules where they are, as ``pip install .`` leaves them. From an
+    editable install under ``PYTHONDONTWRITEBYTECODE`` (this machine's environment) Python
+    would compile every module from source in each process, 0.2-0.3 s of each sweep's parent
+    process, interpreted or compiled alike. Nothing happens where they are compiled already."""
+    import compileall
+
+    import fmuloop.blocks
+    import fmuloop.fmus
+    import fmuloop.runner
+    for pkg in (fmuloop, fmuloop.blocks, fmuloop.fmus, fmuloop.runner):
+        for path in pkg.__path__:
+            compileall.compile_dir(path, quiet=1)
+
+
 def sweep_times(workers: int) -> tuple[float, float, float]:
     """Wall seconds of the ch4 SNR sweep: interpreted, compiled cold, compiled warm."""
+    byte_compile()
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, FMULOOP_CACHE_DIR=str(Path(tmp) / "cache"))
