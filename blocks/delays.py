@@ -20,7 +20,8 @@ TAU_OUT_OF_BOUNDS, SHORTER_THAN_STEP, HISTORY_TOO_SHORT, GROW = 1, 2, 3, 4
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def delay_line_output(t, x, u, y, p, w):
     """u_tau(t) = u(t - tau(t)), linear between stored grid points, 0 before the start, and
-    the tau port. p = (t0, step, max_rate); w = (history ring, [count], [tau_ms, dtau_ms]),
+    the tau port. p = (t0, step, max_rate, the numbers of the two time kernels); w =
+    (history ring, [count], [tau_ms, dtau_ms]),
     tau_ms filled by the generated time function before this kernel (a subclass may append
     to w)."""
     hist, count, tau_ms = w[0], w[1], w[2]
@@ -139,10 +140,12 @@ class DelayLine(_Compiled):
         self.kernels = self._make_kernels()
 
     def _make_kernels(self) -> Kernels:
-        """tau (and tau' for accept) into w[2] by the generated time function, then the math."""
-        return Kernels(output=(self.fn.kernel([(0, 2, 0)], arrays="w"), delay_line_output),
-                       accept=(self.fn.kernel([(0, 2, 0), (1, 2, 1)], "t, x, u, p, w", "w"),
-                               delay_line_accept))
+        """tau (and tau' for accept) into w[2] by the generated time function, then the math;
+        the two time kernels read their numbers from p[3] and p[4] (``start``)."""
+        out = self.fn.kernel([(0, 2, 0)], arrays="w", constants=3)
+        acc = self.fn.kernel([(0, 2, 0), (1, 2, 1)], "t, x, u, p, w", "w", constants=4)
+        self._tau_numbers = (self.fn.constants_of(out), self.fn.constants_of(acc))
+        return Kernels(output=(out, delay_line_output), accept=(acc, delay_line_accept))
 
     @property
     def _count(self) -> int:
@@ -195,7 +198,8 @@ class DelayLine(_Compiled):
         cap = 16 + 2 * int(math.ceil(max(tau0, self.grid_step) / self.grid_step))
         self._set_history(np.zeros((cap, self.n)))
         self._stored[0] = 0
-        self.kernel_params = (self._t0, float(self.grid_step), self.max_rate)
+        self.kernel_params = (self._t0, float(self.grid_step), self.max_rate,
+                              *self._tau_numbers)
         return None
 
     def _tau(self, t: float) -> tuple[float, float]:

@@ -159,13 +159,14 @@ class Trajectory(_Compiled):
         self.kernels = self._make_kernels()
 
     def _make_kernels(self) -> Kernels:
-        # q, dq, ddq, then x = [q; dq]
-        return Kernels(output=self.fn.kernel([(0, 0, 0), (1, 1, 0), (2, 2, 0), (0, 3, 0),
-                                              (1, 3, self.n)]))
+        # q, dq, ddq, then x = [q; dq]; the expressions' numbers in p[0]
+        k = self.fn.kernel([(0, 0, 0), (1, 1, 0), (2, 2, 0), (0, 3, 0), (1, 3, self.n)])
+        self.kernel_params = (self.fn.constants_of(k),)
+        return Kernels(output=k)
 
     def output(self, t, x, u, y):
         try:
-            self.kernels.output(t, x, u, y, (), ())
+            self.kernels.output(t, x, u, y, self.kernel_params, ())
         except _EVAL_ERRORS as err:
             raise self._expression_error(t, "q", err) from err
 
@@ -203,11 +204,13 @@ class Expression(_Compiled):
         self.kernels = self._make_kernels()
 
     def _make_kernels(self) -> Kernels:
-        return Kernels(output=self.fn.kernel([(0, 0, 0)]))
+        k = self.fn.kernel([(0, 0, 0)])                      # its numbers in p[0]
+        self.kernel_params = (self.fn.constants_of(k),)
+        return Kernels(output=k)
 
     def output(self, t, x, u, y):
         try:
-            self.kernels.output(t, x, u, y, (), ())
+            self.kernels.output(t, x, u, y, self.kernel_params, ())
         except _EVAL_ERRORS as err:
             raise self._expression_error(t, "y", err) from err
 

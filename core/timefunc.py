@@ -46,24 +46,48 @@ _MATH_FUNCS = {"sqrt", "exp", "log", "sin", "cos", "tan", "asin", "acos", "atan"
                "sinh", "cosh", "tanh", "fabs", "copysign", "pow", "pi", "e"}
 
 
-def _printer():
+def _printer(constants: list | None = None):
+    """sympy's Python printer with plain-``math`` floats. With ``constants`` (a kernel's), every
+    number but an integer exponent is printed as ``cst[i]`` and its value appended there: the
+    code then depends on the expression's form only, the numbers are data (see ``kernel``)."""
     from sympy import S
+    from sympy.printing.precedence import precedence
     from sympy.printing.pycode import PythonCodePrinter
 
     class _Printer(PythonCodePrinter):
+        _literal = 0                        # > 0 while an exponent is printed
+
+        def _number(self, value: float, text: str) -> str:
+            if constants is None or self._literal:
+                return text
+            constants.append(value)
+            return f"cst[{len(constants) - 1}]"
+
         def _print_Float(self, e):
-            return repr(float(e))
+            return self._number(float(e), repr(float(e)))
 
         def _print_Rational(self, e):
-            return repr(float(e))
+            return self._number(float(e), repr(float(e)))
+
+        def _print_Integer(self, e):
+            return self._number(float(e), super()._print_Integer(e))
 
         def _print_Abs(self, e):
             return f"math.fabs({self._print(e.args[0])})"
 
         def _print_Pow(self, e, rational=False):
-            if e.exp.is_Integer or e.exp in (S.Half, -S.Half):
+            if not (e.exp.is_Integer or e.exp in (S.Half, -S.Half)):
+                return f"math.pow({self._print(e.base)}, {self._print(e.exp)})"
+            if constants is None or rational or e.exp in (S.Half, -S.Half, S.NegativeOne):
                 return super()._print_Pow(e, rational)
-            return f"math.pow({self._print(e.base)}, {self._print(e.exp)})"
+            prec = precedence(e)               # what sympy prints, the exponent a literal
+            base = self.parenthesize(e.base, prec, strict=False)
+            self._literal += 1
+            try:
+                exp = self.parenthesize(e.exp, prec, strict=False)
+            finally:
+                self._literal -= 1
+            return f"{base}**{exp}"
 
     return _Printer({"fully_qualified_modules": True, "strict": True})
 
@@ -73,7 +97,7 @@ def _check_generated(src: str) -> None:
     for nd in ast.walk(ast.parse(src)):
         ok = isinstance(nd, _GEN_NODES)
         if isinstance(nd, ast.Name):
-            ok = nd.id in ("t", "math", "y", "w") or nd.id.startswith(("_c", "a"))
+            ok = nd.id in ("t", "math", "y", "w", "p", "cst") or nd.id.startswith(("_c", "a"))
         elif isinstance(nd, ast.Attribute):
             ok = isinstance(nd.value, ast.Name) and nd.value.id == "math" \
                 and nd.attr in _MATH_FUNCS
@@ -138,30 +162,33 @@ class TimeFunction:
         self._exprs_of = None
         self._start(texts, len(self._exprs[0]), not any(e.has(time_symbol())
                                                          for e in self._exprs[0]),
-                    where, {}, on_code)
+                    where, {}, on_code, {})
 
     @classmethod
     def from_code(cls, texts: tuple[str, ...], n: int, constant: bool, code: dict[str, str],
                   exprs_of: Callable[[], list], where: str = "", *,
-                  on_code: Callable[["TimeFunction"], None] | None = None) -> "TimeFunction":
+                  on_code: Callable[["TimeFunction"], None] | None = None,
+                  constants: dict[str, list[float]] | None = None) -> "TimeFunction":
         """A time function from the code it generated before (``code``: its ``code``, generation
-        key -> source; every source is checked again before it runs),
-        without sympy: ``exprs`` and code not in ``code`` come from ``exprs_of()`` (the
-        sympy expressions of ``texts``) when first needed."""
+        key -> source, ``constants`` its ``constants``; every source is checked again before
+        it runs), without sympy: ``exprs`` and code not in ``code`` come from ``exprs_of()``
+        (the sympy expressions of ``texts``) when first needed."""
         for src in code.values():
             _check_generated(src)              # RuntimeError: not code this module generated
         self = cls.__new__(cls)
         self._exprs, self._exprs_of = None, exprs_of
-        self._start(texts, n, constant, where, dict(code), on_code)
+        self._start(texts, n, constant, where, dict(code), on_code, dict(constants or {}))
         return self
 
-    def _start(self, texts, n, constant, where, code, on_code) -> None:
+    def _start(self, texts, n, constant, where, code, on_code, constants=None) -> None:
         self.texts = texts
         self.n = n
         self.constant = constant
         self.where = where
         self.source = ""
         self.code: dict[str, str] = code     # generation key -> source, each generated once
+        #: generation key -> the numbers a kernel's source reads (``kernel``)
+        self.constants: dict[str, list[float]] = constants or {}
         self._on_code = None                 # told once the function is complete
         known = len(code)
         self.eval_into: Callable[..., None] = self.writer([(0, 0), (1, 0), (2, 0)])
@@ -194,28 +221,43 @@ class TimeFunction:
         return self._generate(sorted({(k, i) for k, _ in slots for i in range(self.n)}), slots)
 
     def kernel(self, slots: Sequence[tuple[int, int, int]], args: str = "t, x, u, y, p, w",
-               arrays: str = "y") -> Callable[..., None]:
+               arrays: str = "y", constants: int = 0) -> Callable[..., None]:
         """A generated kernel ``_k(<args>)``: slot (order k, index j, offset o) writes
         d^k q_i/dt^k into ``<arrays>[j][o + i]`` for every component i; ``arrays`` is ``y``
-        (the output views) or ``w`` (the work tuple)."""
+        (the output views) or ``w`` (the work tuple). Its numbers are data: the kernel reads
+        them from ``p[constants]``, where the block puts ``constants_of(kernel)``; so
+        expressions of one form (``2*sin(t/10) + 5``, ``3*sin(t/5) + 10``) give one source, and
+        a sweep over their numbers compiles one loop."""
         slots = [(int(k), int(j), int(o)) for k, j, o in slots]
         if any(k not in (0, 1, 2) or j < 0 or o < 0 for k, j, o in slots):
             raise ValueError(f"slots must be (order 0..2, index >= 0, offset >= 0), got {slots}")
         if arrays not in ("y", "w") or arrays not in [a.strip() for a in args.split(",")]:
             raise ValueError(f"arrays must be y or w and one of the arguments, got {arrays!r}")
+        if type(constants) is not int or constants < 0:
+            raise ValueError(f"constants must be an index into p, got {constants!r}")
         return self._generate(sorted({(k, i) for k, _, _ in slots for i in range(self.n)}),
                               [(k, o) for k, _, o in slots], head=(
-                                  args, [f"    a{n} = {arrays}[{j}]"
-                                         for n, (_, j, _) in enumerate(slots)]))
+                                  args, [f"    cst = p[{constants}]"] +
+                                  [f"    a{n} = {arrays}[{j}]"
+                                   for n, (_, j, _) in enumerate(slots)]))
+
+    @staticmethod
+    def constants_of(kernel: Callable[..., None]) -> np.ndarray:
+        """The numbers ``kernel`` (made by ``kernel``) reads from ``p``, in its order."""
+        return kernel.__fmuloop_constants__
 
     def _generate(self, needed: list[tuple[int, int]], slots, head=None):
         key = repr((needed, slots, head))
-        src = self.code.get(key)
-        if src is None:
-            src = self._print(needed, slots, head)
+        src, consts = self.code.get(key), self.constants.get(key)
+        lifted = head is not None                  # a kernel: its numbers are data
+        if src is None or (lifted and consts is None):
+            consts = [] if lifted else None
+            src = self._print(needed, slots, head, consts)
         _check_generated(src)
-        if key not in self.code:
+        if key not in self.code or (lifted and key not in self.constants):
             self.code[key] = src
+            if lifted:
+                self.constants[key] = consts
             if self._on_code is not None:
                 self._on_code(self)
         ns: dict[str, Any] = {"__builtins__": {}, "math": math}
@@ -223,12 +265,15 @@ class TimeFunction:
         self.source += src
         fn = ns["_w"]
         fn.__fmuloop_source__ = src
+        if lifted:
+            fn.__fmuloop_constants__ = np.array(consts, dtype=float).reshape(-1)
         return fn
 
-    def _print(self, needed: list[tuple[int, int]], slots, head) -> str:
-        """The source of ``_generate``'s function, printed from the sympy expressions."""
+    def _print(self, needed: list[tuple[int, int]], slots, head, constants=None) -> str:
+        """The source of ``_generate``'s function, printed from the sympy expressions (its
+        numbers appended to ``constants`` instead, if given)."""
         import sympy as sp
-        pr = _printer()
+        pr = _printer(constants)
         try:
             reps, red = sp.cse([self.exprs[k][i] for k, i in needed],
                                symbols=sp.numbered_symbols("_c"))

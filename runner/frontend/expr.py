@@ -512,7 +512,7 @@ def time_function(text: str | Sequence[str | float], where: str = "", *,
         try:
             f = TimeFunction.from_code(key, hit["n"], hit["constant"], hit["code"],
                                        lambda: _time_exprs(comps, where, file, line), where,
-                                       on_code=timecode.record)
+                                       on_code=timecode.record, constants=hit["constants"])
         except RuntimeError:        # not code TimeFunction generated: compiled again below
             f = None
     if f is None:

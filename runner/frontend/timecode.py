@@ -3,9 +3,9 @@ were compiled before does not import sympy (about 0.3 s of every ``fmuloop`` pro
 the parent of a sweep before anything runs).
 
 An entry ``<root>/timefunc/<hash>.json`` holds, for one tuple of component texts, the number of
-components, whether they are constant, and every piece of code generated for them (generation
+components, whether they are constant, every piece of code generated for them (generation
 key -> source, see ``TimeFunction.from_code``; a kernel a block asked for is added when first
-generated). ``<hash>`` covers the texts, the sympy and Python versions and the source of the
+generated) and the numbers each kernel reads (generation key -> floats). ``<hash>`` covers the texts, the sympy and Python versions and the source of the
 two modules the code depends on (core/timefunc.py, runner/frontend/expr.py): an edit of
 either, or another sympy, starts new entries. Only texts that compiled (every check of
 ``time_function`` passed) get an entry. An unreadable, foreign or tampered entry is ignored
@@ -21,7 +21,7 @@ import json
 import platform
 from pathlib import Path
 
-FORMAT = 1                        #: bumped when the entry layout changes
+FORMAT = 2                        #: bumped when the entry layout changes (2: constants)
 
 
 @functools.cache
@@ -54,11 +54,14 @@ def load(texts: tuple[str, ...]) -> dict | None:
         e = json.loads(entry_path(texts).read_text(encoding="utf-8"))
         if e.get("format") != FORMAT or e.get("texts") != list(texts):
             return None
-        n, constant, code = e["n"], e["constant"], e["code"]
+        n, constant, code, consts = e["n"], e["constant"], e["code"], e["constants"]
         if not (type(n) is int and n > 0 and type(constant) is bool and isinstance(code, dict)
-                and all(isinstance(k, str) and isinstance(v, str) for k, v in code.items())):
+                and all(isinstance(k, str) and isinstance(v, str) for k, v in code.items())
+                and isinstance(consts, dict) and all(
+                    k in code and isinstance(v, list) and all(type(c) is float for c in v)
+                    for k, v in consts.items())):
             return None
-        return {"n": n, "constant": constant, "code": code}
+        return {"n": n, "constant": constant, "code": code, "constants": consts}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
 
@@ -70,9 +73,11 @@ def record(f) -> None:
 
     old = load(f.texts)
     code = {**old["code"], **f.code} if old is not None else dict(f.code)
+    consts = {**old["constants"], **f.constants} if old is not None else dict(f.constants)
     try:
         write_json_atomic(entry_path(f.texts), {"format": FORMAT, "texts": list(f.texts),
                                                 "n": f.n, "constant": f.constant,
-                                                "code": code}, indent=None)
+                                                "code": code, "constants": consts},
+                          indent=None)
     except OSError:                 # OutputError too: a cache that cannot be written is slower
         pass

@@ -236,3 +236,41 @@ def test_only_the_loops_own_function_passes_run_at_level_0(monkeypatch):
     assert seen == [(codegen.FUNCTION, 0), ("two_link_robot_output", level),
                     (codegen.FUNCTION, int(config.OPT))]
     assert level == jit.opt_level() and lib._optimize_functions is original
+
+
+EXPR = """\
+simulation: {stop_time: 0.05, step: 1.0e-3, solver: rk4, seed: 1}
+blocks:
+  src: {type: expression, params: {expr: ["2*sin(t/10) + 5"]}}
+  d:   {type: delay_line, params: {n: 1, tau_ms: "2*sin(t/10) + 5"}}
+  sys: {type: state_space, params: {A: [[-1.0]], B: [[1.0]], x0: [0.0]}}
+connections: [src.y -> d.u, d.u_tau -> sys.u]
+log: [sys.y, d.tau]
+metrics:
+  y_end: {kind: final, signal: sys.y}
+"""
+
+
+def test_a_time_expressions_numbers_are_data_its_form_is_structure(tmp_path, monkeypatch):
+    """Other numbers in the same expressions (Tables 6-1/6-2 sweep the delay's) load the
+    compiled loop and give the interpreted backend's numbers; another function compiles."""
+    from fmuloop.runner.app.api import load_diagram, run_diagram
+
+    monkeypatch.setenv("FMULOOP_CACHE_DIR", str(tmp_path / "cache"))
+    f = tmp_path / "expr.yaml"
+    f.write_text(EXPR)
+
+    def go(backend, src, tau):
+        d = load_diagram(f, [f"simulation.backend={backend}", f"blocks.src.params.expr=[{src}]",
+                             f"blocks.d.params.tau_ms={tau}"])
+        r = run_diagram(d, out_dir=None, plots=False)
+        return r.backend, r.metrics["y_end"]
+
+    first, _ = go("compiled", "2*sin(t/10) + 5", "2*sin(t/10) + 5")
+    again, y = go("compiled", "3*sin(t/5) + 10", "4*sin(t/20) + 7.5")
+    _, y_ref = go("interpreted", "3*sin(t/5) + 10", "4*sin(t/20) + 7.5")
+    other, _ = go("compiled", "3*cos(t/5) + 10", "4*sin(t/20) + 7.5")
+    assert first["cache"] == "built" and again["cache"] == "loaded"
+    assert again["key"] == first["key"] and other["cache"] == "built"
+    assert y == y_ref                  # x' = u(t - tau) - x, u = 10 delayed by 7.5 ms, x(0) = 0
+    assert y == pytest.approx(10 * (1 - np.exp(-(0.05 - 0.0075))), rel=0.02)

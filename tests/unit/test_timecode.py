@@ -29,6 +29,7 @@ if {extra!r}:
     f.kernel([(2, 0, 1)], arrays="y")
 print(json.dumps({{"sympy": "sympy" in sys.modules, "source": f.source,
                   "kernel": k.__fmuloop_source__, "values": f.values(0.3),
+                  "numbers": f.constants_of(k).tolist(),
                   "constant": f.constant, "n": f.n}}))
 """
 
@@ -71,6 +72,12 @@ def test_tampered_or_broken_entries_are_compiled_anew(tmp_path):
     e.write_text(json.dumps(data))
     again = probe(tmp_path)                     # whitelist refused it: sympy compiled it again
     assert again["sympy"] and again["source"] == first["source"]
+    data = json.loads(e.read_text())
+    (kkey,) = data["constants"]                 # the kernel's numbers, not floats: refused
+    data["constants"][kkey] = ["__import__"]
+    e.write_text(json.dumps(data))
+    again = probe(tmp_path)
+    assert again["sympy"] and again["numbers"] == first["numbers"]
     e.write_text("{not json")
     assert probe(tmp_path)["sympy"]
     e.write_text(json.dumps({**json.loads(e.read_text()), "texts": ["t"]}))
