@@ -4,6 +4,7 @@ loop reproduces, the ones it does not (with the runs that show why), and bands a
 numbers measured with the committed gains (seed 1, RK4 at 1 ms, 20 s)."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -32,11 +33,19 @@ TABLE_6_2 = {"-30% magnitude": [0.229328, 0.345924, 0.048904, 0.159843],
 PAPER_ROW = [0.2278, 0.3024, 0.0491, 0.2050]          # Table 6-1, 2 sin(t/10) + 10 (tuned)
 
 
+#: the compiled backend (the same numbers to 1e-10, tests/compiled; the delays' numbers are
+#: data, so one loop serves every row of one form): 16 runs of 20 s took 87 s interpreted,
+#: 44 s compiled from an empty cache
+BACKEND = ["simulation.backend=compiled"]
+
+
 def _sweep(path: Path, out: Path) -> dict[str, np.ndarray]:
     sw = load_sweep(path)
-    check_variants(sw, DIAGRAM, [])
-    rows, _ = run_sweep(sw, DIAGRAM, [], out, workers=2, resume=False)
+    check_variants(sw, DIAGRAM, BACKEND)
+    rows, _ = run_sweep(sw, DIAGRAM, BACKEND, out, workers=2, resume=False)
     assert all(r["status"] == "ok" for r in rows), [r["message"] for r in rows]
+    assert {json.loads((out / r["variant"] / "run.json").read_text())["backend"]["backend"]
+            for r in rows} == {"compiled"}
     return {r["label"]: np.array(sum((r["metrics"][c] for c in CELLS), [])) for r in rows}
 
 
