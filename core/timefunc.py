@@ -152,7 +152,9 @@ class TimeFunction:
 
     Kernels (the block contract of :mod:`fmuloop.blocks.base`): ``kernel(slots, ...)``
     generates the same code as a kernel function over a block's view tuples, plain ``math``
-    that CPython runs and numba compiles, with its source as ``__fmuloop_source__``.
+    that CPython runs and numba compiles, with its source as ``__fmuloop_source__``; its
+    numbers are read from an array in ``p`` (``constants_of``), so they are data to the
+    compiled backend's cache, not code.
     """
 
     def __init__(self, texts: tuple[str, ...], exprs: list, where: str = "",
@@ -233,8 +235,10 @@ class TimeFunction:
             raise ValueError(f"slots must be (order 0..2, index >= 0, offset >= 0), got {slots}")
         if arrays not in ("y", "w") or arrays not in [a.strip() for a in args.split(",")]:
             raise ValueError(f"arrays must be y or w and one of the arguments, got {arrays!r}")
-        if type(constants) is not int or constants < 0:
-            raise ValueError(f"constants must be an index into p, got {constants!r}")
+        if type(constants) is not int or constants < 0 or \
+                "p" not in [a.strip() for a in args.split(",")]:
+            raise ValueError(f"constants must be an index into the argument p, got "
+                             f"{constants!r} with arguments {args!r}")
         return self._generate(sorted({(k, i) for k, _, _ in slots for i in range(self.n)}),
                               [(k, o) for k, _, o in slots], head=(
                                   args, [f"    cst = p[{constants}]"] +

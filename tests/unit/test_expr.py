@@ -402,3 +402,20 @@ def test_time_function_pickles_and_caches():
     assert E.time_function([Q1, Q2]) is f
     g = pickle.loads(pickle.dumps(f))
     assert g.values(1.1) == f.values(1.1)
+
+
+def test_a_kernels_numbers_are_read_from_p_and_its_source_is_the_forms():
+    """Two expressions of one form give one kernel source; the numbers come from p."""
+    from fmuloop.runner.frontend.expr import time_function
+
+    out = []
+    for text in ("2*sin(t/10) + 5", "3*sin(t/5) + 10.5"):
+        f = time_function(text, "x")
+        k = f.kernel([(0, 0, 0), (1, 0, 1)], constants=1)
+        y = np.zeros(2)
+        k(0.7, (), (), (y,), (None, f.constants_of(k)), ())
+        np.testing.assert_allclose(y, [*f.values(0.7)[:1], f.values(0.7)[1]], rtol=1e-15)
+        out.append(k.__fmuloop_source__)
+        with pytest.raises(ValueError, match="argument p"):
+            f.kernel([(0, 0, 0)], "t, x, u, y, w", constants=0)
+    assert out[0] == out[1] and "cst = p[1]" in out[0]
