@@ -12,8 +12,10 @@ cache folder, then again. A diagram without a fused loop here shows ``-`` for it
 
 ``--sweep``: the wall time of ``fmuloop sweep diagrams/ch4_observer.yaml
 diagrams/ch4_snr_sweep.yaml`` (12 runs of 10 s) end to end, interpreted, compiled with an empty
-cache folder (cold: the first worker compiles) and compiled again (warm), same worker count,
-with fmuloop's byte code compiled first (``byte_compile``).
+cache folder (cold: the parent compiles before its workers fork) and compiled again (warm),
+same worker count, with fmuloop's byte code compiled first (``byte_compile``); in
+``--sweep-rounds`` rounds of the three, each round with a cache folder of its own, then the
+best of each compared (every round is printed).
 """
 from __future__ import annotations
 
@@ -98,20 +100,25 @@ def byte_compile() -> None:
             compileall.compile_dir(path, quiet=1)
 
 
-def sweep_times(workers: int) -> tuple[float, float, float]:
-    """Wall seconds of the ch4 SNR sweep: interpreted, compiled cold, compiled warm."""
+def sweep_times(workers: int, rounds: int) -> list[tuple[float, float, float]]:
+    """Wall seconds of the ch4 SNR sweep, interpreted, compiled cold and compiled warm, for
+    each of ``rounds`` rounds (each with an empty cache folder of its own): a round runs all
+    three one after the other, so a slow spell of the machine hits them alike."""
     byte_compile()
     out = []
-    with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, FMULOOP_CACHE_DIR=str(Path(tmp) / "cache"))
-        for i, backend in enumerate(("interpreted", "compiled", "compiled")):
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "fmuloop.runner", "sweep", *map(str, SWEEP),
-                            "--backend", backend, "--out", str(Path(tmp) / f"s{i}"),
-                            "--workers", str(workers)], env=env, check=True,
-                           capture_output=True)
-            out.append(time.perf_counter() - t0)
-    return out[0], out[1], out[2]
+    for _ in range(rounds):
+        with tempfile.TemporaryDirectory() as tmp:
+            env = dict(os.environ, FMULOOP_CACHE_DIR=str(Path(tmp) / "cache"))
+            times = []
+            for i, backend in enumerate(("interpreted", "compiled", "compiled")):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "fmuloop.runner", "sweep",
+                                *map(str, SWEEP), "--backend", backend, "--out",
+                                str(Path(tmp) / f"s{i}"), "--workers", str(workers)],
+                               env=env, check=True, capture_output=True)
+                times.append(time.perf_counter() - t0)
+            out.append(tuple(times))
+    return out
 
 
 def main(argv=None) -> None:
@@ -120,6 +127,8 @@ def main(argv=None) -> None:
     ap.add_argument("--only", default=",".join(CASES), help="diagrams, comma-separated")
     ap.add_argument("--sweep", action="store_true", help="also time the ch4 SNR sweep")
     ap.add_argument("--workers", type=int, default=2, help="sweep worker processes")
+    ap.add_argument("--sweep-rounds", type=int, default=3,
+                    help="rounds of the three sweeps (the best of each is compared)")
     args = ap.parse_args(argv)
     print(f"{'diagram':12s} {'interpreted':>12s} {'compiled':>10s} {'fused numba':>12s} "
           f"{'interp/comp':>12s} {'comp/fused':>11s} {'cold s':>8s} {'warm s':>8s}"
@@ -140,10 +149,15 @@ def main(argv=None) -> None:
             tail = f"{'-':>12s} {ui / uc:12.1f} {'-':>11s}"
         print(f"{name:12s} {ui:12.2f} {uc:10.3f} {tail} {cold:8.2f} {warm:8.2f}", flush=True)
     if args.sweep:
-        si, sc, sw = sweep_times(args.workers)
-        print(f"ch4_snr_sweep (12 runs, {args.workers} workers, end to end): interpreted "
-              f"{si:.1f} s, compiled cold {sc:.1f} s, compiled warm {sw:.1f} s; "
-              f"interpreted/warm {si / sw:.1f}x, interpreted/cold {si / sc:.1f}x")
+        rounds = sweep_times(args.workers, args.sweep_rounds)
+        for k, (si, sc, sw) in enumerate(rounds):
+            print(f"ch4_snr_sweep round {k + 1}: interpreted {si:.1f} s, compiled cold "
+                  f"{sc:.1f} s, compiled warm {sw:.1f} s", flush=True)
+        si, sc, sw = (min(r[i] for r in rounds) for i in range(3))
+        print(f"ch4_snr_sweep (12 runs, {args.workers} workers, end to end, best of "
+              f"{len(rounds)} each): interpreted {si:.1f} s, compiled cold {sc:.1f} s, "
+              f"compiled warm {sw:.1f} s; interpreted/warm {si / sw:.1f}x, "
+              f"interpreted/cold {si / sc:.1f}x")
 
 
 if __name__ == "__main__":
