@@ -7,6 +7,7 @@ cut anywhere is cut back to its last newline: complete rows only).
 """
 from __future__ import annotations
 
+import functools
 import os
 import re
 import sys
@@ -32,12 +33,21 @@ def format_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
     n = block.shape[0]
     if n == 0:
         return b""
-    if "numba" in sys.modules:
-        from fmuloop.runner.results import fast_rows
-        if 1 <= int(np.min(digits)) and int(np.max(digits)) <= fast_rows.MAX_DIGITS:
-            return fast_rows.format_rows(block, digits)
+    fast = _fast_rows() if "numba" in sys.modules else None
+    if fast is not None and 1 <= int(np.min(digits)) and int(np.max(digits)) <= fast.MAX_DIGITS:
+        return fast.format_rows(block, digits)
     row = ",".join(f"%.{int(d)}g" for d in digits) + "\n"
     return ((row * n) % tuple(block.ravel().tolist())).encode("ascii")
+
+
+@functools.cache
+def _fast_rows():
+    """``fast_rows``, or None where it cannot load (numba found no folder to cache it in)."""
+    try:
+        from fmuloop.runner.results import fast_rows
+    except (ImportError, RuntimeError, OSError):
+        return None
+    return fast_rows
 
 
 def group_columns(columns: list[str]) -> dict[str, list[int]]:

@@ -61,3 +61,13 @@ def test_format_rows_takes_the_compiled_writer_only_where_it_applies():
     block = np.array([[0.1, 2 / 3, -1e-9], [1e22, 0.5, np.nan]])
     for d in ([10, 10, 10], [0, 3, 5], [17, 17, 17], [12, 13, 1]):
         assert format_rows(block, np.array(d)) == python_rows(block, np.array(d)), d
+
+
+def test_without_the_compiled_writer_the_bytes_come_from_python(monkeypatch):
+    """Where fast_rows cannot load (numba has no folder to cache it in), % writes the CSV."""
+    from fmuloop.runner.results import signal_files
+
+    monkeypatch.setattr(signal_files, "_fast_rows", lambda: None)
+    block = np.array([[0.1, 2 / 3], [1e22, -0.0]])
+    assert signal_files.format_rows(block, np.array([10, 10])) == \
+        python_rows(block, np.array([10, 10]))
