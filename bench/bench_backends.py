@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import math
 import os
 import subprocess
 import sys
@@ -51,9 +52,14 @@ SWEEP = (ROOT / "diagrams" / "ch4_observer.yaml", ROOT / "diagrams" / "ch4_snr_s
 
 
 def marginal_us(run, n: int, h: float, repeat: int) -> float:
-    """(T(2n) - T(n)) / n in microseconds, each T the best of ``repeat``."""
-    t1 = best(lambda: run(n * h), repeat)
-    t2 = best(lambda: run(2 * n * h), repeat)
+    """(T(2n) - T(n)) / n in microseconds, each T the best of ``repeat``, the runs of n and 2n
+    steps taken in turns: taken one set after the other, a slow spell of this machine during
+    the first set gave a compiled Chapter 4 loop below its fused one, or an interpreted run of
+    6 us per step."""
+    t1 = t2 = math.inf
+    for _ in range(repeat):
+        t1 = min(t1, best(lambda: run(n * h), 1))
+        t2 = min(t2, best(lambda: run(2 * n * h), 1))
     return 1e6 * (t2 - t1) / n
 
 
