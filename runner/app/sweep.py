@@ -137,6 +137,7 @@ def _warm_compiled(diagram: str, overrides: list[str]) -> None:
     each loading them from the cache (or waiting while one compiles them). A variant
     that fails here fails again, with its error, in the worker that runs it."""
     from fmuloop.runner.app.api import load_diagram, run_diagram
+    from fmuloop.runner.results.signal_files import warm_up_fast_rows
 
     try:
         with warnings.catch_warnings():
@@ -147,8 +148,7 @@ def _warm_compiled(diagram: str, overrides: list[str]) -> None:
                 run_diagram(load_diagram(diagram, [*overrides, one]), out_dir=None,
                             plots=False)
                 if "numba" in sys.modules:            # it did compile: the CSV writer too
-                    from fmuloop.runner.results import fast_rows
-                    fast_rows.warm_up()
+                    warm_up_fast_rows()
     except Exception:  # noqa: BLE001 -- reported by the worker that runs the variant
         pass
 

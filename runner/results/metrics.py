@@ -298,12 +298,10 @@ class Metrics:
         a, b = int(np.searchsorted(k, lo)), int(np.searchsorted(k, hi))
         if a == b:
             return es
-        if k[b - 1] - k[a] == b - a - 1:                  # one run of columns: slices
-            es = es.copy()
-            es[:, k[a] - lo:k[b - 1] - lo + 1] -= G[:, n + a:n + b]
-            return es
         es = es.copy()
-        es[:, k[a:b] - lo] -= G[:, n + a:n + b]
+        cols = slice(k[a] - lo, k[b - 1] - lo + 1) if k[b - 1] - k[a] == b - a - 1 \
+            else k[a:b] - lo                              # one run of columns: a slice
+        es[:, cols] -= G[:, n + a:n + b]
         return es
 
     def _accumulate(self, G: np.ndarray) -> None:

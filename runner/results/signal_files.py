@@ -30,14 +30,18 @@ def format_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
     chunk (~0.2 us per number; a vectorised numpy formatter measured no faster). Where numba
     is loaded already (the compiled backend) and no column has more than
     ``fast_rows.MAX_DIGITS`` digits, ``fast_rows`` writes the same bytes about 4x faster."""
-    n = block.shape[0]
-    if n == 0:
+    if block.shape[0] == 0:
         return b""
     fast = _fast_rows() if "numba" in sys.modules else None
     if fast is not None and 1 <= int(np.min(digits)) and int(np.max(digits)) <= fast.MAX_DIGITS:
         return fast.format_rows(block, digits)
+    return percent_rows(block, digits)
+
+
+def percent_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
+    """``format_rows`` by Python's ``%`` alone (what ``fast_rows`` must equal)."""
     row = ",".join(f"%.{int(d)}g" for d in digits) + "\n"
-    return ((row * n) % tuple(block.ravel().tolist())).encode("ascii")
+    return ((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("ascii")
 
 
 @functools.cache
@@ -48,6 +52,14 @@ def _fast_rows():
     except (ImportError, RuntimeError, OSError):
         return None
     return fast_rows
+
+
+def warm_up_fast_rows() -> None:
+    """Load (or compile) ``fast_rows``' machine code now, where it can load (a sweep's parent
+    before it forks)."""
+    fast = _fast_rows()
+    if fast is not None:
+        fast.warm_up()
 
 
 def group_columns(columns: list[str]) -> dict[str, list[int]]:

@@ -9,11 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fmuloop.runner.results import fast_rows
-
-
-def python_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
-    row = ",".join(f"%.{int(d)}g" for d in digits) + "\n"
-    return ((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("ascii")
+from fmuloop.runner.results.signal_files import percent_rows as python_rows
 
 
 def same(block, digits):
