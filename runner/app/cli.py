@@ -234,7 +234,7 @@ def _linearize(a) -> int:
 
 
 def _ssp(a) -> int:
-    from fmuloop.fmus.ssp import import_ssp
+    from fmuloop.runner.app.ssp import import_ssp
 
     diagram, fmus = import_ssp(a.ssp, a.output, step=a.step, stop_time=a.stop_time)
     for f in fmus:

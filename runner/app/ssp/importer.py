@@ -28,8 +28,8 @@ import yaml
 
 from fmuloop.errors import FmuloopError
 
-from .description import read_description, variable_unit
-from .fmi_types import enum_items
+from fmuloop.fmus.description import read_description, variable_unit
+from fmuloop.fmus.fmi_types import enum_items
 
 NS = {"ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
