@@ -26,6 +26,8 @@ declaration order) and fill them in place:
 * ``output(t, x, u, y)`` and ``derivative(t, x, u, dx)`` are pure: they must not mutate ``self``;
 * ``update(t, x, u)`` (sampled blocks only) changes held discrete state;
 * ``accept(t, x, u)`` (optional) runs at every grid point after the outputs: input history;
+* ``set_run_times(t0, t1)`` (optional) is told, before ``start``, when the run starts and
+  ends (``t1`` None: open-ended, inside an exported FMU whose host gave no stop time);
 * ``start(t0, rng)`` resets held state and returns initial continuous states (missing: zeros);
 * ``initialize(t0, x, u)`` (optional) sets initial states from the initial inputs;
 * ``stop()`` releases resources (always called, also after a failure);
@@ -253,6 +255,10 @@ class Block:
     def start(self, t0: float, rng: np.random.Generator) -> dict[str, Any] | None:
         """Reset held state; return initial continuous states by name (missing: zeros)."""
         return None
+
+    def set_run_times(self, t0: float, t1: float | None) -> None:
+        """Optional: the run's start and stop time (``t1`` None: open-ended), before ``start``
+        (an FMU hands the stop time to setupExperiment)."""
 
     def initialize(self, t0, x, u) -> None:
         """Optional: called once at the start time, in evaluation order right before the first

@@ -5,9 +5,13 @@ kind (``fmi2.py``, ``fmi3.py``; the per-kind calls are in ``model_exchange.py`` 
 ``co_simulation.py``)::
 
     with FMUInstance(path, kind="cs", name="plant") as fmu:   # extract + load + instantiate
-        fmu.initialize({"p1": 3.5}, t0=0.0)                   # start values, init mode
         fmu.prepare_io(in_vars, out_vars)                     # typed buffers, built once
+        fmu.enter_initialization({"p1": 3.5}, t0=0.0, stop_time=10.0, tolerance=1e-6)
+        fmu.u[:] = ...; fmu.set_inputs(0.0)                   # the inputs at t0, in init mode
+        fmu.exit_initialization(0.0)
         fmu.u[:] = ...; fmu.set_inputs(t); fmu.do_step(t, h); fmu.get_outputs(t); fmu.y
+
+(``initialize`` does the three initialization steps at once with the inputs in ``u``.)
 
 On every exit path (also errors during loading or initialization) it terminates what it
 initialized, frees the instance, unloads the library and deletes the unzip folder.
@@ -92,6 +96,7 @@ class FMUInstance:
         self.fmu = None              # the fmpy object
         self.unzip_dir: str | None = None
         self.instantiated = self.initialized = self.closed = False
+        self.in_init_mode = False    # between enter_ and exit_initialization
         self.broken: str | None = None   # "error"/"fatal": what the FMU may still be asked
         self.terminated: TerminationRequested | None = None
         self.next_event = math.inf
@@ -203,15 +208,49 @@ class FMUInstance:
         fn.argtypes, fn.restype = None, ctypes.c_int
         return fn
 
-    def initialize(self, start_values: dict | None = None, t0: float = 0.0,
-                   stop_time: float | None = None, tolerance: float | None = None) -> None:
-        """Set start values and run the initialization mode (ME also the first event
-        iteration, see ``ModelExchange.initialize``)."""
+    # ------------------------------------------------------------------ initialization
+    # The calling sequence of the FMI state machines (FMI 2.0 sections 3.2.3 and 4.2.4, FMI 3.0
+    # section 4.2) as fmpy's simulate_fmu, OMSimulator and libcosim drive it:
+    #   FMI 2: fmi2Instantiate, fmi2SetupExperiment(tolerance, t0, stop time), the start values,
+    #          fmi2EnterInitializationMode, the inputs at t0, fmi2ExitInitializationMode;
+    #   FMI 3: fmi3Instantiate*, the start values, fmi3EnterInitializationMode(tolerance, t0,
+    #          stop time), the inputs at t0, fmi3ExitInitializationMode.
+    # Start values come after fmi2SetupExperiment because some FMUs (20-sim) reset their
+    # parameters there. ``enter_initialization`` runs up to the inputs (``open`` instantiated);
+    # the fmu block sends the inputs from its ``initialize`` hook, when the diagram's signals at
+    # t0 are valid, and then calls ``exit_initialization``.
+    def enter_initialization(self, start_values: dict | None = None, t0: float = 0.0,
+                             stop_time: float | None = None,
+                             tolerance: float | None = None) -> None:
+        """Set up the experiment, set the start values and enter initialization mode (see the
+        calling sequence above). Outputs may be read and inputs set until
+        ``exit_initialization``."""
+        self._setup_experiment(t0, stop_time, tolerance)
         for vname, value in (start_values or {}).items():
             self.set_value(vname, value)
-        self._enter_initialization(t0, stop_time, tolerance)
+        self._enter_initialization_mode(t0, stop_time, tolerance)
+        self.in_init_mode = True
+
+    def exit_initialization(self, t0: float = 0.0) -> None:
+        """Leave initialization mode (the inputs set before it are those at t0)."""
+        self.in_init_mode = False
         self.initialized = True
         self._call("exitInitializationMode", t=t0)
+
+    def initialize(self, start_values: dict | None = None, t0: float = 0.0,
+                   stop_time: float | None = None, tolerance: float | None = None) -> None:
+        """The whole initialization at once: ``enter_initialization``, the inputs in ``u`` and
+        ``u_discrete`` (after ``prepare_io``), ``exit_initialization``."""
+        self.enter_initialization(start_values, t0, stop_time, tolerance)
+        self.set_inputs(t0)
+        self.set_discrete_inputs(t0)
+        self.exit_initialization(t0)
+
+    def _setup_experiment(self, t0, stop_time, tolerance) -> None:
+        """FMI 2's fmi2SetupExperiment (FMI 3 has none: its enterInitializationMode takes it)."""
+
+    def _enter_initialization_mode(self, t0, stop_time, tolerance) -> None:
+        raise NotImplementedError
 
     def close(self) -> None:
         """Terminate (if initialized), free the instance, unload, delete the folder. Idempotent;
@@ -222,7 +261,7 @@ class FMUInstance:
         try:
             if self.fmu is not None and self.instantiated and self.broken != "fatal":
                 try:
-                    if self.initialized and self.broken is None:
+                    if self.initialized and self.broken is None:   # not from init mode
                         self.fmu.terminate()
                 except Exception:  # noqa: BLE001 - still free the instance
                     pass
@@ -237,7 +276,7 @@ class FMUInstance:
                     pass
         finally:
             self.fmu = None
-            self.instantiated = self.initialized = False
+            self.instantiated = self.initialized = self.in_init_mode = False
             for attr in self._HOT:   # the library may be unloaded: never call into it again
                 if attr in self.__dict__ or hasattr(type(self), attr):
                     setattr(self, attr, self._freed)

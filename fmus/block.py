@@ -50,11 +50,24 @@ class FMUBlock(FMUPortBlock):
     start : {variable: value}, start values of parameters, inputs and states (initial exact or
         approx, not constant) of any type: numbers, true/false, an enumeration's value or item
         name, text for a String, a hex string for a Binary; arrays as lists.
-    step : s, positive; the communication step of kind ``cs`` (default ``simulation.step``).
+    step : s, positive; the communication step of kind ``cs`` (default ``simulation.step``),
+        constant: never shortened, no step past the stop time.
+    tolerance : relative tolerance in (0, 1) handed to the FMU (fmi2SetupExperiment /
+        fmi3EnterInitializationMode, both kinds); default the FMU's DefaultExperiment
+        tolerance, else none (toleranceDefined false).
+    validate : bool, default true: a model description that breaks a rule fmpy checks is
+        refused, naming the problems; false runs it with one warning that lists them.
     direct_feedthrough : bool or None; None reads it from the ModelStructure.
 
     Choices
     -------
+    Initialization follows the FMI calling sequence (``adapter.py``): FMI 2 instantiate,
+    setupExperiment(tolerance, start_time, the run's stop time), the ``start`` values,
+    enterInitializationMode, the inputs at t0, exitInitializationMode; FMI 3 the same with
+    the experiment given to enterInitializationMode. The stop time is always the run's
+    (``simulation.stop_time``; the default experiment's stop time is not used), the
+    tolerance ``tolerance`` or the default experiment's.
+
     Feedthrough (``direct_feedthrough``, default None = auto): an output port reads the input
     ports its variables depend on per ModelStructure. An output that is a continuous state
     never does. An output with no ``dependencies`` attribute depends on all inputs by the FMI
@@ -62,8 +75,8 @@ class FMUBlock(FMUPortBlock):
     doStep are held one communication step, the usual co-simulation lag; PythonFMU omits the
     attribute). ``true``/``false`` forces all/none. ME outputs that are all continuous states
     are copied from x (the FMU is not called in ``output``). ME discrete inputs are sent in
-    event mode only: at the start and at the end of each step in which they changed (an input
-    event there; an ME port may not mix continuous and discrete variables). Discrete outputs
+    initialization mode at t0, then in event mode only: at the end of each step in which they
+    changed (an input event there; an ME port may not mix continuous and discrete variables). Discrete outputs
     change at events (ME) and communication points (CS) only; a time event that falls on a grid
     point is handled before that point's outputs are recorded (values after the event). A
     termination request (FMI 2 terminateSimulation / fmi2Terminated, FMI 3 terminateSimulation)
@@ -75,7 +88,7 @@ class FMUBlock(FMUPortBlock):
 
     type_name = "fmu"
     #: block-level YAML keys the runner passes to the constructor (beside type/params)
-    yaml_keys = ("path", "kind", "inputs", "outputs", "start", "step")
+    yaml_keys = ("path", "kind", "inputs", "outputs", "start", "step", "tolerance", "validate")
     #: it runs the FMU's native code: a diagram with an fmu block runs supervised
     #: (runner/app/supervise.py), and a crash names the block and its FMU file
     foreign_code = True
@@ -86,10 +99,12 @@ class FMUBlock(FMUPortBlock):
 
     def __init__(self, *, path: str, kind: str | None = None, inputs: dict | None = None,
                  outputs: dict | None = None, start: dict | None = None,
-                 step: float | None = None, direct_feedthrough: bool | None = None,
+                 step: float | None = None, tolerance: float | None = None,
+                 validate: bool = True, direct_feedthrough: bool | None = None,
                  base_dir: str = "", name: str = "fmu"):
         self.name = name
-        self._map_fmu(path, kind, inputs, outputs, start, direct_feedthrough, base_dir)
+        self._map_fmu(path, kind, inputs, outputs, start, direct_feedthrough, base_dir,
+                      tolerance, validate)
         self.__class__ = FMUBlockME if self.kind == "me" else FMUBlockCS
         self._setup_kind(step)
 

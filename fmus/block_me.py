@@ -2,17 +2,20 @@
 
 The master sets time, states and continuous inputs before every ``output``/``derivative``; FMU
 events (state events from the event indicators, time events from ``next_event_time``, step
-events from ``completedIntegratorStep``) are handled by ``handle_event``. Discrete inputs
-(variability discrete: every Integer, Boolean and Enumeration input, and discrete Reals) may
-only change in event mode, so they are sent at events: at the start (``initialize``) and, when
-their value changed, at the end of the step where it changed (``step_completed`` asks for the
-event). An FMU that asks to terminate raises ``TerminationRequested`` from ``handle_event``.
+events from ``completedIntegratorStep``) are handled by ``handle_event``. ``start`` leaves the
+FMU in initialization mode; ``initialize`` sends all inputs at t0 there and leaves it (the FMI
+calling sequence, ``adapter.py``). Discrete inputs (variability discrete: every Integer, Boolean
+and Enumeration input, and discrete Reals) may change only in event mode after that, so they
+are sent at events: when their value changed, at the end of the step where it changed
+(``step_completed`` asks for the event). With no continuous states the FMU is never asked for
+states or derivatives, with no event indicators never for those (``model_exchange.py``). An
+FMU that asks to terminate raises ``TerminationRequested`` from ``handle_event``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from fmuloop.errors import FMUError, TerminationRequested
+from fmuloop.errors import FMUError
 
 from .description import state_order
 from .port_map import FMUPortBlock
@@ -55,9 +58,9 @@ class ModelExchangeFMU(FMUPortBlock, abstract=True):
         # fmpy sets needsCompletedIntegratorStep from FMI 2's completedIntegratorStepNotNeeded
         self._need_cis = bool(fmu.md.modelExchange.needsCompletedIntegratorStep)
         self._d_cmp = tuple((i, dst, np.empty(dst.shape, dtype=bool)) for dst, i in self._d_pairs)
-        if fmu.terminated is not None:   # asked to stop at t0: let output() reach the FMU
-            self._y_from_x = None
-            self._y_is_x = False
+        # in initialization mode the states are not known yet: outputs come from the FMU
+        self._shortcuts = (self._y_from_x, self._y_is_x)
+        self._y_from_x, self._y_is_x = None, False
 
     # ------------------------------------------------------------------ per step
     def _set_txu(self, fmu, t, x, u, inputs=True):
@@ -129,13 +132,26 @@ class ModelExchangeFMU(FMUPortBlock, abstract=True):
         return changed
 
     def initialize(self, t0, x, u) -> None:
-        """Send the initial discrete inputs (in event mode) once the inputs are valid."""
-        if not self._d_pairs:
-            return
+        """Send every input at t0 (continuous and discrete) in initialization mode, then
+        exitInitializationMode, the first event iteration and continuous-time mode (the FMI
+        calling sequence); the initial states go into ``x``."""
+        fmu = self._running()
         try:
-            self.handle_event(t0, x, u)
-        except TerminationRequested as req:
-            self._running().defer(req)
+            if self._u_pairs:
+                self._inputs(u)
+                fmu.set_inputs(t0)
+            if self._d_pairs:
+                for dst, i in self._d_pairs:
+                    dst[...] = u[i]
+                fmu.set_discrete_inputs(t0)
+            fmu.exit_initialization(t0)
+        except FMUError:
+            self._fail()
+            raise
+        if self.nx:
+            x[0][:] = fmu.x
+        if fmu.terminated is None:   # asked to stop at t0: let output() reach the FMU
+            self._y_from_x, self._y_is_x = self._shortcuts
 
     def next_event_time(self) -> float:
         fmu = self._fmu

@@ -16,8 +16,8 @@ import numpy as np
 
 from fmuloop.errors import FMUError
 
-__all__ = ["read_description", "kinds_offered", "binary_platforms", "state_order",
-           "variable_unit", "state_names", "settable_before_init", "check_supported"]
+__all__ = ["read_description", "description_problems", "validation_warning", "kinds_offered",
+           "binary_platforms", "state_order", "variable_unit", "state_names", "settable_before_init", "check_supported"]
 
 
 def _builtin_hint(path: Path) -> str:
@@ -39,14 +39,80 @@ def _builtin_hint(path: Path) -> str:
     return f"; it is a bundled FMU: build it with `fmuloop fmu build {name}`{where}"
 
 
-def read_description(path: str | os.PathLike, name: str = "fmu"):
+#: how to run an FMU that fails fmpy's checks anyway, for the refusal's message
+OVERRIDE = ("set `validate: false` on the fmu block (`fmuloop fmu info --no-validate`, "
+            "`fmuloop ssp import --no-validate`) to use it anyway")
+
+
+def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool = True):
     """Read and check an FMU's modelDescription.xml; returns fmpy's ``ModelDescription``.
 
     Raises ``FMUError`` for a missing file (with the build command for a bundled FMU), a file
-    that is not a zip/FMU, a corrupt model description or an FMI version other than 2.0/3.0."""
-    from fmpy import read_model_description
-
+    that is not a zip/FMU, a corrupt model description or an FMI version other than 2.0/3.0.
+    ``validate`` (default): a model description that breaks a rule fmpy checks (its XML schema
+    and ``fmpy.validation``: variabilities, start values, units, ...) is refused with the
+    problems and the override (``OVERRIDE``); ``validate=False`` reads it as fmpy's
+    ``validate=False`` does (``description_problems`` lists what was let through)."""
     p = Path(path)
+    _check_archive(p, name)
+    try:
+        md = _read(p, validate)
+    except _validation_error() as err:
+        raise FMUError(name, f"{p.name}: modelDescription.xml breaks {len(err.problems)} rule(s) "
+                             f"that fmpy checks: {_joined(err.problems)}; {OVERRIDE}") from err
+    except Exception as err:  # fmpy raises bare Exception / lxml errors
+        raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
+                             f"{' '.join(str(err).split())}") from err
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
+                             "FMI 2.0 and 3.0")
+    return md
+
+
+def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str]:
+    """What fmpy's validation finds in an FMU's model description (XML schema, then the rules
+    of ``fmpy.validation``), one line each; ``[]`` if it passes. For the warning of a
+    ``validate: false`` FMU."""
+    p = Path(path)
+    _check_archive(p, name)
+    try:
+        _read(p, True)
+    except _validation_error() as err:
+        problems = [" ".join(str(e).split()) for e in err.problems]
+    except Exception:  # noqa: BLE001 - unreadable: read_description says why
+        return []
+    else:
+        return []
+    try:   # a schema failure stops fmpy before its rules: collect those too
+        from fmpy.validation import validate_model_description
+        more = validate_model_description(_read(p, False))
+    except Exception:  # noqa: BLE001
+        more = []
+    return problems + [" ".join(str(e).split()) for e in more if e not in problems]
+
+
+def validation_warning(path, problems: list[str]) -> str:
+    """The one-line warning for an FMU run with ``validate: false`` despite ``problems``."""
+    return (f"{Path(path).name} breaks {len(problems)} rule(s) that fmpy checks, used anyway "
+            f"(validate: false): {_joined(problems)}")
+
+
+def _joined(problems) -> str:
+    return "; ".join(" ".join(str(e).split()) for e in problems)
+
+
+def _validation_error():
+    from fmpy.model_description import ValidationError
+    return ValidationError
+
+
+def _read(p: Path, validate: bool):
+    from fmpy import read_model_description
+    return read_model_description(str(p), validate=validate)
+
+
+def _check_archive(p: Path, name: str) -> None:
+    """The file exists, is a zip with a top-level modelDescription.xml of FMI 2 or 3."""
     if not p.exists():
         raise FMUError(name, f"file {str(p)!r} does not exist{_builtin_hint(p)}")
     if p.is_dir():
@@ -65,15 +131,6 @@ def read_description(path: str | os.PathLike, name: str = "fmu"):
     if m and not (m.group(1).startswith("2.") or m.group(1).startswith("3.")):
         raise FMUError(name, f"{p.name} is an FMI {m.group(1)} FMU; fmuloop supports FMI 2.0 "
                              "and 3.0")
-    try:
-        md = read_model_description(str(p), validate=True)
-    except Exception as err:  # fmpy raises bare Exception / ValidationError / lxml errors
-        raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
-                             f"{' '.join(str(err).split())}") from err
-    if md.fmiVersion not in ("2.0", "3.0"):
-        raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
-                             "FMI 2.0 and 3.0")
-    return md
 
 
 def check_supported(md, kind: str, path: Path, name: str) -> None:

@@ -133,6 +133,7 @@ class DiagramSlave(Fmi2Slave):
         m = Master(plan, t0=self._t0, t1=self._t0 + steps * h, h=h, solver=sim.solver,
                    seed=sim.seed, on_record=_ignore,
                    solver_options={"rtol": sim.rtol, "atol": sim.atol, "max_step": sim.max_step})
+        m.stop_time_defined = self._t1 is not None
         try:
             self._write_inputs()
             m.start()

@@ -3,7 +3,10 @@
 ``FMI2ModelExchange`` and ``FMI2CoSimulation`` are the two classes ``FMUInstance(...)`` builds
 for a 2.0 FMU. Inputs and outputs use ``fmi2Get/SetReal|Integer|Boolean`` (an Enumeration is an
 Integer). The resource location passed to ``fmi2Instantiate`` is the file URI of the extracted
-``resources/`` folder (fmpy's ``instantiate``).
+``resources/`` folder (fmpy's ``instantiate``: ``Path.as_uri()``, so spaces, ``%``, ``#`` and
+non-ASCII characters are percent-encoded, as RFC 3986 and FMI 2.0 section 2.1.7 ask).
+Initialization (``adapter.py``): fmi2SetupExperiment(tolerance, t0, stop time), the start
+values, fmi2EnterInitializationMode, the inputs, fmi2ExitInitializationMode.
 """
 from __future__ import annotations
 
@@ -81,8 +84,12 @@ class FMI2(FMUInstance):
         self._callbacks = cb  # keep alive
         self._call("instantiate", False, cb, False)
 
-    def _enter_initialization(self, t0, stop_time, tolerance) -> None:
+    def _setup_experiment(self, t0, stop_time, tolerance) -> None:
+        """fmi2SetupExperiment right after fmi2Instantiate and before any start value (FMI 2.0,
+        3.2.3: "Instantiated" state; some exporters, 20-sim, reset parameters here)."""
         self._call("setupExperiment", tolerance, t0, stop_time, t=t0)
+
+    def _enter_initialization_mode(self, t0, stop_time, tolerance) -> None:
         self._call("enterInitializationMode", t=t0)
 
     def _io_args(self, vr, nvr: int, cbuf, n: int) -> tuple:

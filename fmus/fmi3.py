@@ -4,7 +4,9 @@
 for a 3.0 FMU. Inputs and outputs use ``fmi3Get/Set<Type>`` with the number of values (arrays
 included; an Enumeration is an Int64). Co-simulation is instantiated without event mode, early
 return or intermediate updates; the resource path is the extracted ``resources/`` folder with a
-trailing separator (fmpy's ``instantiate``). What fmuloop refuses of FMI 3 (clocks, scheduled
+trailing separator (fmpy's ``instantiate``; a plain path, not a URI, so nothing is escaped).
+Initialization (``adapter.py``): the start values, fmi3EnterInitializationMode(tolerance, t0,
+stop time), the inputs, fmi3ExitInitializationMode. What fmuloop refuses of FMI 3 (clocks, scheduled
 execution) is refused when the FMU is loaded (``description.check_supported``).
 """
 from __future__ import annotations
@@ -31,7 +33,9 @@ class FMI3(FMUInstance):
         else:   # visible, loggingOn, eventModeUsed, earlyReturnAllowed, logMessage
             self._call("instantiate", False, False, False, False, log3)
 
-    def _enter_initialization(self, t0, stop_time, tolerance) -> None:
+    def _enter_initialization_mode(self, t0, stop_time, tolerance) -> None:
+        """fmi3EnterInitializationMode takes what FMI 2 gave fmi2SetupExperiment (FMI 3.0,
+        4.2.4); the start values were set before it, in the Instantiated state."""
         self._call("enterInitializationMode", tolerance, t0, stop_time, t=t0)
 
     def _io_args(self, vr, nvr: int, cbuf, n: int) -> tuple:

@@ -6,7 +6,9 @@ time and states: ``set_time``/``set_states`` before ``get_derivatives``/``get_ou
 ``handle_event`` runs the FMI event loop (``enterEventMode``, the discrete inputs, the event
 iteration until converged, ``enterContinuousTimeMode``). A ``terminateSimulation`` from the event
 update or from ``completedIntegratorStep`` raises ``TerminationRequested`` after ``freeze`` (the
-derivatives then read zero and the outputs keep their last values).
+derivatives then read zero and the outputs keep their last values). An FMU with no continuous
+states is never asked for states, derivatives or nominals, one with no event indicators never
+for them (``_no_state_calls``).
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ import numpy as np
 
 from fmuloop.errors import TerminationRequested
 
-from .adapter import FMUInstance
+from .adapter import FMUInstance, _nothing
 
 
 class ModelExchange(FMUInstance):
@@ -52,13 +54,34 @@ class ModelExchange(FMUInstance):
         self.dx, self._cdx = _buffer(self.nx)
         self.z, self._cz = _buffer(self.nz)
         self._cnx, self._cnz = ctypes.c_size_t(self.nx), ctypes.c_size_t(self.nz)
+        self._no_state_calls()
 
-    def initialize(self, start_values: dict | None = None, t0: float = 0.0,
-                   stop_time: float | None = None, tolerance: float | None = None) -> None:
-        """Initialization mode, the first event iteration, then continuous-time mode; the
+    def _no_state_calls(self) -> None:
+        """An FMU without continuous states (or event indicators) is never asked for them:
+        get/setContinuousStates and the derivatives with nx = 0 (getEventIndicators with
+        nz = 0) are no-ops here, as in fmpy (FMI 3 FMUs may refuse nx = 0: 'Invalid argument')."""
+        if not self.nx:
+            self.set_states = self.get_states = self.get_derivatives = _nothing
+        if not self.nz:
+            self.get_event_indicators = _nothing
+
+    def enter_initialization(self, start_values: dict | None = None, t0: float = 0.0,
+                             stop_time: float | None = None,
+                             tolerance: float | None = None) -> None:
+        """As ``FMUInstance.enter_initialization``; until ``exit_initialization`` time and
+        states are not sent (fmi*SetTime and SetContinuousStates are not allowed in
+        initialization mode), inputs may be set and outputs read."""
+        super().enter_initialization(start_values, t0, stop_time, tolerance)
+        self.set_time = self.set_states = _nothing
+
+    def exit_initialization(self, t0: float = 0.0) -> None:
+        """exitInitializationMode, the first event iteration, enterContinuousTimeMode; the
         states are then in ``x``. A termination request here is deferred to the first
         ``get_outputs`` (the master then ends the run at t0)."""
-        super().initialize(start_values, t0, stop_time, tolerance)
+        self.__dict__.pop("set_time", None)
+        self.__dict__.pop("set_states", None)
+        self._no_state_calls()
+        super().exit_initialization(t0)
         try:
             self.event_iteration(t0)
         except TerminationRequested as req:

@@ -19,8 +19,8 @@ from fmuloop.blocks.base import Block, Port
 from fmuloop.errors import FMUError
 
 from .adapter import FMUInstance, resolve_kind
-from .description import (kinds_offered, read_description, settable_before_init, state_names,
-                          variable_unit)
+from .description import (description_problems, kinds_offered, read_description,
+                          settable_before_init, state_names, validation_warning, variable_unit)
 from .fmi_types import PORT_TYPES, start_value
 
 _PORT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -35,12 +35,21 @@ def port_name(vname: str) -> str:
 class FMUPortBlock(Block, abstract=True):
     """Port mapping, start values and feedthrough of an FMU block (both kinds)."""
 
-    def _map_fmu(self, path, kind, inputs, outputs, start, direct_feedthrough, base_dir) -> None:
+    def _map_fmu(self, path, kind, inputs, outputs, start, direct_feedthrough, base_dir,
+                 tolerance=None, validate=True) -> None:
         p = Path(str(path)).expanduser()
         if not p.is_absolute() and base_dir:
             p = Path(base_dir) / p
         self.path = p
-        self.md = md = read_description(p, self.name)
+        if not isinstance(validate, bool):
+            raise self.param_error("validate", f"must be true or false, got {validate!r}")
+        self.md = md = read_description(p, self.name, validate=validate)
+        if not validate:
+            problems = description_problems(p, self.name)
+            if problems:
+                self.param_warning("validate", "is false: " + validation_warning(p, problems))
+        self.tolerance = self._tolerance(tolerance)
+        self.stop_time: float | None = None     # the run's, from the master (set_run_times)
         self.fmi_version = md.fmiVersion
         self.kind = resolve_kind(md, kind, p, self.name)
         self.offered = kinds_offered(md)
@@ -59,6 +68,21 @@ class FMUPortBlock(Block, abstract=True):
         self._fmu: FMUInstance | None = None
 
     # ------------------------------------------------------------------ construction checks
+    def _tolerance(self, tolerance) -> float | None:
+        """The relative tolerance handed to setupExperiment / enterInitializationMode: the
+        block's ``tolerance``, else the default experiment's, else none (undefined)."""
+        if tolerance is None:
+            de = self.md.defaultExperiment
+            return None if de is None or de.tolerance is None else float(de.tolerance)
+        try:
+            tol = float(tolerance)
+        except (TypeError, ValueError):
+            tol = float("nan")
+        if not (0 < tol < 1):
+            raise self.param_error("tolerance", f"must be a relative tolerance in (0, 1), got "
+                                                f"{tolerance!r}")
+        return tol
+
     def _lookup(self, key: str, vname) -> object:
         if not isinstance(vname, str):
             raise self.param_error(key, f"entries must be variable names (strings), got {vname!r}")
@@ -180,20 +204,29 @@ class FMUPortBlock(Block, abstract=True):
         ev = [p for p in self.in_ports if p in self._event_ports]
         return gather(cont), gather(ev), self._out_vars
 
+    def set_run_times(self, t0: float, t1: float | None) -> None:
+        """The master's start and stop time (``t1`` None: open-ended); the stop time goes to
+        setupExperiment / enterInitializationMode (stopTimeDefined), as fmpy and libcosim do."""
+        self.stop_time = None if t1 is None else float(t1)
+
     def start(self, t0, rng):
+        """Instantiate, set up the experiment (t0, the run's stop time, ``tolerance``), set the
+        start values and enter initialization mode; the ``initialize`` hook of the kind class
+        sends the inputs at t0 and leaves it (the FMI calling sequence, ``adapter.py``)."""
         self.stop()
         fmu = FMUInstance(self.path, kind=self.kind, name=self.name, model_description=self.md)
         try:
             fmu.open()
             ins, events, outs = self._io_variables()
             fmu.prepare_io(ins, outs, events)
-            fmu.initialize(self.start_values, t0=float(t0))
+            fmu.enter_initialization(self.start_values, t0=float(t0), stop_time=self.stop_time,
+                                     tolerance=self.tolerance)
         except BaseException:
             fmu.close()
             raise
         self._fmu = fmu
         self._started(fmu)
-        return {"x": fmu.x.copy()} if getattr(self, "nx", 0) else None
+        return None
 
     def _started(self, fmu: FMUInstance) -> None:
         """Views of the adapter's buffers per port: ``_u_pairs`` (view, input index) for the

@@ -103,6 +103,9 @@ class Master(Stepping):
     #: the recorder and metrics a run writes to: the compiled loop (compiled/loop.py) hands
     #: them rows in chunks; the interpreted one reaches them through ``on_record``
     recorder = metrics = None
+    #: whether ``t1`` is where the run ends (False: stepped from outside with no stop time, an
+    #: exported FMU whose host gave none); blocks learn it from ``set_run_times``
+    stop_time_defined = True
 
     def __init__(self, plan: Plan, *, t0: float, t1: float, h: float, solver: str, seed: int,
                  on_record: Callable[[int, float], None] | None = None,
@@ -184,8 +187,10 @@ class Master(Stepping):
 
     def _start(self) -> None:
         plan = self.plan
+        t1 = self.t1 if self.stop_time_defined else None
         for s in plan.slots:
             s.blk.name = s.name
+            s.blk.set_run_times(self.t0, t1)
             init = s.blk.start(self.t0, block_rng(self.seed, s.name)) or {}
             names = list(s.blk.states)
             for k, v in init.items():

@@ -37,6 +37,17 @@ def robot(built_fmus, name, kind, **kw) -> FMUBlock:
     return FMUBlock(path=str(fmu_file(built_fmus, name)), kind=kind, **args)
 
 
+def started(blk: FMUBlock, u=None, t0: float = 0.0):
+    """``start`` and the ``initialize`` hook (the inputs at t0, zeros by default), as the
+    master calls them: returns the initial state vector (kind me) or None."""
+    blk.start(t0, None)
+    x = tuple(np.zeros(s) for s in blk.state_shapes().values())
+    if u is None:
+        u = tuple(np.zeros(s) for s in blk.in_shapes().values())
+    blk.initialize(t0, x, u)
+    return x[0] if x else None
+
+
 def torque(t: float) -> np.ndarray:
     return np.array([10.0 * math.sin(3.0 * t) + 2.0, -4.0 * math.cos(2.0 * t)])
 
@@ -95,9 +106,9 @@ def test_me_derivatives_equal_native_block(built_fmus, name):
     blk = robot(built_fmus, name, "me")
     native = TwoLinkRobot(**PARAMS)
     rng = np.random.default_rng(7)
-    x0 = blk.start(0.0, rng)
+    x0 = started(blk)
     try:
-        assert np.array_equal(x0["x"], np.zeros(4))
+        assert np.array_equal(x0, np.zeros(4))
         worst = 0.0
         for _ in range(200):
             x = rng.uniform(-3, 3, 4)
@@ -119,8 +130,8 @@ def test_cs_dostep_matches_me_rk4(built_fmus, name, step, substeps):
     ME block with a 1 ms step and the inputs held over each communication step."""
     cs = robot(built_fmus, name, "cs", step=step, start=dict(START, q1_0=0.3, dq2_0=-0.5))
     me = robot(built_fmus, name, "me", start=dict(START, q1_0=0.3, dq2_0=-0.5))
-    cs.start(0.0, None)
-    x0 = me.start(0.0, None)["x"]
+    started(cs)
+    x0 = started(me)
     n_comm = int(round(0.5 / step))
     y = (np.zeros(4),)
     try:
@@ -154,7 +165,7 @@ def test_fmi2_and_fmi3_agree(built_fmus):
     for name in ROBOTS:
         blk = robot(built_fmus, name, "me")
         try:
-            ends.append(rk4_me(blk, blk.start(0.0, None)["x"], 1e-3, 300))
+            ends.append(rk4_me(blk, started(blk), 1e-3, 300))
         finally:
             blk.stop()
     assert np.array_equal(ends[0], ends[1])
@@ -168,8 +179,8 @@ def test_pythonfmu_robot_matches_c_robot(built_fmus):
     assert blk.feedthrough == {"x": ()}     # no ModelStructure dependencies: CS lag choice
     ref = robot(built_fmus, "two_link_robot", "cs", step=1e-3, start={})
     y, yr = (np.zeros(4),), (np.zeros(4),)
-    blk.start(0.0, None)
-    ref.start(0.0, None)
+    started(blk)
+    started(ref)
     try:
         for k in range(300):
             t = k * 1e-3
@@ -193,7 +204,7 @@ def test_bouncing_ball_state_event(built_fmus, name):
     bisection on a sign change, handle_event, step_completed."""
     blk = FMUBlock(path=str(fmu_file(built_fmus, name)), kind="me", name="ball")
     assert blk.n_event_indicators == 1 and blk.states == {"x": 2}
-    x = blk.start(0.0, None)["x"].copy()
+    x = started(blk).copy()
     g, e, h0 = 9.81, 0.7, 1.0
     z0, z1, dx, y = np.zeros(1), np.zeros(1), (np.zeros(2),), (np.zeros(1), np.zeros(1))
 
@@ -258,7 +269,7 @@ def test_stop_is_idempotent_and_restart_resets(built_fmus):
     blk = robot(built_fmus, "two_link_robot", "cs", step=1e-3)
     y = (np.zeros(4),)
     for _ in range(2):
-        blk.start(0.0, None)
+        started(blk)
         for k in range(50):
             blk.update(k * 1e-3, (), (np.ones(2) * 20, np.zeros(2)))
         blk.output(0.05, (), (), y)
@@ -277,7 +288,7 @@ def test_faulty_robot_cs_fails_mid_run_and_frees(built_fmus, name):
         pytest.skip(f"{name} not built")
     blk = FMUBlock(path=str(fmu_file(built_fmus, name)), kind="cs", step=1e-3, name="plant",
                    **IO)
-    blk.start(0.0, None)
+    started(blk)
     d = blk._fmu.unzip_dir
     u = (np.ones(2), np.zeros(2))
     with pytest.raises(FMUError) as ei:
@@ -295,7 +306,7 @@ def test_faulty_robot_cs_fails_mid_run_and_frees(built_fmus, name):
 def test_faulty_robot_me_fails_in_derivatives(built_fmus):
     blk = FMUBlock(path=str(fmu_file(built_fmus, "faulty_robot")), kind="me", name="plant",
                    start={"fail_time": 0.2}, **IO)
-    x = (blk.start(0.0, None)["x"],)
+    x = (started(blk),)
     d = blk._fmu.unzip_dir
     dx, u = (np.zeros(4),), (np.ones(2), np.zeros(2))
     blk.derivative(0.1, x, u, dx)
@@ -405,7 +416,7 @@ def test_mapping_errors(built_fmus):
     both = FMUBlock(path=p, kind="me", outputs={"x": ["q1", "q2", "dq1", "dq2"], "q": ["q1", "q2"]})
     assert both.out_shapes() == {"x": (4,), "q": (2,)}       # an output may feed several ports
     x = np.array([0.1, 0.2, 0.3, 0.4])
-    both.start(0.0, None)
+    started(both)
     try:
         y, _ = both.evaluate(0.0, x={"x": x}, u={})
         assert np.array_equal(y["x"], x) and np.array_equal(y["q"], x[:2])
@@ -595,7 +606,7 @@ def test_fmi3_array_ports(array_fmu):
     assert blk.feedthrough == {"y": (), "P": ("u",)}   # from the ModelStructure dependencies
     A = np.array([[-1, 0.5, 0], [0, -2, 0], [0.1, 0, -3]])
     B = np.array([[1, 0], [0, 1], [1, 1]])
-    x0 = blk.start(0.0, None)["x"]
+    x0 = started(blk)
     try:
         assert np.array_equal(x0, [0.5, 0.25, -1])
         x, u = np.array([0.3, -0.7, 2.0]), np.array([1.5, -2.5])
@@ -607,7 +618,7 @@ def test_fmi3_array_ports(array_fmu):
     flat = FMUBlock(path=str(array_fmu), kind="cs", step=0.01, outputs={"z": ["y", "P"]},
                     inputs={"u": ["u"]})
     assert flat.out_shapes() == {"z": (9,)} and flat.feedthrough == {"z": ("u",)}
-    flat.start(0.0, None)
+    started(flat)
     try:
         z, u = (np.zeros(9),), (np.array([1.0, 2.0]),)
         flat.output(0.0, (), u, z)
@@ -619,7 +630,7 @@ def test_fmi3_array_ports(array_fmu):
     finally:
         flat.stop()
     coarse = FMUBlock(path=str(array_fmu), kind="cs", step=0.1, name="lin")
-    coarse.start(0.0, None)
+    started(coarse)
     d = coarse._fmu.unzip_dir
     with pytest.raises(FMUError, match=r"discarded the communication step \[0, 0.1\].*smaller") as ei:
         coarse.update(0.0, (), ())
