@@ -24,8 +24,9 @@ built once (``fmi_types.TypedValues``: float64 ``u``/``y`` in port order, typed 
 FMI type), so they do no name lookup, no allocation and no version branch. An FMU that asks to
 end the simulation raises ``TerminationRequested`` (``freeze`` then keeps its last outputs).
 fmpy changes the working directory while it loads the library; the adapter restores it. The
-binary is this platform's folder under ``binaries/``; ``resources/`` is passed as FMI expects
-(fmpy: a file URI for FMI 2.0, a folder path for 3.0).
+binary is this platform's folder under ``binaries/``, else one compiled from the FMU's C
+sources (``sources.py``, cached); an FMU with neither is refused with the platforms it has.
+``resources/`` is passed as FMI expects (fmpy: a file URI for FMI 2.0, a folder path for 3.0).
 """
 from __future__ import annotations
 
@@ -43,6 +44,7 @@ from fmuloop.errors import FMUError, TerminationRequested
 
 from .description import binary_platforms, check_supported, kinds_offered, read_description
 from .fmi_types import TypedValues, start_value
+from .sources import compiled_library, source_files
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 KINDS = ("me", "cs")
@@ -178,12 +180,19 @@ class FMUInstance:
         self.unzip_dir = tempfile.mkdtemp(prefix="fmuloop_")
         lib = Path(self.unzip_dir, "binaries", plat, self.model_identifier + sharedLibraryExtension)
         have = binary_platforms(self.path, self.model_identifier)
+        built = None
         if plat not in have:
-            raise self.error(f"has no binary for this platform ({plat}: expected binaries/{plat}/"
-                             f"{lib.name}); it has binaries for: {', '.join(have) or 'none'}")
+            if not source_files(self.md, self.model_identifier):
+                raise self.error(f"has no binary for this platform ({plat}: expected binaries/"
+                                 f"{plat}/{lib.name}) and no C sources to build one; it has "
+                                 f"binaries for: {', '.join(have) or 'none'}")
+            built = compiled_library(self.path, self.md, self.model_identifier, plat, self.name)
         try:   # every file but the other platforms' binaries
             extract(str(self.path), self.unzip_dir, include=lambda n: not n.startswith(
                 "binaries/") or n.startswith(f"binaries/{plat}/"))
+            if built is not None:       # compiled from its sources (cached)
+                lib.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(built, lib)
         except Exception as err:
             raise self.error(f"cannot extract: {err}") from err
         cwd = os.getcwd()

@@ -98,7 +98,7 @@ def validation_warning(path, problems: list[str]) -> str:
 
 
 def _joined(problems) -> str:
-    return "; ".join(" ".join(str(e).split()) for e in problems)
+    return "; ".join(" ".join(str(e).split()).rstrip(".") for e in problems)
 
 
 def _validation_error():

@@ -3,9 +3,11 @@
 The listing gives every input, output, parameter and state with its FMI type (an enumeration
 with its items), unit, start value, value reference and variability. The YAML block at the end
 runs as it is once pasted under ``blocks:`` (absolute path; every numeric output on one port
-``y``); its ``inputs`` line is commented out because unwired inputs are refused: uncomment it
-and wire the ports. Continuous and discrete inputs go to separate ports (``u``, ``d``), as a
-model-exchange FMU requires. The text ends with a newline.
+``y``); its ``inputs`` lines are commented out because unwired inputs are refused: uncomment
+them and wire the ports. Continuous and discrete inputs go to separate ports (``u``, ``d``), as
+a model-exchange FMU requires. The block is emitted by a YAML emitter (``yaml_text``), so every
+name is quoted where YAML needs it (``p_Crane.e[1]``, ``der(x)``, ``x y``, ``yes``, ...); an FMU
+that fmuloop cannot run gets the reason instead of a block. The text ends with a newline.
 """
 from __future__ import annotations
 
@@ -13,9 +15,16 @@ import os
 import re
 from pathlib import Path
 
-from .description import (binary_platforms, kinds_offered, read_description, settable_before_init,
-                          state_names, variable_unit)
+import numpy as np
+
+from fmuloop.errors import FMUError
+
+from .adapter import resolve_kind
+from .description import (binary_platforms, description_problems, kinds_offered, read_description,
+                          settable_before_init, state_names, validation_warning, variable_unit)
 from .fmi_types import PORT_TYPES, TYPES, enum_items
+from .sources import source_files
+from .yaml_text import yaml_text
 
 
 def _shape(v) -> str:
@@ -39,67 +48,67 @@ def _fmt(v, version: str) -> str:
             f"  [vr {v.valueReference}, {v.variability}]{desc}")
 
 
-def _num(s) -> str:
-    """A float start value as YAML 1.1 reads it back as a number (``1e+300`` is a string)."""
-    try:
-        f = float(s)
-    except (TypeError, ValueError):
-        return str(s)
-    if f == int(f) and abs(f) < 1e15 and "e" not in str(s).lower():
-        return str(s)
-    r = repr(f)
-    if "e" in r and "." not in r.split("e")[0]:
-        m, e = r.split("e")
-        r = f"{m}.0e{e}"
-    return r
-
-
-def _scalar(v, e, version: str) -> str:
-    """One start value as YAML that ``start:`` converts back to the same value."""
+def _value(v, e, version: str):
+    """One start value as the Python value ``start:`` takes back (emitted by ``yaml_text``)."""
     if v.type == "String":
-        return "'" + str(e).replace("'", "''") + "'"
+        return str(e)
     if v.type == "Binary":
-        return "'" + (e.hex() if isinstance(e, (bytes, bytearray)) else str(e)) + "'"
+        return e.hex() if isinstance(e, (bytes, bytearray)) else str(e)
     if v.type == "Boolean":
-        return "true" if str(e).lower() in ("true", "1") else "false"
+        return str(e).lower() in ("true", "1")
     t = TYPES[version].get(v.type)
-    if t is not None and t.integral:
-        return str(int(e))          # exact, also beyond 2^53
-    return _num(e)
+    if (t is not None and t.integral) or v.type == "Enumeration":
+        return int(e)               # exact, also beyond 2^53
+    return float(e)
+
+
+def _start_value(v, version: str):
+    if v.shape:
+        vals = v.start if isinstance(v.start, (list, tuple)) else str(v.start).split()
+        return [_value(v, e, version) for e in vals]
+    return _value(v, v.start, version)
 
 
 def _start_text(v, version: str) -> str:
-    if v.shape:
-        vals = v.start if isinstance(v.start, (list, tuple)) else str(v.start).split()
-        return "[" + ", ".join(_scalar(v, e, version) for e in vals) + "]"
-    return _scalar(v, v.start, version)
+    """A start value as it reads in the listing (the YAML of ``_start_value``)."""
+    return yaml_text(_start_value(v, version)).strip().removesuffix("...").strip()
 
 
-def describe(path: str | os.PathLike) -> str:
+def describe(path: str | os.PathLike, validate: bool = True) -> str:
     """A readable summary of an FMU: FMI version, kinds, model identifier, inputs/outputs
     with types and units, parameters with start values, states, default experiment, and a
-    YAML block that runs as it is. Ends with a newline."""
+    YAML block that runs as it is. ``validate=False`` (``--no-validate``) describes an FMU
+    whose model description breaks a rule fmpy checks, lists the problems and puts
+    ``validate: false`` into the block. Ends with a newline."""
     p = Path(path)
-    md = read_description(p, p.stem)
+    md = read_description(p, p.stem, validate=validate)
+    problems = [] if validate else description_problems(p, p.stem)
     kinds = kinds_offered(md)
     ids = {k: (md.modelExchange if k == "me" else md.coSimulation).modelIdentifier for k in kinds}
     lines = [f"{p.name}: {md.modelName}", f"  FMI version : {md.fmiVersion}",
-             "  kinds       : " + ", ".join(
-                 f"{k} ({'model exchange' if k == 'me' else 'co-simulation'})" for k in kinds),
-             "  model id    : " + ", ".join(sorted(set(ids.values())))]
+             "  kinds       : " + (", ".join(
+                 f"{k} ({'model exchange' if k == 'me' else 'co-simulation'})" for k in kinds)
+                 or "neither model exchange nor co-simulation"),
+             "  model id    : " + (", ".join(sorted(set(ids.values()))) or "none")]
     plats = sorted({pl for i in set(ids.values()) for pl in binary_platforms(p, i)})
     lines.append("  binaries    : " + (", ".join(plats) or "none"))
+    files = source_files(md)
+    if files:
+        lines.append(f"  sources     : {len(files)} C file(s) (compiled with this machine's C "
+                     "compiler when no binary fits)")
     if md.generationTool:
         lines.append(f"  generated by: {md.generationTool}")
     if md.description:
         lines.append(f"  description : {md.description}")
+    if problems:
+        lines.append(f"  validation  : {validation_warning(p, problems)}")
     lines.append(f"  states      : {md.numberOfContinuousStates}, event indicators: "
                  f"{md.numberOfEventIndicators}")
     de = md.defaultExperiment
-    if de is not None:
+    if de is not None:   # only the attributes it has
         parts = [f"{k}={getattr(de, k)}" for k in ("startTime", "stopTime", "stepSize", "tolerance")
                  if getattr(de, k) is not None]
-        lines.append("  default experiment: " + (", ".join(parts) or "(empty)"))
+        lines.append("  default experiment: " + (", ".join(parts) or "(no attributes)"))
     groups = {"inputs": [], "outputs": [], "parameters": [], "states": []}
     states = state_names(md)
     for v in md.modelVariables:
@@ -114,43 +123,69 @@ def describe(path: str | os.PathLike) -> str:
     for title, vs in groups.items():
         lines.append(f"  {title} ({len(vs)}):")
         lines += [_fmt(v, md.fmiVersion) for v in vs] or ["    (none)"]
-    lines += ["", "YAML block (paste under blocks:; it runs as it is; uncomment `inputs` and wire "
-              "its ports to drive the FMU):", _snippet(p, md, groups, kinds)]
+    lines.append("")
+    unsupported = _unsupported(md, p)
+    if unsupported:
+        lines.append(f"fmuloop cannot run this FMU: {unsupported}")
+    else:
+        lines += ["YAML block (paste under blocks:; it runs as it is; uncomment `inputs` and "
+                  "wire its ports to drive the FMU):", _snippet(p, md, groups, kinds, problems)]
     return "\n".join(lines) + "\n"
 
 
-def _port_line(key: str, ports: dict) -> list[str]:
-    out = []
-    for port, vs in ports.items():
-        types = ", ".join(dict.fromkeys(v.type for v in vs))
-        out.append(f"{key}{port}: [{', '.join(v.name for v in vs)}]   # {types}")
-    return out
+def _unsupported(md, p: Path) -> str:
+    """Why the fmu block refuses this FMU at load ('' if it loads)."""
+    try:
+        resolve_kind(md, None, p, p.stem)
+    except FMUError as err:
+        return str(err).split(": ", 1)[-1]
+    return ""
 
 
-def _snippet(p: Path, md, groups, kinds) -> str:
+def _snippet(p: Path, md, groups, kinds, problems) -> str:
+    """The block as YAML: its mapping emitted by ``yaml_text`` (every variable name quoted
+    where YAML needs it), with comment lines between the emitted parts."""
     numeric = set(PORT_TYPES[md.fmiVersion])
+    version = md.fmiVersion
     ins = [v for v in groups["inputs"] if v.type in numeric]
     outs = [v for v in groups["outputs"] if v.type in numeric]
-    name = re.sub(r"\W", "_", p.stem.lower()) or "plant"
-    out = [f"  {name}:", "    type: fmu", f"    path: {p.resolve().as_posix()}",
-           f"    kind: {kinds[0]}"
-           + (f"          # offers: {', '.join(kinds)}" if len(kinds) > 1 else "")]
+    name = re.sub(r"[^A-Za-z0-9_]", "_", p.stem.lower())
+    name = name if re.match(r"[A-Za-z_]", name) else f"fmu_{name}"
+    head = {"type": "fmu", "path": p.resolve().as_posix(), "kind": kinds[0]}
+    if problems:
+        head["validate"] = False
+    out = [f"  {name}:"]
+    if len(kinds) > 1:
+        out.append(f"    # kind: {' | '.join(kinds)} (it offers both)")
+    out += _indented(head, 4)
     in_ports = {k: vs for k, vs in (("u", [v for v in ins if v.variability == "continuous"]),
                                     ("d", [v for v in ins if v.variability != "continuous"]))
                 if vs}
     if in_ports:
-        out.append(f"    # inputs:    # uncomment and wire: '<block>.<port> -> {name}."
-                   f"{next(iter(in_ports))}' (u continuous, d discrete: separate for kind me)")
-        out += _port_line("    #   ", in_ports)
+        out.append(f"    # uncomment and wire '<block>.<port> -> {name}.{next(iter(in_ports))}'"
+                   " (u continuous, d discrete: separate ports for kind me):")
+        out += ["    # " + ln[4:] for ln in _indented(
+            {"inputs": {k: [v.name for v in vs] for k, vs in in_ports.items()}}, 4)]
     if outs:
-        out.append("    outputs:")
-        out += _port_line("      ", {"y": outs})
+        out.append(f"    # y: {_types(outs)}")
+        out += _indented({"outputs": {"y": [v.name for v in outs]}}, 4)
     params = [v for v in groups["parameters"] if settable_before_init(v) and v.start is not None
               and v.causality != "structuralParameter"]
     if params:
-        out.append("    start:")
-        out += [f"      {v.name}: {_start_text(v, md.fmiVersion)}" for v in params]
+        out += _indented({"start": {v.name: _start_value(v, version) for v in params}}, 4)
     if "cs" in kinds:
         step = md.defaultExperiment.stepSize if md.defaultExperiment is not None else None
-        out.append(f"    # step: {step or '1.0e-3'}   # kind cs only; default simulation.step")
+        out.append(f"    # step: {float(step) if step else 1.0e-3!r}   # kind cs only; default "
+                   "simulation.step")
     return "\n".join(out)
+
+
+def _indented(data: dict, n: int) -> list[str]:
+    return [" " * n + ln for ln in yaml_text(data).splitlines()]
+
+
+def _types(vs) -> str:
+    counts = {}
+    for v in vs:
+        counts[v.type] = counts.get(v.type, 0) + (int(np.prod(v.shape)) if v.shape else 1)
+    return ", ".join(f"{n} {t}" for t, n in counts.items())

@@ -10,7 +10,7 @@
     fmuloop graph DIAGRAM -o FILE.png
     fmuloop schema [--kind diagram|sweep|tune] [-o FILE.json]
     fmuloop blocks
-    fmuloop fmu info FILE.fmu
+    fmuloop fmu info FILE.fmu [--no-validate]
     fmuloop fmu build NAME|DIR [-o OUT] [--fmi 2|3|all]
     fmuloop linearize DIAGRAM --inputs REF... --outputs REF... [--at T] [--dt DT] [-o FILE]
     fmuloop ssp import SYSTEM.ssp -o DIAGRAM.yaml [--step S] [--stop-time T]
@@ -80,6 +80,9 @@ def _parser() -> argparse.ArgumentParser:
     fsub = f.add_subparsers(dest="fmu_cmd", required=True, parser_class=_Parser)
     fi = fsub.add_parser("info", help="describe an FMU: version, kinds, ports, parameters")
     fi.add_argument("file")
+    fi.add_argument("--no-validate", dest="validate", action="store_false",
+                    help="describe an FMU whose modelDescription.xml breaks a rule fmpy checks "
+                         "(lists the problems; the block gets `validate: false`)")
     fb = fsub.add_parser("build", help="build a bundled FMU from C source")
     fb.add_argument("name", help="model name (e.g. two_link_robot), 'pythonfmu', or a source "
                                  "folder")
@@ -216,7 +219,7 @@ def _blocks(a) -> int:
 def _fmu(a) -> int:
     if a.fmu_cmd == "info":
         from fmuloop.fmus.info import describe
-        print(describe(a.file))
+        print(describe(a.file, validate=a.validate))
         return 0
     from fmuloop.fmus.build import build, build_pythonfmu
     if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):

@@ -37,17 +37,28 @@ def test_fmus(tmp_path_factory) -> dict:
     return typed_fmus_module().build_all(tmp_path_factory.mktemp("test_fmus"))
 
 
-def typed_fmus_module():
-    """tests/fmus/typed_fmus.py as a module (the tests run with --import-mode=importlib)."""
+@pytest.fixture(scope="session")
+def exporter_fmus(tmp_path_factory) -> dict:
+    """The FMUs of ``exporter_fmus.py`` (behaviours of other tools' exports), built once per
+    session from C: {stem: path}."""
+    mod = _load("fmuloop_tests_exporter_fmus", "exporter_fmus.py")
+    return mod.build_exporter_fmus(tmp_path_factory.mktemp("exporter_fmus"),
+                                   typed_fmus_module())
+
+
+def _load(name: str, filename: str):
     import importlib.util
     import sys
     from pathlib import Path
 
-    name = "fmuloop_tests_typed_fmus"
     if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(
-            "typed_fmus.py"))
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(filename))
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod
         spec.loader.exec_module(mod)
     return sys.modules[name]
+
+
+def typed_fmus_module():
+    """tests/fmus/typed_fmus.py as a module (the tests run with --import-mode=importlib)."""
+    return _load("fmuloop_tests_typed_fmus", "typed_fmus.py")

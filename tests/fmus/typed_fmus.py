@@ -7,7 +7,15 @@ A spec: ``name``, ``source`` (the model .c in csrc/), ``variables`` (dicts with 
 ``type`` (FMI 3 names; Float64/Int32 become Real/Integer in FMI 2), ``causality``,
 ``variability``, optional ``start``, ``shape`` (FMI 3 arrays), ``depends`` (names),
 ``derivative`` (of which state), ``declaredType``), optional ``enums`` {type: [(item, value)]},
-``resources`` {file: text} and ``extra_binaries`` (fake binaries of other platforms).
+``resources`` {file: text} and ``extra_binaries`` (fake binaries of other platforms), and the
+behaviours of other exporters: ``unit`` of a variable (no UnitDefinitions are written, so a
+unit breaks fmpy's validation, as Hopsan's do), ``naming`` (default ``structured``),
+``experiment`` (the DefaultExperiment attributes, default startTime 0, stopTime 1, stepSize
+1e-3), ``interfaces`` (default ``("me", "cs")``; ``"se"``: FMI 3 scheduled execution only,
+with no binary), ``variable_step`` (canHandleVariableCommunicationStepSize, default true),
+``defines`` (preprocessor definitions of the harness: RESET_IN_SETUP, FIXED_STEP_ONLY) and
+``source_only`` (no binary: the C sources under ``sources/``, listed in the model description
+for FMI 2.0 and in ``sources/buildDescription.xml`` for FMI 3.0).
 """
 from __future__ import annotations
 
@@ -33,6 +41,8 @@ _FIELD = {"T_REAL": "d", "T_F32": "d", "T_U8": "u", "T_U16": "u", "T_U32": "u", 
 
 
 def _c(name: str) -> str:
+    """A C identifier for a variable name (non-ASCII letters as uXXXX)."""
+    name = re.sub(r"[^\x00-\x7f]", lambda m: f"u{ord(m.group()):04x}", name)
     return re.sub(r"\W", "_", name).strip("_")
 
 
@@ -86,7 +96,8 @@ def _header(spec: dict, V: list[dict], token: str) -> str:
              f"static const unsigned VR_SLOT[NVR] = {{{', '.join(map(str, slots))}}};",
              f"static const unsigned VR_N[NVR] = {{{', '.join(map(str, counts))}}};",
              f"static const unsigned char VR_KIND[NVR] = {{{', '.join(kinds)}}};",
-             "#define set_starts(m) do { " + " ".join(starts) + " } while (0)", ""]
+             "#define set_starts(m) do { " + " ".join(starts) + " } while (0)",
+             *[f"#define {d} 1" for d in spec.get("defines", ())], ""]
     return "\n".join(lines)
 
 
@@ -101,13 +112,26 @@ def _model_description(spec: dict, V: list[dict], version: str, token: str) -> b
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": version, "modelName": name,
         ("guid" if version == "2.0" else "instantiationToken"): token,
-        "generationTool": "tests/fmus/typed_fmus.py", "variableNamingConvention": "structured",
+        "generationTool": "tests/fmus/typed_fmus.py",
+        "variableNamingConvention": spec.get("naming", "structured"),
         **({"numberOfEventIndicators": "0"} if version == "2.0" else {})})
-    ET.SubElement(root, "ModelExchange", modelIdentifier=name,
-                  **({"completedIntegratorStepNotNeeded": "true"} if version == "2.0" else
-                     {"needsCompletedIntegratorStep": "false"}))
-    ET.SubElement(root, "CoSimulation", modelIdentifier=name,
-                  canHandleVariableCommunicationStepSize="true")
+    kinds = spec.get("interfaces", ("me", "cs"))
+    files = SOURCES(spec, version) if spec.get("source_only") and version == "2.0" else ()
+    for kind in kinds:
+        if kind == "me":
+            el = ET.SubElement(root, "ModelExchange", modelIdentifier=name, **(
+                {"completedIntegratorStepNotNeeded": "true"} if version == "2.0" else
+                {"needsCompletedIntegratorStep": "false"}))
+        elif kind == "cs":
+            el = ET.SubElement(root, "CoSimulation", modelIdentifier=name,
+                               canHandleVariableCommunicationStepSize=str(
+                                   spec.get("variable_step", True)).lower())
+        else:
+            el = ET.SubElement(root, "ScheduledExecution", modelIdentifier=name)
+        if files:
+            sf = ET.SubElement(el, "SourceFiles")
+            for f in files:
+                ET.SubElement(sf, "File", name=f)
     if spec.get("enums"):
         td = ET.SubElement(root, "TypeDefinitions")
         for tname, items in spec["enums"].items():
@@ -117,7 +141,8 @@ def _model_description(spec: dict, V: list[dict], version: str, token: str) -> b
                 el = ET.SubElement(td, "EnumerationType", name=tname)
             for item, value in items:
                 ET.SubElement(el, "Item", name=item, value=str(value))
-    ET.SubElement(root, "DefaultExperiment", startTime="0", stopTime="1", stepSize="0.001")
+    ET.SubElement(root, "DefaultExperiment", {k: str(v) for k, v in spec.get(
+        "experiment", {"startTime": 0, "stopTime": 1, "stepSize": 0.001}).items()})
     mv = ET.SubElement(root, "ModelVariables")
     index = {v["name"]: i for i, v in enumerate(V, start=1)}
     vr = {v["name"]: v["vr"] for v in V}
@@ -134,7 +159,7 @@ def _model_description(spec: dict, V: list[dict], version: str, token: str) -> b
         elif v["causality"] in ("output", "local"):
             a["initial"] = "exact"
         t = _ftype(v, version)
-        va = {}
+        va = {"unit": v["unit"]} if v.get("unit") else {}
         if v.get("declaredType"):
             va["declaredType"] = v["declaredType"]
         if "start" in v and t not in ("String", "Binary") or ("start" in v and version == "2.0"):
@@ -177,22 +202,51 @@ def build_test_fmu(spec: dict, version: str, out: Path) -> Path:
         work = Path(tmp)
         (work / "vars.h").write_text(_header(spec, V, token))
         lib = work / f"{spec['name']}{suffix}"
-        cmd = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-Werror",
-               "-Wno-unused-parameter", "-D_POSIX_C_SOURCE=200809L", f"-I{work}", f"-I{CSRC}",
-               f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(CSRC / spec["source"]),
-               str(CSRC / "harness_core.c"), str(wrapper), "-o", str(lib), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode:
-            raise RuntimeError(f"compiling {spec['name']} failed:\n{' '.join(cmd)}\n{proc.stderr}")
+        if "se" not in spec.get("interfaces", ()):
+            cmd = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                   "-Wno-unused-parameter", "-D_POSIX_C_SOURCE=200809L", f"-I{work}",
+                   f"-I{CSRC}", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                   str(CSRC / spec["source"]), str(CSRC / "harness_core.c"), str(wrapper), "-o",
+                   str(lib), "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode:
+                raise RuntimeError(f"compiling {spec['name']} failed:\n{' '.join(cmd)}\n"
+                                   f"{proc.stderr}")
         target.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", _model_description(spec, V, version, token))
-            zf.write(lib, f"binaries/{folder}/{lib.name}")
+            if spec.get("source_only"):
+                for f in SOURCES(spec, version):
+                    src = work / f if f == "vars.h" else CSRC / f
+                    zf.write(src, f"sources/{f}")
+                if version == "3.0":
+                    zf.writestr("sources/buildDescription.xml", _build_description(spec))
+            elif lib.exists():
+                zf.write(lib, f"binaries/{folder}/{lib.name}")
             for arc in spec.get("extra_binaries", {}).get(version, ()):
                 zf.writestr(arc.format(name=spec["name"]), b"not a library for this platform")
             for fname, text in spec.get("resources", {}).items():
                 zf.writestr(f"resources/{fname}", text)
     return target
+
+
+def SOURCES(spec: dict, version: str) -> list[str]:
+    """The files under ``sources/`` of a source-only FMU: the C files, then the headers."""
+    wrapper = "fmi2_harness.c" if version == "2.0" else "fmi3_harness.c"
+    return [spec["source"], "harness_core.c", wrapper, "harness.h", "vars.h"]
+
+
+def _build_description(spec: dict) -> bytes:
+    """FMI 3.0 sources/buildDescription.xml (section 2.4.9) for the C files of ``SOURCES``."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=spec["name"])
+    sfs = ET.SubElement(bc, "SourceFileSet", language="C99")
+    for f in SOURCES(spec, "3.0"):
+        if f.endswith(".c"):
+            ET.SubElement(sfs, "SourceFile", name=f)
+    ET.SubElement(sfs, "PreprocessorDefinition", name="_POSIX_C_SOURCE", value="200809L")
+    ET.indent(root, "  ")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
 # ---------------------------------------------------------------- the test models

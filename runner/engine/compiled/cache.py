@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
-import os
 import platform
 import shutil
 import sys
@@ -29,22 +28,13 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from fmuloop.cachedir import ENV_DIR, cache_root  # noqa: F401 (the engine's names for them)
 from fmuloop.runner.engine.compiled import codegen
 from fmuloop.runner.results.atomic import write_json_atomic, write_text_atomic
 
-ENV_DIR = "FMULOOP_CACHE_DIR"
 SOURCE = "step.py"
 META = "meta.json"
 FORMAT = 1                        #: bumped when the entry layout changes
-
-
-def cache_root() -> Path:
-    """The cache folder (see the module docstring)."""
-    env = os.environ.get(ENV_DIR)
-    if env:
-        return Path(env).expanduser()
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "fmuloop"
 
 
 def structure_key(source: str, code_digest: str, signature: str) -> str:

@@ -1,3 +1,6 @@
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L           /* strdup; also when built from sources/ */
+#endif
 /* FMI 2.0 wrapper of the test-FMU harness (ModelExchange and CoSimulation). */
 #include <math.h>
 #include <stdlib.h>
@@ -60,8 +63,11 @@ void fmi2FreeInstance(fmi2Component c) {
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0,
                                fmi2Boolean sd, fmi2Real stop) {
-    (void)td; (void)tol; (void)sd; (void)stop; GUARD
-    M->time = t0;
+    GUARD
+#ifdef RESET_IN_SETUP
+    set_starts(M);           /* 20-sim: the model's parameter values again */
+#endif
+    h_experiment(M, td != fmi2False, tol, t0, sd != fmi2False, stop);
     return fmi2OK;
 }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { GUARD return fmi2OK; }
@@ -159,16 +165,25 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
     GUARD return h_derivatives(M, dx, n) ? fmi2OK : fmi2Error;
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
-    (void)z; GUARD return n == 0 ? fmi2OK : fmi2Error;
+    (void)z; GUARD
+    if (n != 0) {
+        h_log(M, 3, "Invalid argument nz = %u (the model has no event indicators)", (unsigned)n);
+        return fmi2Error;
+    }
+    M->indicator_calls += 1;          /* tolerated with nz = 0 (fmpy's Euler asks), counted */
+    return fmi2OK;
 }
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
-    GUARD for (size_t i = 0; i < n; ++i) x[i] = 1.0;
+    GUARD if (n != NX || NX == 0) { h_log(M, 3, "Invalid argument nx = %u", (unsigned)n);
+                                    return fmi2Error; }
+    for (size_t i = 0; i < n; ++i) x[i] = 1.0;
     return fmi2OK;
 }
 
 /* ---- co-simulation: a termination request is fmi2Discard + fmi2Terminated */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean np) {
     (void)np; GUARD
+    if (!h_fixed_step(M, h)) return fmi2Error;
     if (h_step(M, t, h)) return fmi2Discard;
     return fmi2OK;
 }

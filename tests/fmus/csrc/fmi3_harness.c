@@ -1,3 +1,6 @@
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L           /* strdup; also when built from sources/ */
+#endif
 /* FMI 3.0 wrapper of the test-FMU harness (ModelExchange and CoSimulation, arrays). */
 #include <math.h>
 #include <stdlib.h>
@@ -61,7 +64,7 @@ void fmi3FreeInstance(fmi3Instance inst) {
 }
 fmi3Status fmi3EnterInitializationMode(fmi3Instance inst, fmi3Boolean td, fmi3Float64 tol,
                                        fmi3Float64 t0, fmi3Boolean sd, fmi3Float64 stop) {
-    (void)td; (void)tol; (void)sd; (void)stop; GUARD M->time = t0; return fmi3OK;
+    GUARD h_experiment(M, td != fmi3False, tol, t0, sd != fmi3False, stop); return fmi3OK;
 }
 fmi3Status fmi3ExitInitializationMode(fmi3Instance inst) {
     GUARD model_init(M); M->initialized = 1; return fmi3OK;
@@ -211,10 +214,18 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance inst, fmi3Float64 dx[]
     GUARD return h_derivatives(M, dx, n) ? fmi3OK : fmi3Error;
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance inst, fmi3Float64 z[], size_t n) {
-    (void)z; GUARD return n == 0 ? fmi3OK : fmi3Error;
+    (void)z; GUARD
+    if (n != 0) {
+        h_log(M, 3, "Invalid argument nz = %u (the model has no event indicators)", (unsigned)n);
+        return fmi3Error;
+    }
+    M->indicator_calls += 1;          /* tolerated with nz = 0 (fmpy's Euler asks), counted */
+    return fmi3OK;
 }
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance inst, fmi3Float64 x[], size_t n) {
-    GUARD for (size_t i = 0; i < n; ++i) x[i] = 1.0;
+    GUARD if (n != NX || NX == 0) { h_log(M, 3, "Invalid argument nx = %u", (unsigned)n);
+                                    return fmi3Error; }
+    for (size_t i = 0; i < n; ++i) x[i] = 1.0;
     return fmi3OK;
 }
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance inst, size_t *n) { GUARD *n = 0; return fmi3OK; }
@@ -225,6 +236,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance inst) { GUARD return fmi3OK; }
 fmi3Status fmi3DoStep(fmi3Instance inst, fmi3Float64 t, fmi3Float64 h, fmi3Boolean np,
                       fmi3Boolean *ev, fmi3Boolean *term, fmi3Boolean *early, fmi3Float64 *last) {
     (void)np; GUARD
+    if (!h_fixed_step(M, h)) return fmi3Error;
     *ev = fmi3False; *early = fmi3False;
     *term = h_step(M, t, h) ? fmi3True : fmi3False;
     *last = M->time;

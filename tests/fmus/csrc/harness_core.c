@@ -1,4 +1,7 @@
 /* Version-free parts of the test-FMU harness (see harness.h). */
+#ifndef _POSIX_C_SOURCE
+#define _POSIX_C_SOURCE 200809L           /* strdup; also when built from sources/ */
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -14,6 +17,28 @@ void h_log(Inst *m, int status, const char *fmt, ...) {
     va_end(ap);
     for (char *p = msg; *p; ++p) if (*p == '%') *p = ' ';
     if (m->log) m->log(m, status, msg);
+}
+
+void h_experiment(Inst *m, int tol_defined, double tol, double t0, int stop_defined,
+                  double stop) {
+    m->tol_defined = tol_defined;
+    m->tolerance = tol_defined ? tol : 0.0;
+    m->stop_defined = stop_defined;
+    m->stop_time = stop_defined ? stop : 0.0;
+    m->time = t0;
+}
+
+int h_fixed_step(Inst *m, double h) {
+#ifdef FIXED_STEP_ONLY
+    if (m->fixed_h == 0.0) m->fixed_h = h;
+    if (fabs(h - m->fixed_h) > 1e-12 * m->fixed_h) {
+        h_log(m, 3, "fixed communication step %g s, doStep was asked for %g s", m->fixed_h, h);
+        return 0;
+    }
+#else
+    (void)m; (void)h;
+#endif
+    return 1;
 }
 
 void h_reset(Inst *m) {
@@ -67,20 +92,29 @@ int h_step(Inst *m, double t, double h) {
     return 0;
 }
 
+static int nx_ok(const Inst *m, size_t n) {
+    if (n != NX || NX == 0) {
+        h_log((Inst *)m, 3, "Invalid argument nx = %u (the model has %u continuous states)",
+              (unsigned)n, (unsigned)NX);
+        return 0;
+    }
+    return 1;
+}
+
 int h_set_x(Inst *m, const double *x, size_t n) {
-    if (n != NX) return 0;
+    if (!nx_ok(m, n)) return 0;
     for (size_t i = 0; i < n; ++i) m->x[i] = x[i];
     return 1;
 }
 
 int h_get_x(const Inst *m, double *x, size_t n) {
-    if (n != NX) return 0;
+    if (!nx_ok(m, n)) return 0;
     for (size_t i = 0; i < n; ++i) x[i] = m->x[i];
     return 1;
 }
 
 int h_derivatives(Inst *m, double *dx, size_t n) {
-    if (n != NX) return 0;
+    if (!nx_ok(m, n)) return 0;
 #if NX > 0
     model_derivatives(m, m->x, dx);
 #else
