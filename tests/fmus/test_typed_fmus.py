@@ -37,7 +37,10 @@ def signals(out):
 
 
 def fmpy_run(path, kind, stop, output, inputs=None, start=None, **kw):
-    from fmpy import simulate_fmu
+    from fmpy import read_model_description, simulate_fmu
+    if kind == "me" and not read_model_description(str(path)).numberOfContinuousStates:
+        kw.pop("step_size", None)     # fmpy's Euler calls getContinuousStates with nx = 0,
+        kw["solver"] = "CVode"        # which these FMUs refuse; its CVode does not
     return simulate_fmu(str(path), fmi_type="ModelExchange" if kind == "me" else "CoSimulation",
                         stop_time=stop, output_interval=STEP, record_events=False,
                         input=inputs, output=output, start_values=start or {}, **kw)
@@ -386,14 +389,15 @@ def test_fmu_info_types_and_a_yaml_block_that_runs_as_is(test_fmus, tmp_path, ca
     if stem == "feedthrough":
         assert ("    e_in : Enumeration (Mode: slow=1, medium=2, fast=3) = 1  [vr 4, discrete]"
                 in text)
-        assert "    #   d: [i_in, b_in, e_in]   # Integer, Boolean, Enumeration" in text
-        assert "      label: 'abc'" in text
+        assert "    #   d: [i_in, b_in, e_in]\n" in text
+        assert "    # y: 1 Real, 2 Integer, 1 Boolean, 1 Enumeration\n" in text
+        assert "      label: abc\n" in text
     if stem == "feedthrough_fmi3":
         assert "    u8_in : UInt8 = 0  [vr 4, discrete]" in text
         assert "      big: 9007199254740993" in text and "      blob: '0a0b0c'" in text
     if stem == "arrays_fmi3":
         assert "    u[4] : UInt8 = [0, 0, 0, 0]  [vr 2, discrete]" in text
-        assert "      y: [v, s]   # Int16, Float32" in text
+        assert "    # y: 4 Int16, 3 Float32\n    outputs:\n      y: [v, s]\n" in text
     block = text.split("to drive the FMU):\n", 1)[1]
     diagram = "simulation: {stop_time: 0.01, step: 1.0e-3}\nblocks:\n" + block
     code, _, err, _ = run_cli(tmp_path, diagram, capsys=capsys)
