@@ -363,16 +363,36 @@ def test_no_binary_for_this_platform(built_fmus, tmp_path, monkeypatch):
         return made[-1]
     monkeypatch.setattr(adapter.tempfile, "mkdtemp", mkdtemp)
     src = fmu_file(built_fmus, "two_link_robot")
-    none = _rezip(src, tmp_path / "nobin.fmu",
-                  lambda n, b: None if n.startswith("binaries/") else (n, b))
+
+    def binary_only(keep):        # the bundled robot ships its sources too: drop them
+        def edit(n, b):
+            if n.startswith("sources/") or not keep(n):
+                return None
+            return (n, re.sub(rb"\s*<SourceFiles>.*?</SourceFiles>", b"", b, flags=re.S)
+                    if n == "modelDescription.xml" else b)
+        return edit
+    none = _rezip(src, tmp_path / "nobin.fmu", binary_only(lambda n: not n.startswith("bin")))
     blk = FMUBlock(path=str(none), kind="cs", step=1e-3)      # loads: only start() needs it
-    with pytest.raises(FMUError, match=r"no binary for this platform.*binaries for: none"):
+    with pytest.raises(FMUError, match=r"no binary for this platform.*and no C sources to "
+                                       r"build one; it has binaries for: none"):
         blk.start(0.0, None)
-    other = _rezip(src, tmp_path / "winonly.fmu",
+    other = _rezip(src, tmp_path / "winonly.fmu", binary_only(lambda n: True))
+    other = _rezip(other, tmp_path / "winonly2.fmu",
                    lambda n, b: (n.replace("linux64", "win64").replace(".so", ".dll"), b))
     with pytest.raises(FMUError, match=r"linux64.*it has binaries for: win64"):
         FMUBlock(path=str(other), kind="me").start(0.0, None)
     assert len(made) == 2 and not any(os.path.exists(d) for d in made)   # unzip folders deleted
+    # with its sources and no binary the robot is compiled (cached) and runs as the binary does
+    sources = _rezip(src, tmp_path / "sources_only.fmu",
+                     lambda n, b: None if n.startswith("binaries/") else (n, b))
+    ends = []
+    for p in (src, sources):
+        blk = FMUBlock(path=str(p), kind="me", **IO, start=dict(START))
+        try:
+            ends.append(rk4_me(blk, started(blk), 1e-3, 100))
+        finally:
+            blk.stop()
+    assert np.array_equal(ends[0], ends[1]) and np.any(ends[0] != 0)
 
 
 def test_fmi_version_and_kind(built_fmus, tmp_path):
@@ -443,7 +463,8 @@ def test_describe(built_fmus):
         assert "me (model exchange), cs (co-simulation)" in text
         assert "tau1 : " in text and "(N.m)" in text and "p1 : " in text and "3.473" in text
         real = "Float64" if name.endswith("fmi3") else "Real"
-        assert f"    #   u: [tau1, tau2, td1, td2]   # {real}" in text
+        assert "    # inputs:\n    #   u: [tau1, tau2, td1, td2]\n" in text
+        assert f"    # y: 4 {real}\n    outputs:\n" in text
         assert "stopTime=10" in text and text.endswith("\n")
     import yaml
     snippet = text.split("to drive the FMU):\n", 1)[1]
