@@ -113,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _export(a) -> int:
-    from fmuloop.fmus.export import export_fmu
+    from fmuloop.runner.app.export import export_fmu
 
     path = export_fmu(a.diagram, a.outputs, a.inputs, a.params, a.output, a.overrides)
     print(f"wrote {path} (FMI 2.0 co-simulation, PythonFMU; needs a Python with fmuloop "

@@ -39,7 +39,7 @@ import yaml
 from fmuloop.errors import FmuloopError
 
 SLAVE_SCRIPT = '''"""{doc}"""
-from fmuloop.fmus.export_slave import DiagramSlave
+from fmuloop.runner.app.export.slave import DiagramSlave
 
 # PythonFMU (0.6-0.7) releases this module's globals once per instantiation (a reference it
 # does not own); this one, and the one DiagramSlave adds per instance, keep them alive
@@ -47,7 +47,7 @@ _GLOBALS = globals()
 
 
 class {cls}(DiagramSlave):
-    """fmuloop diagram {source!r} as a co-simulation FMU (see fmuloop.fmus.export_slave)."""
+    """fmuloop diagram {source!r} as a co-simulation FMU (see fmuloop.runner.app.export.slave)."""
 '''
 
 
@@ -182,7 +182,7 @@ def export_fmu(diagram: str | Path, outputs: list[str], inputs: list[str] = (),
     sub_blocks, files = {}, {}
     for name in part:
         spec = json.loads(json.dumps(d.data["blocks"][name]))
-        if spec.get("type") == "fmu":
+        if "path" in type(blocks[name]).yaml_keys:      # a block over a file (the fmu block)
             src = Path(str(spec["path"])).expanduser()
             src = src if src.is_absolute() else d.base_dir / src
             files[f"{name}_{src.name}"] = src

@@ -112,7 +112,7 @@ class DiagramSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ diagram
     def _start(self) -> None:
-        from fmuloop.fmus.export import fmuloop_version
+        from fmuloop.runner.app.export.exporter import fmuloop_version
         from fmuloop.runner.app.api import build, load_diagram
         from fmuloop.runner.engine.master import Master
         from fmuloop.runner.frontend.ports import parse_ref
