@@ -1,10 +1,10 @@
 """FMU adapter over fmpy: load, check, instantiate, step and free an FMU (FMI 2.0 and 3.0).
 
-``FMUInstance`` is a context manager; constructing it picks the class for the FMU's version and
-kind (``fmi2.py``, ``fmi3.py``; the per-kind calls are in ``model_exchange.py`` and
-``co_simulation.py``)::
+``FMUInstance`` is a context manager; ``open_fmu`` (``factory.py``) makes one of the class for
+the FMU's version and kind (``fmi2.py``, ``fmi3.py``; the per-kind calls are in
+``model_exchange.py`` and ``co_simulation.py``)::
 
-    with FMUInstance(path, kind="cs", name="plant") as fmu:   # extract + load + instantiate
+    with open_fmu(path, kind="cs", name="plant") as fmu:      # extract + load + instantiate
         fmu.initialize({"p1": 3.5}, t0=0.0)                   # start values, init mode
         fmu.prepare_io(in_vars, out_vars)                     # typed buffers, built once
         fmu.u[:] = ...; fmu.set_inputs(t); fmu.do_step(t, h); fmu.get_outputs(t); fmu.y
@@ -71,21 +71,14 @@ class FMUInstance:
     kind = ""              # set by the kind classes (model_exchange.py, co_simulation.py)
     _prefix = ""
 
-    def __new__(cls, path, kind: str | None = None, name: str = "fmu", model_description=None):
-        if cls is not FMUInstance:
-            return super().__new__(cls)
-        md = model_description if model_description is not None else read_description(path, name)
-        k = resolve_kind(md, kind, Path(path), name)
-        from . import fmi2, fmi3
-        obj = super().__new__((fmi3 if md.fmiVersion == "3.0" else fmi2).CLASSES[k])
-        obj._md = md
-        return obj
-
     def __init__(self, path, kind: str | None = None, name: str = "fmu", model_description=None):
+        if not self.kind:
+            raise TypeError("FMUInstance is the base of the version and kind classes: "
+                            "make an instance with fmuloop.fmus.factory.open_fmu")
         self.path = Path(path)
         self.name = name
         self.log: deque[str] = deque(maxlen=12)   # the FMU's last log messages
-        md = model_description if model_description is not None else getattr(self, "_md", None)
+        md = model_description
         self.md = md if md is not None else read_description(path, name)
         iface = self.md.modelExchange if self.kind == "me" else self.md.coSimulation
         self.model_identifier = iface.modelIdentifier

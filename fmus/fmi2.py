@@ -1,6 +1,6 @@
 """FMI 2.0: loading, instantiation and the version-specific calls (over fmpy's ``fmi2``).
 
-``FMI2ModelExchange`` and ``FMI2CoSimulation`` are the two classes ``FMUInstance(...)`` builds
+``FMI2ModelExchange`` and ``FMI2CoSimulation`` are the two classes ``open_fmu(...)`` builds
 for a 2.0 FMU. Inputs and outputs use ``fmi2Get/SetReal|Integer|Boolean`` (an Enumeration is an
 Integer). The resource location passed to ``fmi2Instantiate`` is the file URI of the extracted
 ``resources/`` folder (fmpy's ``instantiate``).

@@ -1,6 +1,6 @@
 """FMI 3.0: loading, instantiation and the version-specific calls (over fmpy's ``fmi3``).
 
-``FMI3ModelExchange`` and ``FMI3CoSimulation`` are the two classes ``FMUInstance(...)`` builds
+``FMI3ModelExchange`` and ``FMI3CoSimulation`` are the two classes ``open_fmu(...)`` builds
 for a 3.0 FMU. Inputs and outputs use ``fmi3Get/Set<Type>`` with the number of values (arrays
 included; an Enumeration is an Int64). Co-simulation is instantiated without event mode, early
 return or intermediate updates; the resource path is the extracted ``resources/`` folder with a

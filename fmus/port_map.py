@@ -19,6 +19,7 @@ from fmuloop.blocks.base import Block, Port
 from fmuloop.errors import FMUError
 
 from .adapter import FMUInstance, resolve_kind
+from .factory import open_fmu
 from .description import (kinds_offered, read_description, settable_before_init, state_names,
                           variable_unit)
 from .fmi_types import PORT_TYPES, start_value
@@ -182,7 +183,7 @@ class FMUPortBlock(Block, abstract=True):
 
     def start(self, t0, rng):
         self.stop()
-        fmu = FMUInstance(self.path, kind=self.kind, name=self.name, model_description=self.md)
+        fmu = open_fmu(self.path, kind=self.kind, name=self.name, model_description=self.md)
         try:
             fmu.open()
             ins, events, outs = self._io_variables()

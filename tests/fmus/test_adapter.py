@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from fmuloop.blocks.plants import TwoLinkRobot
-from fmuloop.fmus.adapter import FMUInstance
+from fmuloop.fmus.factory import open_fmu
 from fmuloop.fmus.block import FMUBlock
 from fmuloop.fmus.info import describe
 from fmuloop.errors import FMUError, FmuloopError, ParameterError
@@ -239,14 +239,14 @@ def test_bouncing_ball_state_event(built_fmus, name):
 # ---------------------------------------------------------------- lifecycle
 def test_instance_frees_and_deletes_on_every_exit(built_fmus):
     path = fmu_file(built_fmus, "two_link_robot")
-    with FMUInstance(path, kind="cs", name="plant") as fmu:
+    with open_fmu(path, kind="cs", name="plant") as fmu:
         d = fmu.unzip_dir
         assert os.path.isdir(d)
         fmu.initialize({"p1": 3.5})
         assert fmu.get_value("p1") == 3.5
     assert not os.path.exists(d) and fmu.fmu is None and fmu.closed
     with pytest.raises(ZeroDivisionError):
-        with FMUInstance(path, kind="me") as fmu:
+        with open_fmu(path, kind="me") as fmu:
             d = fmu.unzip_dir
             fmu.initialize()
             1 / 0

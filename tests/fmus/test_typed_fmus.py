@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fmuloop.errors import FMUError, ParameterError
-from fmuloop.fmus.adapter import FMUInstance
+from fmuloop.fmus.factory import open_fmu
 from fmuloop.fmus.block import FMUBlock
 from fmuloop.runner.app.cli import main
 
@@ -114,7 +114,7 @@ def test_counter_fmus_carry_other_platforms_binaries_and_extract_only_this_one(t
 
     for stem, plat in (("counter", platform), ("counter_fmi3", platform_tuple)):
         assert len(binary_platforms(test_fmus[stem], "counter")) == 3
-        with FMUInstance(test_fmus[stem], kind="cs", name="c") as fmu:
+        with open_fmu(test_fmus[stem], kind="cs", name="c") as fmu:
             import os
             assert os.listdir(os.path.join(fmu.unzip_dir, "binaries")) == [plat]
 
