@@ -28,9 +28,11 @@ from fmuloop.blocks.base import Block
 from fmuloop.errors import BlockError, DiagramError, FmuloopError
 from fmuloop.runner.app.backends import make_master
 from fmuloop.runner.app.construct import make_block
+from fmuloop.runner.app.locate import WarningsAtLines, plan_error
 from fmuloop.runner.engine.graph import Plan, Wire, build_plan, check_sample_periods
 from fmuloop.runner.engine.master import Master, stop_blocks
 from fmuloop.runner.engine.memory import budget_text, mb, memory_ceiling, plan_estimate
+from fmuloop.runner.engine.places import PlanError
 from fmuloop.runner.frontend.diagram import Diagram
 from fmuloop.runner.frontend.ports import PortRef, parse_connection, parse_ref
 from fmuloop.runner.results.metrics import MetricSpec, check_tables, window_notes, window_pair
@@ -125,8 +127,12 @@ def _build(d: Diagram) -> tuple[dict[str, Block], list[Wire], Plan]:
                                f"{budget_text(sim.max_memory_mb)} allows; largest: "
                                + ", ".join(f"{what} {mb(b)}" for b, what in top
                                            if b >= 0.01 * need), d.file)
-        plan = build_plan(blocks, wires, lm)
-        check_sample_periods(plan, sim.step, d.file)
+        try:
+            with WarningsAtLines(lm):
+                plan = build_plan(blocks, wires)
+                check_sample_periods(plan, sim.step)
+        except PlanError as err:
+            raise plan_error(lm, d.file, err) from err
     except BaseException:
         _stop_quietly(blocks)
         raise

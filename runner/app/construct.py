@@ -10,17 +10,15 @@ import difflib
 import inspect
 import re
 import sys
-import warnings
 from typing import Any
 
 import numpy as np
 
 from fmuloop.blocks.base import Block
 from fmuloop.blocks.registry import all_block_types
-from fmuloop.errors import (DiagramError, DiagramWarning, FmuloopError, ParameterError,
-                            ParameterWarning)
+from fmuloop.errors import DiagramError, FmuloopError, ParameterError
+from fmuloop.runner.app.locate import WarningsAtLines
 from fmuloop.runner.frontend.diagram import Diagram
-from fmuloop.runner.frontend.loader import LineMap
 from fmuloop.runner.frontend.params import convert, default_value, diagram_params
 from fmuloop.runner.frontend.ports import NAME
 
@@ -126,7 +124,7 @@ def make_block(d: Diagram, name: str) -> Block:
     try:
         blk = cls.__new__(cls)
         blk.name = name
-        with _WarningsAtLines(lm, name, cls):
+        with WarningsAtLines(lm, name, lambda param: _param_path(cls, name, param)):
             blk.__init__(**kwargs)
         if getattr(blk, "uses_grid_step", False):      # delay lines: step + Assumption 6.2
             sim = d.spec.simulation
@@ -156,30 +154,3 @@ def _param_path(cls: type[Block], name: str, param: str) -> tuple:
     """Where parameter ``param`` of block ``name`` is in the diagram (a yaml_key or params)."""
     section = () if param in cls.yaml_keys else ("params",)
     return ("blocks", name) + section + (param,)
-
-
-class _WarningsAtLines(warnings.catch_warnings):
-    """Re-issue the ``ParameterWarning``s of a block's construction as ``DiagramWarning``s at
-    the parameter's file:line (other warnings pass through unchanged)."""
-
-    def __init__(self, lm: LineMap, name: str, cls: type[Block]):
-        super().__init__(record=True)
-        self.lm, self.name, self.cls = lm, name, cls
-
-    def __enter__(self):
-        self.caught = super().__enter__()
-        warnings.simplefilter("always")
-        return self.caught
-
-    def __exit__(self, *exc):
-        super().__exit__(*exc)
-        for w in self.caught:
-            m = w.message
-            if isinstance(m, ParameterWarning):
-                path = _param_path(self.cls, self.name, m.param)
-                warnings.warn(DiagramWarning(m.msg, self.lm.file_of(path), self.lm.line(path),
-                                             f"block {self.name!r} parameter {m.param!r}"),
-                              stacklevel=3)
-            else:
-                warnings.warn_explicit(m, w.category, w.filename, w.lineno, source=w.source)
-        return False

@@ -4,8 +4,8 @@ A block class declares ``couplings = {input port: (param, ...)}`` (a name may be
 ``(mine, theirs)``) and, for the message, ``coupling_reasons = {input port: "why"}``. For every
 wire into such a port, ``check_couplings`` compares each named attribute of the two block
 instances (the values after the blocks normalised them: ``k: 7`` and ``k: [7, 7]`` are the same
-gain) and refuses a mismatch with a ``DiagramError`` that names both blocks, the parameter, both
-values and the reason.
+gain) and refuses a mismatch with a ``PlanError`` (the compile step writes it at the
+parameter's file:line) that names both blocks, the parameter, both values and the reason.
 
 Rules (README, "Writing a diagram"):
 
@@ -14,7 +14,7 @@ Rules (README, "Writing a diagram"):
   by that block.
 * The driving block must have every coupled name of the port, or it is not the partner the
   coupling is about (a ``gain`` has a ``k`` but no ``alpha``): the wire is then not checked and a
-  ``DiagramWarning`` says so at the wire's line. An unconnected (optional) port has nothing to
+  ``PlanWarning`` says so at the wire's line. An unconnected (optional) port has nothing to
   compare and is skipped silently.
 * Values are equal when both are strings and equal, or both numeric with the same shape (a
   scalar stands for an array all of whose entries equal it) and every pair of entries agrees to
@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from fmuloop.blocks.base import Block, coupling_pairs, format_value
-from fmuloop.errors import DiagramWarning
+from fmuloop.runner.engine.places import PlanError, PlanWarning, SetAt
 
 #: relative tolerance of the comparison (values parsed from text differ by round-off at most)
 RTOL = 1e-12
@@ -48,19 +48,9 @@ def same_value(a: Any, b: Any) -> bool:
     return bool(np.all(np.abs(x - y) <= RTOL * np.maximum(np.abs(x), np.abs(y))))
 
 
-def _written(lm, block: str, param: str) -> str:
-    """Where ``block.param`` is set in the diagram (``line 57``, ``other.yaml:12``), or
-    ``its default``."""
-    path = ("blocks", block, "params", param)
-    if path not in lm.lines:
-        return "its default"
-    f = lm.file_of(path)
-    return f"line {lm.lines[path]}" if f == lm.file else f"{f}:{lm.lines[path]}"
-
-
-def check_couplings(blocks: dict[str, Block], drivers: dict, lm) -> None:
+def check_couplings(blocks: dict[str, Block], drivers: dict) -> None:
     """Check every wire into a port with ``couplings`` (``drivers``: ``{(block, input):
-    Wire}``, as built by ``graph.build_plan``); raise ``DiagramError`` on the first mismatch."""
+    Wire}``, as built by ``graph.build_plan``); raise ``PlanError`` on the first mismatch."""
     for name, blk in blocks.items():
         for port, names in blk.couplings.items():
             w = drivers.get((name, port))
@@ -73,12 +63,12 @@ def check_couplings(blocks: dict[str, Block], drivers: dict, lm) -> None:
                 f"declared in {type(blk).__name__}.couplings"
             missing = [theirs for _, theirs in pairs if not hasattr(src, theirs)]
             if missing:
-                warnings.warn(DiagramWarning(
+                warnings.warn(PlanWarning(
+                    w.path,
                     f"{name}.{port} is driven by block {src_name!r} ({src.type_name}), which has "
                     f"no parameter {', '.join(map(repr, missing))}: the coupling of "
                     f"{', '.join(m for m, _ in pairs)} ({reason}) is not checked (only direct "
-                    "wires from the partner block are)", lm.file_of(w.path), lm.line(w.path)),
-                    stacklevel=2)
+                    "wires from the partner block are)"), stacklevel=2)
                 continue
             for mine, theirs in pairs:
                 if not hasattr(blk, mine):
@@ -87,11 +77,12 @@ def check_couplings(blocks: dict[str, Block], drivers: dict, lm) -> None:
                 a, b = getattr(blk, mine), getattr(src, theirs)
                 if same_value(a, b):
                     continue
-                path = ("blocks", name, "params", mine)
-                at = path if path in lm.lines else w.path
-                hint = (f"{name}.{mine} is set at {_written(lm, name, mine)}, {src_name}.{theirs} "
-                        f"at {_written(lm, src_name, theirs)}; one value under 'parameters:', "
-                        f"used as ${mine} by both blocks, keeps them equal")
-                raise lm.error(at, f"block {name!r} parameter {mine!r} = {format_value(a)} must "
-                                   f"equal parameter {theirs!r} = {format_value(b)} of block "
-                                   f"{src_name!r}, which drives {name}.{port} ({reason}); {hint}")
+                mine_at = ("blocks", name, "params", mine)
+                theirs_at = ("blocks", src_name, "params", theirs)
+                raise PlanError(
+                    mine_at, f"block {name!r} parameter {mine!r} = {format_value(a)} must "
+                    f"equal parameter {theirs!r} = {format_value(b)} of block {src_name!r}, "
+                    f"which drives {name}.{port} ({reason}); {name}.{mine} is set at ",
+                    SetAt(mine_at), f", {src_name}.{theirs} at ", SetAt(theirs_at),
+                    f"; one value under 'parameters:', used as ${mine} by both blocks, keeps "
+                    "them equal", fallback=w.path)

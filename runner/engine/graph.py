@@ -7,6 +7,9 @@
   visited more than once per pass); only a true feedthrough cycle raises
   ``AlgebraicLoopError``, naming the ports along it;
 * parameters that blocks declare coupled to their drivers' are checked (``couplings.py``).
+
+Errors name the place in the diagram's tree (``PlanError``, ``places.py``); the compile step
+writes them as file:line.
 """
 from __future__ import annotations
 
@@ -17,10 +20,10 @@ import numpy as np
 
 from fmuloop.blocks.base import Block
 
-from fmuloop.errors import AlgebraicLoopError, DiagramError, WiringError
+from fmuloop.errors import AlgebraicLoopError, WiringError
 from fmuloop.runner.engine.couplings import check_couplings
-from fmuloop.runner.frontend.loader import LineMap
-from fmuloop.runner.frontend.ports import PortRef
+from fmuloop.runner.engine.places import LineOf, PlanError
+from fmuloop.runner.engine.refs import PortRef
 
 
 @dataclass
@@ -103,19 +106,20 @@ def _check_shape(name: str, what: str, shp: tuple) -> None:
         raise WiringError(f"block {name!r}: {what} has invalid shape {shp}")
 
 
-def _check_end(w: Wire, ref: PortRef, have: dict, other: dict, kind: str, lm: LineMap) -> None:
+def _check_end(w: Wire, ref: PortRef, have: dict, other: dict, kind: str) -> None:
     """The wire's end ``ref`` must be a port of the right direction (``kind``)."""
     if ref.port in have[ref.block]:
         return
     opposite = "input" if kind == "output" else "output"
     hint = f" (it is an {opposite}: wires go output -> input)" \
         if ref.port in other[ref.block] else ""
-    raise lm.error(w.path, f"{ref.block!r} has no {kind} port {ref.port!r}{hint}; "
-                           f"{kind}s: {', '.join(have[ref.block]) or 'none'}", repr(w.text))
+    raise PlanError(w.path, f"{ref.block!r} has no {kind} port {ref.port!r}{hint}; "
+                            f"{kind}s: {', '.join(have[ref.block]) or 'none'}", where=repr(w.text))
 
 
-def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan:
-    """Allocate buffers, resolve every wire to a view, and order the blocks."""
+def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
+    """Allocate buffers, resolve every wire to a view, and order the blocks; ``PlanError`` at
+    the wire or block that is wrong."""
     # --- shapes and buffers
     ins, outs, sts = {}, {}, {}
     for name, blk in blocks.items():
@@ -144,23 +148,23 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
     for w in wires:
         for ref in (w.src, w.dst):
             if ref.block not in blocks:
-                raise lm.error(w.path, f"unknown block {ref.block!r} (blocks: "
-                                       f"{', '.join(blocks)})", repr(w.text))
-        _check_end(w, w.src, outs, ins, "output", lm)
-        _check_end(w, w.dst, ins, outs, "input", lm)
+                raise PlanError(w.path, f"unknown block {ref.block!r} (blocks: "
+                                        f"{', '.join(blocks)})", where=repr(w.text))
+        _check_end(w, w.src, outs, ins, "output")
+        _check_end(w, w.dst, ins, outs, "input")
         if not w.dst.whole:
-            raise lm.error(w.path, f"{w.dst} : a destination must be a whole input port; "
-                                   "gather signals with a 'mux' block", repr(w.text))
+            raise PlanError(w.path, f"{w.dst} : a destination must be a whole input port; "
+                                    "gather signals with a 'mux' block", where=repr(w.text))
         key = (w.dst.block, w.dst.port)
         if key in drivers:
             first = drivers[key]
-            raise lm.error(w.path, f"input {w.dst.block}.{w.dst.port} is driven twice: by "
-                                   f"{first.src} (line {lm.line(first.path)}) and by {w.src}",
-                           repr(w.text))
+            raise PlanError(w.path, f"input {w.dst.block}.{w.dst.port} is driven twice: by "
+                                    f"{first.src} (line ", LineOf(first.path),
+                            f") and by {w.src}", where=repr(w.text))
         drivers[key] = w
     # before the shape checks, so that (say) a hidden-layer size that differs is reported as
     # the two values, not as the port shapes they make
-    check_couplings(blocks, drivers, lm)
+    check_couplings(blocks, drivers)
 
     slots_by_name: dict[str, Slot] = {}
     in_source, in_views = {}, {}
@@ -171,24 +175,24 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire], lm: LineMap) -> Plan
             if w is None:
                 spec = blk.in_ports[port]
                 if not getattr(spec, "optional", False):
-                    raise lm.error(("blocks", name), f"input {name}.{port} {shp} is not "
-                                                     "connected; add a connection "
-                                                     f"'<block>.<port> -> {name}.{port}'",
-                                   f"block {name!r}")
+                    raise PlanError(("blocks", name), f"input {name}.{port} {shp} is not "
+                                                      "connected; add a connection "
+                                                      f"'<block>.<port> -> {name}.{port}'",
+                                    where=f"block {name!r}")
                 u.append(np.zeros(shp))
                 continue
             soff, sshp = out_index[(w.src.block, w.src.port)]
             try:
                 a, b = w.src.bounds(math.prod(sshp))
             except ValueError as err:
-                raise lm.error(w.path, str(err), repr(w.text)) from err
+                raise PlanError(w.path, str(err), where=repr(w.text)) from err
             if b - a != math.prod(shp):
-                raise lm.error(w.path, f"shape mismatch: {w.src} carries {b - a} element(s) "
-                                       f"(shape {sshp if w.src.whole else (b - a,)}), "
-                                       f"{name}.{port} expects shape {shp}", repr(w.text))
+                raise PlanError(w.path, f"shape mismatch: {w.src} carries {b - a} element(s) "
+                                        f"(shape {sshp if w.src.whole else (b - a,)}), "
+                                        f"{name}.{port} expects shape {shp}", where=repr(w.text))
             if w.src.whole and len(sshp) > 1 and sshp != shp:
-                raise lm.error(w.path, f"shape mismatch: {w.src} has shape {sshp}, "
-                                       f"{name}.{port} expects {shp}", repr(w.text))
+                raise PlanError(w.path, f"shape mismatch: {w.src} has shape {sshp}, "
+                                        f"{name}.{port} expects {shp}", where=repr(w.text))
             u.append(sig[soff + a: soff + b].reshape(shp))
             in_source[(name, port)] = str(w.src)
         y = tuple(sig[o: o + math.prod(s)].reshape(s)
@@ -275,16 +279,17 @@ def _find_cycle(nodes: list[tuple[str, str]],
     return ports
 
 
-def check_sample_periods(plan: Plan, h: float, file: str | None) -> None:
-    """Sampled blocks must hit on the fixed step grid: period = m * step, m >= 1 integer."""
+def check_sample_periods(plan: Plan, h: float) -> None:
+    """Sampled blocks must hit on the fixed step grid: period = m * step, m >= 1 integer
+    (``PlanError`` of the diagram file)."""
     for s in plan.slots:
         if not s.sampled:
             continue
         Ts = float(s.blk.sample_period)
         if not (Ts > 0 and math.isfinite(Ts)):
-            raise DiagramError(f"block {s.name!r}: sample period {Ts} must be positive", file)
+            raise PlanError(None, f"block {s.name!r}: sample period {Ts} must be positive")
         m = round(Ts / h)
         if m < 1 or abs(m * h - Ts) > 1e-9 * max(Ts, h):
-            raise DiagramError(f"block {s.name!r}: sample period {Ts:g} s is not a whole "
-                               f"multiple of simulation.step {h:g} s", file)
+            raise PlanError(None, f"block {s.name!r}: sample period {Ts:g} s is not a whole "
+                                  f"multiple of simulation.step {h:g} s")
         s.period_steps = m

@@ -1,6 +1,7 @@
-"""Layering: blocks import nothing from the runner or the FMU layer, the runner names no block
-type, the runner's modules import each other without cycles, and the registries (blocks,
-solvers, metric kinds) are what the schema reads."""
+"""Layering: every fmuloop module imports only from its own layer and the layers below it
+(core < blocks < fmus < runner.results < runner.engine < runner.frontend < runner.app), the
+modules import each other without cycles, the runner names no block type, and the registries
+(blocks, solvers, metric kinds) are what the schema reads."""
 from __future__ import annotations
 
 import ast
@@ -19,9 +20,17 @@ from fmuloop.runner.results.metrics import KINDS, Metrics
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = {"core": "fmuloop", "blocks": "fmuloop.blocks", "fmus": "fmuloop.fmus",
             "runner": "fmuloop.runner"}
+#: the layers, lowest first; a module belongs to the last (longest) prefix it starts with
+LAYERS = ("fmuloop", "fmuloop.blocks", "fmuloop.fmus", "fmuloop.runner.results",
+          "fmuloop.runner.engine", "fmuloop.runner.frontend", "fmuloop.runner.app")
+#: modules outside the layer packages, and the layer they belong to: ``python -m
+#: fmuloop.runner`` is the command line; the runner's ``__init__`` holds a docstring only
+PLACED = {"fmuloop.runner.__main__": "fmuloop.runner.app",
+          "fmuloop.runner": "fmuloop.runner.results"}
 
 
 def modules() -> dict[str, Path]:
+    """Every module of the four code folders (the bundled FMUs' sources excluded)."""
     out = {}
     for folder, pkg in PACKAGES.items():
         for f in (ROOT / folder).rglob("*.py"):
@@ -33,33 +42,61 @@ def modules() -> dict[str, Path]:
     return out
 
 
-def imports(name: str, path: Path) -> set[str]:
-    """Every fmuloop module ``name`` imports, at module level or inside functions."""
-    found = set()
+def imports(name: str, path: Path) -> dict[str, int]:
+    """Every fmuloop module ``name`` imports, at module level or inside functions, with the
+    line of the first such import."""
+    found: dict[str, int] = {}
     pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     for nd in ast.walk(ast.parse(path.read_text())):
         if isinstance(nd, ast.Import):
-            found.update(a.name for a in nd.names)
+            names = [a.name for a in nd.names]
         elif isinstance(nd, ast.ImportFrom):
             base = nd.module or ""
             if nd.level:
                 up = pkg.split(".")[: len(pkg.split(".")) - nd.level + 1]
                 base = ".".join(up + ([base] if base else []))
-            found.add(base)
-            found.update(f"{base}.{a.name}" for a in nd.names)
-    return {m for m in found if m.startswith("fmuloop")}
+            names = [base, *(f"{base}.{a.name}" for a in nd.names)]
+        else:
+            continue
+        for m in names:
+            if m.startswith("fmuloop"):
+                found.setdefault(m, nd.lineno)
+    return found
+
+
+def layer(module: str) -> int:
+    """The index in ``LAYERS`` of the layer ``module`` belongs to."""
+    module = PLACED.get(module, module)
+    return max(i for i, lay in enumerate(LAYERS)
+               if module == lay or module.startswith(lay + "."))
 
 
 MODULES = modules()
 
 
-def test_blocks_import_only_the_package_root():
-    allowed = ("fmuloop.errors", "fmuloop.timefunc", "fmuloop.blocks")
-    for name, path in MODULES.items():
-        if name.startswith("fmuloop.blocks"):
-            bad = [m for m in imports(name, path) if not m.startswith(allowed)]
-            assert not bad, (name, bad)
+def test_every_module_is_in_a_layer():
+    assert {"fmuloop.fmus.adapter", "fmuloop.runner.app.export.slave",
+            "fmuloop.runner.app.ssp.importer", "fmuloop.runner.engine.compiled.jit"} <= \
+        set(MODULES)
+    for name in MODULES:
+        layer(name)                                # ValueError for a module outside LAYERS
+
+
+def test_no_module_imports_from_a_layer_above_its_own():
+    """Lazy imports inside functions count too: a layer that needs a higher one at run time
+    is still tied to it."""
+    upward = [f"{MODULES[name].relative_to(ROOT)}:{line}: {name} imports {m}"
+              for name in MODULES for m, line in imports(name, MODULES[name]).items()
+              if layer(m) > layer(name)]
+    assert not upward, "\n".join(upward)
+
+
+def test_the_fmu_plant_layer_and_the_blocks_know_nothing_above_them():
+    assert layer("fmuloop.fmus.block") < layer("fmuloop.runner.results.metrics")
     assert "fmuloop.fmus" not in (ROOT / "blocks" / "registry.py").read_text()
+    from fmuloop.fmus.adapter import FMUInstance
+    with pytest.raises(TypeError, match="open_fmu"):
+        FMUInstance("plant.fmu")                   # the base of the version/kind classes
 
 
 def test_fmu_block_registers_itself():
@@ -81,10 +118,9 @@ def test_runner_names_no_block_type():
                         (name, nd.lineno, c.value)
 
 
-def test_runner_imports_have_no_cycle():
-    """Over the package root, the blocks and the runner (lazy imports inside functions
-    included); the FMU layer's own modules are left to its tests."""
-    names = {m for m in MODULES if not m.startswith("fmuloop.fmus")}
+def test_modules_import_each_other_without_cycles():
+    """Over every fmuloop module, lazy imports inside functions included."""
+    names = set(MODULES)
     graph = {}
     for name in names:
         deps = set()
@@ -94,9 +130,6 @@ def test_runner_imports_have_no_cycle():
             if m and m != name and not name.startswith(m + "."):
                 deps.add(m)
         graph[name] = {d for d in deps if not (d + ".").startswith(name + ".")}
-    # a package's __init__ is not a dependency of its own modules
-    for name in graph:
-        graph[name] = {d for d in graph[name] if not name.startswith(d + ".")}
     try:
         graphlib.TopologicalSorter(graph).prepare()
     except graphlib.CycleError as err:
