@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 from pathlib import Path
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,4 +50,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, __file__))

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -244,4 +245,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run(main, __file__))

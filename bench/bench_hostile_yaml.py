@@ -13,6 +13,7 @@ import importlib.util
 import sys
 import tempfile
 from pathlib import Path
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("hostile", ROOT / "tests" / "cli" / "hostile.py")
@@ -35,4 +36,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(run(main, __file__))

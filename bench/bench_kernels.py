@@ -19,6 +19,7 @@ import numpy as np
 from fmuloop.blocks.base import kernel_functions
 from fmuloop.runner.app.api import build, load_diagram
 from fmuloop.runner.engine.master import block_rng
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 _VIEWS = {"output": ("x", "u", "y"), "derivative": ("x", "u", "dx"), "update": ("x", "u"),
@@ -92,4 +93,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, __file__))

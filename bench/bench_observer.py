@@ -18,6 +18,7 @@ import numpy as np
 from fmuloop.blocks.filters import DynamicFilter
 from fmuloop.blocks.observers import DNNObserver
 from fmuloop.runner.app.api import load_diagram, run_diagram
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 DIAGRAM = Path(__file__).resolve().parents[1] / "diagrams" / "ch4_observer.yaml"
 
@@ -138,4 +139,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, __file__))

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,4 +68,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, __file__))
