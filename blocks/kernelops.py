@@ -1,8 +1,8 @@
 """Array operations for kernels (see :mod:`fmuloop.blocks.base`) that CPython and numba each
 do fastest in their own way: here the NumPy form CPython runs; the compiled backend gives numba
 plain loops for them (``runner/engine/compiled/jit.py``), since numba's generic slice
-assignment, ``np.clip`` and its BLAS ``np.dot`` cost 100-5000 ns on the tiny arrays of a block
-diagram, and array expressions allocate (which compiled kernels may not).
+assignment, ``np.clip`` and its BLAS ``np.dot`` cost more than the arithmetic on the tiny
+arrays of a block diagram, and array expressions allocate (which compiled kernels may not).
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ _expit = None
 
 def sigmoid_into(x, out) -> None:
     """out = 1 / (1 + exp(-x)) elementwise, without overflow: ``scipy.special.expit``, imported
-    at the first call (scipy.special costs about 0.15 s of every process that imports it)."""
+    at the first call (importing scipy.special is slow, and most processes never need it)."""
     global _expit
     if _expit is None:
         from scipy.special import expit as _expit

@@ -252,8 +252,8 @@ COMMANDS = {"run": _run, "validate": _validate, "sweep": batch_cli.sweep,
 def main(argv: list[str] | None = None) -> int:
     """Run the command ``argv`` (default: the program's arguments); return its exit code.
     Called as the program (no ``argv``), it then freezes what is left (``gc.freeze``): the
-    interpreter's collections at exit skip those objects, which cost 0.2-0.3 s at the end of
-    every compiled run or sweep (numba's and LLVM's objects); every file is closed by then."""
+    interpreter's collections at exit skip those objects, which would slow the end of every
+    compiled run or sweep (numba's and LLVM's objects); every file is closed by then."""
     try:
         return _main_with_warnings(argv)
     finally:

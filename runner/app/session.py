@@ -44,7 +44,7 @@ def versions() -> dict[str, str]:
 
 @functools.cache
 def _versions() -> dict[str, str]:
-    # read once per process: the package metadata costs ~10 ms, every run of a sweep worker
+    # read once per process: reading the package metadata is slow, every run of a sweep worker
     out = {"python": platform.python_version(), "platform": platform.platform()}
     for pkg in ("fmuloop", "numpy", "scipy", "fmpy", "pydantic", "sympy", "matplotlib"):
         try:

@@ -94,7 +94,7 @@ _UNREAPED: list[int] = []   # children that reported done and are still exiting
 
 def _reap() -> None:
     """Collect the exit status of finished children that had reported ``done``: the parent
-    does not wait for a child's exit (~10 ms of tearing down its memory) once it has its
+    does not wait for a child's exit (tearing down its memory) once it has its
     result."""
     for pid in list(_UNREAPED):
         try:

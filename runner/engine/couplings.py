@@ -7,7 +7,7 @@ instances (the values after the blocks normalised them: ``k: 7`` and ``k: [7, 7]
 gain) and refuses a mismatch with a ``PlanError`` (the compile step writes it at the
 parameter's file:line) that names both blocks, the parameter, both values and the reason.
 
-Rules (README, "Writing a diagram"):
+Rules (docs/guide.md, "Writing a diagram"):
 
 * Only direct wires are followed. A slice of the driving block's output counts as that block
   (the whole parameter is compared). A port fed through another block (mux, gain, ...) is driven

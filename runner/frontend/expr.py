@@ -18,7 +18,9 @@ comprehensions, strings, comparisons, ...) raises :class:`DiagramError` saying w
 allowed and what is. Sizes are bounded (:data:`MAX_ELEMENTS`, :data:`MAX_TEXT`,
 :data:`MAX_NODES`), arithmetic overflow is an error, so no text can exhaust memory or time.
 
-The only code generation is that of :class:`TimeFunction` (:mod:`fmuloop.timefunc`):
+The only code generated from what a diagram says is that of :class:`TimeFunction`
+(:mod:`fmuloop.timefunc`; the master's straight-line passes and the compiled backend generate code
+from the plan's own objects, never from user text):
 its source is printed from the sympy tree (built from the whitelisted AST, never from the user's
 text), re-parsed and checked against its own whitelist (names ``t``, ``math``, locals;
 ``math.<function>`` calls; item assignments), and executed without builtins.

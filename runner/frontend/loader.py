@@ -38,7 +38,7 @@ def yaml_text(value: Any) -> str:
 
 
 #: libyaml's emitter where PyYAML was built with it: the same text on every bundled diagram,
-#: 4x faster (the resolved diagram of each sweep variant: 6 against 24 ms for Chapter 4)
+#: several times faster (the resolved diagram of every sweep variant is written)
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 

@@ -50,8 +50,8 @@ class LineMap:
 
     def __deepcopy__(self, memo) -> "LineMap":
         # its own dicts; their keys and values are immutable (paths, lines, file names), so
-        # copying them one by one, as deepcopy would, is only slower (1.6 ms of each load of
-        # a diagram of 400 lines, and a sweep loads every variant in its parent and worker)
+        # copying them one by one, as deepcopy would, is only slower (a sweep loads every
+        # variant in its parent and worker)
         new = memo[id(self)] = LineMap.__new__(LineMap)
         new.__dict__.update(self.__dict__)
         new.lines, new.files = dict(self.lines), dict(self.files)

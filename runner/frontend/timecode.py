@@ -1,6 +1,6 @@
 """The on-disk cache of time functions' generated code, so that a run whose time expressions
-were compiled before does not import sympy (about 0.3 s of every ``fmuloop`` process, and of
-the parent of a sweep before anything runs).
+were compiled before does not import sympy (a large share of every short ``fmuloop``
+process, and of the parent of a sweep before anything runs).
 
 An entry ``<root>/timefunc/<hash>.json`` holds, for one tuple of component texts, the number of
 components, whether they are constant, every piece of code generated for them (generation

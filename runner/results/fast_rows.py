@@ -1,7 +1,7 @@
 """``signals.csv`` rows formatted in compiled code, byte for byte as ``%.{d}g`` writes them.
 
-``signal_files.format_rows`` formats a chunk with one Python ``%`` (~0.2 us per number: 50 ms
-of every 10 s run of Chapter 4, a quarter of a compiled sweep variant's time). When numba is
+``signal_files.format_rows`` formats a chunk with one Python ``%``, which is a large share of a
+compiled run's time. When numba is
 already loaded (the compiled backend), it uses this instead, for columns of at most
 :data:`MAX_DIGITS` significant digits:
 
@@ -18,7 +18,7 @@ already loaded (the compiled backend), it uses this instead, for columns of at m
   exponent of at least two digits.
 
 numba caches the machine code next to this module (in its user cache folder where that is
-read-only): the first compiled run on a machine compiles it, in 2-3 s.
+read-only): the first compiled run on a machine compiles it.
 
 The tests compare it with ``%`` on random values of every magnitude, near ties, powers of ten,
 integers, zeros of both signs and the special values.

@@ -27,9 +27,9 @@ _COL = re.compile(r"^(?P<prefix>.+?)(\[(?P<index>[0-9]+)\])?$")
 def format_rows(block: np.ndarray, digits: np.ndarray) -> bytes:
     """CSV text (ASCII bytes) of the rows of ``block`` (n, c): column j written with C's
     ``%.{digits[j]}g``, comma separated, one line per row. One ``%`` call formats the whole
-    chunk (~0.2 us per number; a vectorised numpy formatter measured no faster). Where numba
-    is loaded already (the compiled backend) and no column has more than
-    ``fast_rows.MAX_DIGITS`` digits, ``fast_rows`` writes the same bytes about 4x faster."""
+    chunk (a vectorised numpy formatter is no faster). Where numba is loaded already (the
+    compiled backend) and no column has more than ``fast_rows.MAX_DIGITS`` digits,
+    ``fast_rows`` writes the same bytes faster."""
     if block.shape[0] == 0:
         return b""
     fast = _fast_rows() if "numba" in sys.modules else None

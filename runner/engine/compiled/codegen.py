@@ -11,8 +11,7 @@ derivatives).
 The loop is one function, ``chunk``: every kernel is called from it directly, so numba builds,
 optimises and emits the loop's machine code once (a call function per block, or a wrapper
 around the loop, is one more library that numba optimises and emits again with everything it
-calls: the Chapter 4 loop compiled in about 35 s that way, 15-22 s now, with
-``jit.loop_options``). The view tuples of each (block, method) are carved out of the buffers
+calls, which doubled the compile of a large diagram). The view tuples of each (block, method) are carved out of the buffers
 (``values``, ``DX``, and ``zeros`` for unconnected inputs) once, before the loop (views never
 move); a block's ``(p, w)`` is taken from ``data`` at the call, where numba keeps it in
 registers (a variable that lives across the loop's blocks is a stack slot that LLVM's SROA

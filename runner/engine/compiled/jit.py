@@ -13,9 +13,9 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 * ``failed(status)``: ``False`` for a kernel that returns nothing, ``status != 0`` for one
   that returns an int (the generated loop checks every call with it);
 * ``loop_options()``: numba's LLVM optimisation level 2 while a step loop compiles (unless
-  ``NUMBA_OPT`` is set): level 3 took 15-40 % longer on the Chapter 4 loop and ran it about as
-  fast (17.5-17.9 against 18.5-19.6 us/step, within the machine's noise); the loop
-  function's own function passes, before inlining, at level 0 (``_light_passes``);
+  ``NUMBA_OPT`` is set): level 3 compiles a large loop markedly longer and runs it no
+  faster; the loop function's own function passes, before inlining, at level 0
+  (``_light_passes``);
 * ``jitable(fn)`` makes a kernel and every package function it calls by name compilable from
   the generated loop (``numba.extending.register_jitable``); ``code_digest(fns)`` hashes their
   byte code, so a changed kernel means a new cache entry.
@@ -36,7 +36,7 @@ from fmuloop.runner.engine.compiled import codegen
 
 #: jit options of every kernel: IEEE semantics of numpy (1/0 = inf, no exception), and no
 #: reference counting (numba's NRT): kernels allocate nothing and get borrowed views, and the
-#: atomic incref/decref of every array taken from a tuple cost 100-1000 ns per call
+#: atomic incref/decref of every array taken from a tuple cost more than a small kernel
 KERNEL_OPTIONS = {"error_model": "numpy", "_nrt": False}
 _PACKAGE = "fmuloop."
 #: package functions with a numba implementation of their own (not compiled from Python)
@@ -227,11 +227,10 @@ def _light_passes():
 
     numba runs LLVM's function passes over every function it lowers, then links in what the
     function calls and runs the module passes (inlining, then every function pass again) over
-    the whole. For the loop function, not yet inlined (30 kernel calls on Chapter 4, each with
-    its flattened tuples of arrays), the first of those took 5.6 of 18 s, mostly SROA over the
-    unpacked tuples, which the module passes do again after inlining. At level 0 the
-    Chapter 4 loop compiled in 6.2-7.3 s instead of 11.1-11.5 s and ran 3.5 % slower
-    (8.82-9.03 against 8.52-8.70 us/step, both loops in one process, in either order). The
+    the whole. For the loop function, not yet inlined (dozens of kernel calls, each with its
+    flattened tuples of arrays), the first of those is a large share of the compile, mostly
+    SROA over the unpacked tuples, which the module passes do again after inlining. At level 0
+    a large loop compiles in about two thirds of the time and runs a few per cent slower. The
     kernels' own passes and the loop's module passes stay at ``opt_level()``; nothing changes
     what the code computes.
 

@@ -98,9 +98,9 @@ class CompiledMaster(Master):
 
     def _entry(self, blocks):
         """The machine code's entry point for the types of these arguments, or the dispatcher
-        if it has none: a call through numba's dispatcher types every argument again (1.4 ms
-        for the nested tuples of the Chapter 4 diagram, 0.7 us per step of a chunk of 2000),
-        the entry point only unboxes them."""
+        if it has none: a call through numba's dispatcher types every argument again (the
+        nested tuples of a large diagram, once per chunk), the entry point only unboxes
+        them."""
         fn = self._chunk
         args = (0, 0, -1, self.t0, self.h, self.N, blocks, *self._static)
         cres = fn.overloads.get(tuple(fn.typeof_pyval(a) for a in args))
