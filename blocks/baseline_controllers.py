@@ -3,7 +3,7 @@
 Xian et al.'s discontinuous output-feedback controller [1] (B. Xian, M. S. de Queiroz,
 D. M. Dawson, M. L. McIntyre, Automatica 40(4):695-700, 2004) is not implemented: the
 dissertation does not print its control law and no published form of it could be found to cite
-(see the README's table of what is reproduced).
+(see docs/studies.md, what the studies reproduce).
 """
 from __future__ import annotations
 

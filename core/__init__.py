@@ -1,6 +1,6 @@
 """fmuloop: closed-loop control studies written as YAML block diagrams, with FMU plants.
 
-The Python API (README, "Python API")::
+The Python API (docs/guide.md, "Python API")::
 
     import fmuloop
     d = fmuloop.load("diagrams/pd_robot.yaml", {"simulation.stop_time": 2, "log": ["plant.q"]})

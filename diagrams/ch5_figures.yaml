@@ -2,7 +2,7 @@
 # and the PID loop of ch5_pid.yaml side by side on two copies of the same robot, encoder and
 # 1 kHz loop, in one run (the sweep runs them separately, for Table 5-1).
 #   fmuloop run diagrams/ch5_figures.yaml
-# Fig. 5-1's [1] (Xian et al.'s discontinuous OFB controller) is not reproduced (see README).
+# Fig. 5-1's [1] (Xian et al.'s discontinuous OFB controller) is not reproduced (see docs/studies.md).
 extends: ch5_ofb.yaml
 description: >
   Proposed OFB controller and PID baseline, each on its own copy of the robot, for Figs. 5-1

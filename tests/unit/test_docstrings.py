@@ -1,4 +1,5 @@
-"""Every registered block documents itself: the numpydoc sections of STYLE.md, every parameter,
+"""Every registered block documents itself: the numpydoc sections of the block contract
+(docs/architecture.md, "The block contract"), every parameter,
 and a consistent contract declaration."""
 from __future__ import annotations
 

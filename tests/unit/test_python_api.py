@@ -1,4 +1,4 @@
-"""The Python API (README, "Python API"): ``fmuloop.load`` from a file or a dict, overrides in
+"""The Python API (docs/guide.md, "Python API"): ``fmuloop.load`` from a file or a dict, overrides in
 their three forms, ``Diagram.run`` writing nothing unless asked (and with ``out_dir`` what
 ``fmuloop run --out`` writes), ``RunResult`` signals as NumPy, a DataFrame, metrics as a
 dict, matplotlib figures, and the one-line errors of bad calls."""
