@@ -25,12 +25,13 @@ def test_the_wheel_holds_every_subpackage_and_nothing_at_top_level(tmp_path):
     (src / "runner" / "engine" / "newpkg").mkdir()            # a subpackage nobody listed
     (src / "runner" / "engine" / "newpkg" / "__init__.py").write_text('"""New."""\n')
     out = tmp_path / "dist"
-    code = ("import sys; from setuptools import build_meta; "
-            "print(build_meta.build_wheel(sys.argv[1]))")
-    proc = subprocess.run([sys.executable, "-c", code, str(out)], cwd=src,
-                          capture_output=True, text=True)
+    # pip builds it as `pip install .` does: in an isolated environment with the build-system
+    # requirements of pyproject.toml (the venv's own setuptools may be older, without wheel)
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
+                           str(out), str(src)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    with zipfile.ZipFile(out / proc.stdout.split()[-1]) as whl:
+    wheel, = out.glob("fmuloop-*.whl")
+    with zipfile.ZipFile(wheel) as whl:
         names = whl.namelist()
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert top == {"fmuloop"}, top
