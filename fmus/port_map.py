@@ -21,6 +21,7 @@ from fmuloop.errors import FMUError
 from .adapter import FMUInstance, resolve_kind
 from .description import (description_problems, kinds_offered, read_description,
                           settable_before_init, state_names, validation_warning, variable_unit)
+from .factory import open_fmu
 from .fmi_types import PORT_TYPES, start_value
 
 _PORT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -214,7 +215,7 @@ class FMUPortBlock(Block, abstract=True):
         start values and enter initialization mode; the ``initialize`` hook of the kind class
         sends the inputs at t0 and leaves it (the FMI calling sequence, ``adapter.py``)."""
         self.stop()
-        fmu = FMUInstance(self.path, kind=self.kind, name=self.name, model_description=self.md)
+        fmu = open_fmu(self.path, kind=self.kind, name=self.name, model_description=self.md)
         try:
             fmu.open()
             ins, events, outs = self._io_variables()

@@ -141,8 +141,8 @@ def test_model_exchange_without_states_never_calls_the_state_functions(exporter_
 def test_the_strict_stair_refuses_state_calls(exporter_fmus):
     """The test FMU really refuses: a state call with nx = 0 is an error it logs."""
     from fmuloop.errors import FMUError
-    from fmuloop.fmus.adapter import FMUInstance
-    with FMUInstance(exporter_fmus["stair_fmi3"], kind="me", name="s") as fmu:
+    from fmuloop.fmus.factory import open_fmu
+    with open_fmu(exporter_fmus["stair_fmi3"], kind="me", name="s") as fmu:
         fmu.initialize()
         with pytest.raises(FMUError, match=r"fmi3GetContinuousStates returned error.*nx = 0"):
             fmu._check("fmi3GetContinuousStates", fmu._f_getx(fmu.c, fmu._cx, fmu._cnx))
