@@ -106,7 +106,7 @@ def test_names_with_brackets_dots_quotes_spaces_run_from_the_info_block(exporter
     path = exporter_fmus[stem]
     block = describe(path).split("drive the FMU):\n", 1)[1]
     block = block.replace("    # inputs:\n    #   u:", "    inputs:\n      u:")
-    block = block.replace(f"    kind: me\n", f"    kind: {kind}\n")
+    block = block.replace("    kind: me\n", f"    kind: {kind}\n")
     text = (f"simulation: {{stop_time: 1, step: {STEP}, solver: euler, format: npz}}\n"
             "blocks:\n  src: {type: constant, params: {value: 1.5}}\n" + block
             + f"connections:\n  - src.y -> {stem}.u\nlog: [{stem}.y]\n")

@@ -165,13 +165,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
     GUARD return h_derivatives(M, dx, n) ? fmi2OK : fmi2Error;
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
-    (void)z; GUARD
-    if (n != 0) {
-        h_log(M, 3, "Invalid argument nz = %u (the model has no event indicators)", (unsigned)n);
-        return fmi2Error;
-    }
-    M->indicator_calls += 1;          /* tolerated with nz = 0 (fmpy's Euler asks), counted */
-    return fmi2OK;
+    (void)z; GUARD return h_event_indicators(M, n) ? fmi2OK : fmi2Error;
 }
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
     GUARD if (n != NX || NX == 0) { h_log(M, 3, "Invalid argument nx = %u", (unsigned)n);

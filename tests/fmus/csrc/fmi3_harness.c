@@ -214,13 +214,7 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance inst, fmi3Float64 dx[]
     GUARD return h_derivatives(M, dx, n) ? fmi3OK : fmi3Error;
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance inst, fmi3Float64 z[], size_t n) {
-    (void)z; GUARD
-    if (n != 0) {
-        h_log(M, 3, "Invalid argument nz = %u (the model has no event indicators)", (unsigned)n);
-        return fmi3Error;
-    }
-    M->indicator_calls += 1;          /* tolerated with nz = 0 (fmpy's Euler asks), counted */
-    return fmi3OK;
+    (void)z; GUARD return h_event_indicators(M, n) ? fmi3OK : fmi3Error;
 }
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance inst, fmi3Float64 x[], size_t n) {
     GUARD if (n != NX || NX == 0) { h_log(M, 3, "Invalid argument nx = %u", (unsigned)n);

@@ -67,5 +67,6 @@ int h_step(Inst *m, double t, double h);          /* CS: integrate with time eve
 int h_set_x(Inst *m, const double *x, size_t n);
 int h_get_x(const Inst *m, double *x, size_t n);
 int h_derivatives(Inst *m, double *dx, size_t n);
+int h_event_indicators(Inst *m, size_t n);         /* none: 0 unless n = 0 (counted) */
 void h_event_update(Inst *m);
 #endif

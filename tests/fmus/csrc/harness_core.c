@@ -101,6 +101,15 @@ static int nx_ok(const Inst *m, size_t n) {
     return 1;
 }
 
+int h_event_indicators(Inst *m, size_t n) {
+    if (n != 0) {
+        h_log(m, 3, "Invalid argument nz = %u (the model has no event indicators)", (unsigned)n);
+        return 0;
+    }
+    m->indicator_calls += 1;          /* tolerated with nz = 0 (fmpy's Euler asks), counted */
+    return 1;
+}
+
 int h_set_x(Inst *m, const double *x, size_t n) {
     if (!nx_ok(m, n)) return 0;
     for (size_t i = 0; i < n; ++i) m->x[i] = x[i];
