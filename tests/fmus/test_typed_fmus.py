@@ -378,6 +378,9 @@ def test_unsupported_fmi3_features_are_refused_at_load(tmp_path, xml, msg):
         zf.writestr("modelDescription.xml", xml)
     with pytest.raises(FMUError, match=msg):
         FMUBlock(path=str(f), name="p")
+    from fmuloop.fmus.info import describe      # fmu info: the reason, no traceback, no block
+    text = describe(f)
+    assert "fmuloop cannot run this FMU: " in text and "YAML block" not in text
 
 
 # ---------------------------------------------------------------- fmu info / fmu build -o
