@@ -7,7 +7,7 @@
                   [--backend B] [--timeout S] [--retries N]
     fmuloop tune DIAGRAM TUNE [--out DIR] [--workers N] [--scheduler ADDRESS] [--fresh]
                  [--backend B] [--timeout S] [--retries N]
-    fmuloop graph DIAGRAM -o FILE.png
+    fmuloop graph DIAGRAM -o FILE.svg|FILE.png [--layout auto|graphviz|builtin]
     fmuloop schema [--kind diagram|sweep|tune] [-o FILE.json]
     fmuloop blocks
     fmuloop fmu info FILE.fmu
@@ -68,8 +68,12 @@ def _parser() -> argparse.ArgumentParser:
     add_backend_option(diagram_cmd("validate", "check a diagram without running it"))
     # sweep and tune (their own module: runner/app/batch_cli.py)
     batch_cli.add_parsers(diagram_cmd)
-    g = diagram_cmd("graph", "draw the block diagram as a PNG")
-    g.add_argument("-o", "--output", required=True, help="PNG file to write")
+    g = diagram_cmd("graph", "draw the block diagram as an SVG or PNG picture")
+    g.add_argument("-o", "--output", required=True, help="file to write: FILE.svg or FILE.png")
+    g.add_argument("--layout", choices=["auto", "graphviz", "builtin"], default="auto",
+                   help="who places the blocks: Graphviz's dot (pygraphviz installed: "
+                   "pip install 'fmuloop[graphviz]'), the built-in layering, or auto (dot "
+                   "where installed)")
     s = sub.add_parser("schema", help="print the JSON Schema of diagram (sweep, tune) files, "
                                       "for editors")
     s.add_argument("--kind", choices=["diagram", "sweep", "tune"], default="diagram",
@@ -174,17 +178,23 @@ def _validate(a) -> int:
 
 
 def _graph(a) -> int:
+    from fmuloop.errors import OutputError
     from fmuloop.runner.app.compile import compile_diagram
+    from fmuloop.runner.app.diagram_picture import compiled_structure
     from fmuloop.runner.frontend.diagram import load_diagram
     from fmuloop.runner.results.drawing import draw_diagram
+    from fmuloop.runner.results.placement import graphviz_available
 
+    if Path(a.output).suffix.lower() not in (".svg", ".png"):
+        raise OutputError(f"cannot write {a.output}: expected a file name ending in .svg or "
+                          ".png")
+    if a.layout == "graphviz" and not graphviz_available():
+        raise OutputError("--layout graphviz needs pygraphviz: pip install "
+                          "'fmuloop[graphviz]' (or use --layout builtin)")
     d = load_diagram(a.diagram, a.overrides)
     with compile_diagram(d) as c:
-        desc = {n: (d.spec.blocks[n].type, list(b.in_ports), list(b.out_ports))
-                for n, b in c.blocks.items()}
-        wires = [(w.src.block, w.src.port, w.dst.block, w.dst.port,
-                  "" if w.src.whole else str(w.src).split(".", 1)[1]) for w in c.wires]
-    draw_diagram(desc, wires, Path(a.output))
+        desc, wires = compiled_structure(d, c)
+    draw_diagram(desc, wires, Path(a.output), engine=a.layout)
     print(f"wrote {a.output}")
     return 0
 

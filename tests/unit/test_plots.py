@@ -4,7 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmuloop.runner.results.drawing import draw_diagram, layout
+from fmuloop.runner.results.drawing import draw_diagram
+from fmuloop.runner.results.placement import back_edges, place_builtin
+from fmuloop.runner.results.routing import block_size
 from fmuloop.errors import DiagramError
 from fmuloop.runner.results.plots import amplitude_spectrum, check_plots, make_plots, signal_lookup
 
@@ -101,8 +103,11 @@ WIRES = [("ref", "q", "ctrl", "q_d", ""), ("plant", "x", "ctrl", "q", "[0:2]"),
 
 
 def test_layout_layers_and_feedback():
-    layer, yc, back = layout(BLOCKS, WIRES)
+    edges = [(a, b) for a, _, b, _, _ in WIRES]
+    back = back_edges(list(BLOCKS), edges)
     assert back == {("plant", "ctrl"), ("obs", "ctrl")}
+    sizes = {n: block_size(n, *b) for n, b in BLOCKS.items()}
+    layer = place_builtin(list(BLOCKS), edges, sizes).column
     assert layer["ref"] < layer["ctrl"] < layer["plant"] < layer["obs"] < layer["filt"]
     for a, _, b, _, _ in WIRES:
         if (a, b) not in back:
