@@ -118,6 +118,11 @@ class OutputError(FmuloopError, OSError):
     """Results cannot be written (output folder not creatable, disk full, ...)."""
 
 
+class ResultsError(FmuloopError, ValueError):
+    """A results folder or signal file that cannot be read as one (``fmuloop report``,
+    ``compare``): missing, not a results folder, a malformed CSV (named with its line)."""
+
+
 class LinearizationError(FmuloopError, ValueError):
     """A diagram that cannot be linearised as asked (a port that does not exist, a time off the
     grid, a sampled block in the loop, a jump at the operating point)."""

@@ -16,9 +16,13 @@
     fmuloop ssp import SYSTEM.ssp -o DIAGRAM.yaml [--step S] [--stop-time T]
     fmuloop export DIAGRAM --outputs BLOCK.PORT ... [--inputs BLOCK.PORT ...]
                    [--params BLOCK.PARAM ...] -o NAME.fmu
+    fmuloop report RESULTS_DIR
+    fmuloop compare A B [--rtol R] [--atol A] [--window T0 T1] [--signals PATTERN ...]
+                    [--top N] [--out DIR]
 
 Exit codes: 0 ok, 1 a user error (one message, no traceback), 2 a usage error (one line),
-130 interrupted. Warnings (input that is accepted but outside the text's analysis) are one
+130 interrupted; ``compare`` exits 1 when the runs differ and 2 when they cannot be compared
+(results_cli.py). Warnings (input that is accepted but outside the text's analysis) are one
 ``fmuloop: warning: ...`` line each.
 """
 from __future__ import annotations
@@ -28,6 +32,7 @@ import gc
 import json
 import os
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -61,6 +66,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", "-o", help="output folder (default: results/<diagram name>)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    r.add_argument("--report", action="store_true", help="write report.html into the output "
+                   "folder at the end (also after a failed or crashed run)")
     r.add_argument("--profile", action="store_true", help="time every block and solver stage "
                    "(interpreted backend): a table, and profile.png in the output folder")
     add_backend_option(r)
@@ -113,6 +120,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--params", nargs="*", default=[], metavar="BLOCK.PARAM",
                    help="block parameters that become FMU parameters")
     e.add_argument("-o", "--output", required=True, help="the .fmu file to write")
+    from fmuloop.runner.app import results_cli
+    results_cli.add_parsers(sub)
     return p
 
 
@@ -131,8 +140,15 @@ def _run(a) -> int:
 
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name
-    res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
-                timeout=a.timeout)
+    started = time.time()
+    try:
+        res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
+                    timeout=a.timeout)
+    except (FmuloopError, KeyboardInterrupt):
+        if a.report:
+            from fmuloop.runner.app.results_cli import report_after_run
+            report_after_run(out, since=started)
+        raise
     b = res.backend
     how = "" if b.get("backend") != "compiled" else \
         f"; compiled, machine code {'built' if b['cache'] == 'built' else 'loaded'} in " \
@@ -157,6 +173,9 @@ def _run(a) -> int:
         from fmuloop.runner.results.profile_report import format_profile
         print(format_profile(res.profile))
     print(f"results written to {out}/")
+    if a.report:
+        from fmuloop.runner.app.results_cli import report_after_run
+        report_after_run(out)
     return 0
 
 
@@ -256,7 +275,13 @@ def _ssp(a) -> int:
 COMMANDS = {"run": _run, "validate": _validate, "sweep": batch_cli.sweep,
             "tune": batch_cli.tune, "graph": _graph,
             "schema": _schema, "blocks": _blocks, "fmu": _fmu, "linearize": _linearize,
-            "ssp": _ssp, "export": _export}
+            "ssp": _ssp, "export": _export, "report": lambda a: _results("report", a),
+            "compare": lambda a: _results("compare", a)}
+
+
+def _results(cmd: str, a) -> int:
+    from fmuloop.runner.app import results_cli
+    return getattr(results_cli, cmd)(a)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from fmuloop.errors import DiagramError
+from fmuloop.runner.results.decimate import minmax_decimate
 from fmuloop.runner.results.paths import bad_output_name, inside
 
 __all__ = ["make_plots", "draw_figures", "draw_panel", "check_plots", "PANEL_KEYS",
@@ -217,20 +218,6 @@ def amplitude_spectrum(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.nda
     return np.fft.rfftfreq(n, h), amp
 
 
-def _envelope(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Min/max envelope of a long series (keeps peaks, unlike plain decimation)."""
-    n = len(t)
-    if n <= 2 * _MAX_POINTS:
-        return t, y
-    b = n // _MAX_POINTS
-    m = (n // b) * b
-    tb = t[:m].reshape(-1, b)
-    yb = y[:m].reshape(-1, b)
-    tt = np.repeat(tb[:, 0], 2)
-    yy = np.column_stack([yb.min(axis=1), yb.max(axis=1)]).ravel()
-    return np.append(tt, t[m:]), np.append(yy, y[m:])
-
-
 def _panel(ax, p: Any, t: np.ndarray, signals) -> None:
     sigs, refs = _as_list(_get(p, "signals")), _as_list(_get(p, "reference"))
     if len(refs) == 1 and len(sigs) > 1:
@@ -270,7 +257,7 @@ def _panel(ax, p: Any, t: np.ndarray, signals) -> None:
         ax.set_xlabel(_get(p, "xlabel") or "frequency (Hz)")
     else:
         for y, nm in zip(lines, names):
-            ax.plot(*_envelope(tw, y), label=nm, lw=1.0)
+            ax.plot(*minmax_decimate(tw, y, 2 * _MAX_POINTS), label=nm, lw=1.0)
         ax.set_yscale(_get(p, "yscale") or "linear")
         ax.set_xlabel(_get(p, "xlabel") or "t (s)")
     if _get(p, "ylabel"):
