@@ -102,8 +102,9 @@ def _happened(run: dict, status: str) -> str:
         lines.append(str(run["message"]))
     for key, what in (("signal", "signal"), ("exit_code", "exit code"),
                       ("fmu_blocks", "FMU blocks"), ("metrics_up_to_t", "metrics cover t <=")):
-        if run.get(key) not in (None, [], ""):
-            lines.append(f"{what}: {run[key]}")
+        v = run.get(key)
+        if v not in (None, [], ""):
+            lines.append(f"{what}: {', '.join(map(str, v)) if isinstance(v, list) else v}")
     stack = run.get("fault_traceback")
     body = "".join(f"<div>{escape(str(x))}</div>" for x in lines)
     if stack:
