@@ -154,7 +154,7 @@ def compare_tables(a: SignalTable, b: SignalTable, rtol: float = 1e-6, atol: flo
     cmp = Comparison(a, b, rtol, atol, span, times, out, only_a, only_b, not same, uncovered,
                      curves=curves)
     for tab, side in ((a, "A"), (b, "B")):
-        if not tab.exact and rtol < 1e-9:
+        if not tab.exact and rtol < 1e-9 and atol < 1e-8:
             cmp.notes.append(f"{side} is read from {tab.source.name}, which holds 10 "
                              "significant digits (rounding up to 5e-10 relative); "
                              "simulation.format: npz gives the exact values")

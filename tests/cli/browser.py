@@ -2,7 +2,8 @@
 Playwright) and say what a person would see: console errors, plots drawn, what a click on a
 block shows. Used by tests/cli/test_report.py; also a script:
 
-    python tests/cli/browser.py results/pd_robot/report.html --block plant -o /tmp/shot.png
+    python tests/cli/browser.py results/pd_robot/report.html --block plant -o /tmp/shot.png \
+        [--full-page]
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ def available() -> bool:
 
 
 def inspect_report(page_path: str | Path, block: str | None = None,
-                   screenshot: str | Path | None = None) -> dict:
+                   screenshot: str | Path | None = None, full_page: bool = False) -> dict:
     """Load ``page_path`` (a file URL, no server), wait for the plots in view, click
     ``block`` in the diagram if given, and return what the page shows: ``errors`` (console
     errors, page errors, requests that left the machine), ``plots`` (plot divs), ``drawn``
@@ -48,6 +49,7 @@ def inspect_report(page_path: str | Path, block: str | None = None,
             page.on("request", lambda r: errors.append(f"network request: {r.url}")
                     if not r.url.startswith(("file:", "data:", "blob:", "about:")) else None)
             page.goto(Path(page_path).resolve().as_uri())
+            page.evaluate("document.getElementById('signals').scrollIntoView()")  # lazy plots
             page.wait_for_function("document.querySelectorAll('.plot .main-svg').length > 0 "
                                    "|| document.querySelectorAll('.plot').length === 0",
                                    timeout=30000)
@@ -74,7 +76,7 @@ def inspect_report(page_path: str | Path, block: str | None = None,
                     selected: [...document.querySelectorAll('.diagram g.block.selected')].map(
                         g => g.dataset.block)})"""))
             if screenshot is not None:
-                page.screenshot(path=str(screenshot), full_page=False)
+                page.screenshot(path=str(screenshot), full_page=full_page)
             ctx.close()
     finally:
         shutil.rmtree(profile, ignore_errors=True)
@@ -87,5 +89,6 @@ if __name__ == "__main__":
     ap.add_argument("page")
     ap.add_argument("--block")
     ap.add_argument("-o", "--screenshot")
+    ap.add_argument("--full-page", action="store_true", help="the whole page, not the view")
     a = ap.parse_args()
-    print(json.dumps(inspect_report(a.page, a.block, a.screenshot), indent=2))
+    print(json.dumps(inspect_report(a.page, a.block, a.screenshot, a.full_page), indent=2))
