@@ -7,7 +7,7 @@
                   [--backend B] [--timeout S] [--retries N]
     fmuloop tune DIAGRAM TUNE [--out DIR] [--workers N] [--scheduler ADDRESS] [--fresh]
                  [--backend B] [--timeout S] [--retries N]
-    fmuloop graph DIAGRAM -o FILE.png
+    fmuloop graph DIAGRAM -o FILE.svg|FILE.png [--layout auto|graphviz|builtin]
     fmuloop schema [--kind diagram|sweep|tune] [-o FILE.json]
     fmuloop blocks
     fmuloop fmu info FILE.fmu [--no-validate]
@@ -16,9 +16,13 @@
     fmuloop ssp import SYSTEM.ssp -o DIAGRAM.yaml [--step S] [--stop-time T]
     fmuloop export DIAGRAM --outputs BLOCK.PORT ... [--inputs BLOCK.PORT ...]
                    [--params BLOCK.PARAM ...] -o NAME.fmu
+    fmuloop report RESULTS_DIR
+    fmuloop compare A B [--rtol R] [--atol A] [--window T0 T1] [--signals PATTERN ...]
+                    [--top N] [--out DIR]
 
 Exit codes: 0 ok, 1 a user error (one message, no traceback), 2 a usage error (one line),
-130 interrupted. Warnings (input that is accepted but outside the text's analysis) are one
+130 interrupted; ``compare`` exits 1 when the runs differ and 2 when they cannot be compared
+(results_cli.py). Warnings (input that is accepted but outside the text's analysis) are one
 ``fmuloop: warning: ...`` line each.
 """
 from __future__ import annotations
@@ -28,6 +32,7 @@ import gc
 import json
 import os
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -61,6 +66,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", "-o", help="output folder (default: results/<diagram name>)")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    r.add_argument("--report", action="store_true", help="write report.html into the output "
+                   "folder at the end (also after a failed or crashed run)")
     r.add_argument("--profile", action="store_true", help="time every block and solver stage "
                    "(interpreted backend): a table, and profile.png in the output folder")
     add_backend_option(r)
@@ -68,8 +75,12 @@ def _parser() -> argparse.ArgumentParser:
     add_backend_option(diagram_cmd("validate", "check a diagram without running it"))
     # sweep and tune (their own module: runner/app/batch_cli.py)
     batch_cli.add_parsers(diagram_cmd)
-    g = diagram_cmd("graph", "draw the block diagram as a PNG")
-    g.add_argument("-o", "--output", required=True, help="PNG file to write")
+    g = diagram_cmd("graph", "draw the block diagram as an SVG or PNG picture")
+    g.add_argument("-o", "--output", required=True, help="file to write: FILE.svg or FILE.png")
+    g.add_argument("--layout", choices=["auto", "graphviz", "builtin"], default="auto",
+                   help="who places the blocks: Graphviz's dot (pygraphviz installed: "
+                   "pip install 'fmuloop[graphviz]'), the built-in layering, or auto (dot "
+                   "where installed)")
     s = sub.add_parser("schema", help="print the JSON Schema of diagram (sweep, tune) files, "
                                       "for editors")
     s.add_argument("--kind", choices=["diagram", "sweep", "tune"], default="diagram",
@@ -112,6 +123,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--params", nargs="*", default=[], metavar="BLOCK.PARAM",
                    help="block parameters that become FMU parameters")
     e.add_argument("-o", "--output", required=True, help="the .fmu file to write")
+    from fmuloop.runner.app import results_cli
+    results_cli.add_parsers(sub)
     return p
 
 
@@ -130,8 +143,15 @@ def _run(a) -> int:
 
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name
-    res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
-                timeout=a.timeout)
+    started = time.time()
+    try:
+        res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
+                    timeout=a.timeout)
+    except (FmuloopError, KeyboardInterrupt):
+        if a.report:
+            from fmuloop.runner.app.results_cli import report_after_run
+            report_after_run(out, since=started)
+        raise
     b = res.backend
     how = "" if b.get("backend") != "compiled" else \
         f"; compiled, machine code {'built' if b['cache'] == 'built' else 'loaded'} in " \
@@ -156,6 +176,9 @@ def _run(a) -> int:
         from fmuloop.runner.results.profile_report import format_profile
         print(format_profile(res.profile))
     print(f"results written to {out}/")
+    if a.report:
+        from fmuloop.runner.app.results_cli import report_after_run
+        report_after_run(out)
     return 0
 
 
@@ -177,17 +200,23 @@ def _validate(a) -> int:
 
 
 def _graph(a) -> int:
+    from fmuloop.errors import OutputError
     from fmuloop.runner.app.compile import compile_diagram
+    from fmuloop.runner.app.diagram_picture import compiled_structure
     from fmuloop.runner.frontend.diagram import load_diagram
     from fmuloop.runner.results.drawing import draw_diagram
+    from fmuloop.runner.results.placement import graphviz_available
 
+    if Path(a.output).suffix.lower() not in (".svg", ".png"):
+        raise OutputError(f"cannot write {a.output}: expected a file name ending in .svg or "
+                          ".png")
+    if a.layout == "graphviz" and not graphviz_available():
+        raise OutputError("--layout graphviz needs pygraphviz: pip install "
+                          "'fmuloop[graphviz]' (or use --layout builtin)")
     d = load_diagram(a.diagram, a.overrides)
     with compile_diagram(d) as c:
-        desc = {n: (d.spec.blocks[n].type, list(b.in_ports), list(b.out_ports))
-                for n, b in c.blocks.items()}
-        wires = [(w.src.block, w.src.port, w.dst.block, w.dst.port,
-                  "" if w.src.whole else str(w.src).split(".", 1)[1]) for w in c.wires]
-    draw_diagram(desc, wires, Path(a.output))
+        desc, wires = compiled_structure(d, c)
+    draw_diagram(desc, wires, Path(a.output), engine=a.layout)
     print(f"wrote {a.output}")
     return 0
 
@@ -249,7 +278,13 @@ def _ssp(a) -> int:
 COMMANDS = {"run": _run, "validate": _validate, "sweep": batch_cli.sweep,
             "tune": batch_cli.tune, "graph": _graph,
             "schema": _schema, "blocks": _blocks, "fmu": _fmu, "linearize": _linearize,
-            "ssp": _ssp, "export": _export}
+            "ssp": _ssp, "export": _export, "report": lambda a: _results("report", a),
+            "compare": lambda a: _results("compare", a)}
+
+
+def _results(cmd: str, a) -> int:
+    from fmuloop.runner.app import results_cli
+    return getattr(results_cli, cmd)(a)
 
 
 def main(argv: list[str] | None = None) -> int:
