@@ -174,9 +174,10 @@ def tune(a) -> int:
                            "cluster's workers run the evaluations")
     tune = load_tune(a.tune)
     overrides = overrides_of(a)
-    base = check_tune(tune, a.diagram, overrides)
+    base, runs = check_tune(tune, a.diagram, overrides)
     out = Path(a.out) if a.out else Path("results") / f"{base.name}-tune"
-    print(f"fmuloop: tune: {len(tune.params)} parameter(s), budget {tune.budget}, stages "
+    scen = "" if tune.scenarios is None else f", {len(runs)} scenario(s) per evaluation"
+    print(f"fmuloop: tune: {len(tune.params)} parameter(s), budget {tune.budget}{scen}, stages "
           f"{', '.join(s.method for s in tune.stages)}; backend {backend_line(base)}",
           file=sys.stderr)
 
@@ -189,7 +190,7 @@ def tune(a) -> int:
         print(f"fmuloop: tune: [{rec.number}/{tune.budget}] {ev.method} {vals}: {what}{b}",
               file=sys.stderr)
 
-    ev, restored, interrupted = run_tune(tune, a.diagram, overrides, base.data, out,
+    ev, restored, interrupted = run_tune(tune, a.diagram, overrides, base.data, out, runs=runs,
                                          workers=a.workers, scheduler=a.scheduler,
                                          fresh=a.fresh, report=report, timeout=a.timeout,
                                          retries=a.retries)
@@ -197,7 +198,7 @@ def tune(a) -> int:
         print(f"fmuloop: tune: {restored} evaluation(s) taken from {out / 'history.csv'}",
               file=sys.stderr)
     files, text = finish(tune, a.diagram, base, overrides, out, ev.visited, ev.best,
-                         fingerprint(tune, base.data), interrupted)
+                         fingerprint(tune, base.data, runs), interrupted)
     print(text)
     print("written: " + ", ".join(str(f) for f in [out / "history.csv"] + files))
     if interrupted:

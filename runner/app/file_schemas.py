@@ -3,7 +3,8 @@ diagram schema (frontend/json_schema.py), for editors.
 
 They are built from what the loaders check (``sweep.load_sweep``, ``tune_file.load_tune``):
 their key tuples (``SWEEP_KEYS``, ``VARIANT_KEYS``, ``TABLE_KEYS``, ``TUNE_KEYS``,
-``PARAM_KEYS``, ``OBJECTIVE_KINDS``), the optimiser methods with their options
+``PARAM_KEYS``, tune_objective's ``OBJECTIVE_KEYS``, tune_scenarios' ``SCENARIO_KEYS``), the
+optimiser methods with their options
 (``METHODS``) and the patterns of a ``--set`` path (``loader.SET_PATH``), a metric cell
 (``metrics.CELL``) and a name (``parameters.NAME``). A key a loader takes that the schema
 does not describe is an error here (``_described``), so the two cannot drift apart silently;
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from fmuloop.runner.app import sweep, tune_file
+from fmuloop.runner.app import sweep, tune_file, tune_objective, tune_scenarios
 from fmuloop.runner.frontend.json_schema import DRAFT, diagram_schema, text_pattern
 from fmuloop.runner.frontend.loader import SET_PATH
 from fmuloop.runner.frontend.parameters import NAME
@@ -36,8 +37,8 @@ def _described(keys, schemas: dict, what: str) -> dict:
     return {k: schemas[k] for k in keys}
 
 
-def sweep_schema() -> dict:
-    """JSON Schema of a sweep file (runner/app/sweep_file.py)."""
+def _variants() -> dict[str, dict]:
+    """The schemas of ``grid:`` and ``variants:`` (a sweep file's, a tune's ``scenarios:``)."""
     variant_keys = _described(sweep.VARIANT_KEYS, {
         "label": {"description": "the row's name in the summary and the table",
                   "anyOf": [{"type": "string", "pattern": _NAMED}, {"type": "number"}]},
@@ -45,6 +46,20 @@ def sweep_schema() -> dict:
                     "(relative to this sweep file) run for this variant instead of the "
                     "command's DIAGRAM, typically one that extends: it"},
     }, "sweep variant")
+    return {
+        "grid": {"type": "object", "minProperties": 1, "description": "--set path -> the "
+                 "values it takes; the cartesian product, first key outermost",
+                 "propertyNames": {**_PATH, "not": {"enum": list(sweep.VARIANT_KEYS)}},
+                 "additionalProperties": {"type": "array", "minItems": 1}},
+        "variants": {"type": "array", "minItems": 1, "description": "runs of their own, each "
+                     "under the whole grid: --set path -> value, and label:, diagram:",
+                     "items": {"type": "object", "minProperties": 1, "propertyNames": _PATH,
+                               "properties": variant_keys}},
+    }
+
+
+def sweep_schema() -> dict:
+    """JSON Schema of a sweep file (runner/app/sweep_file.py)."""
     cell = {"type": "string", "pattern": text_pattern(CELL.pattern)}
     table = _described(sweep.TABLE_KEYS, {
         "title": {"type": ["string", "null"]},
@@ -59,14 +74,7 @@ def sweep_schema() -> dict:
         "digits": {"type": "integer", "minimum": 1, "maximum": 15, "default": 4},
     }, "sweep table")
     top = _described(sweep.SWEEP_KEYS, {
-        "grid": {"type": "object", "minProperties": 1, "description": "--set path -> the "
-                 "values it takes; the cartesian product, first key outermost",
-                 "propertyNames": {**_PATH, "not": {"enum": list(sweep.VARIANT_KEYS)}},
-                 "additionalProperties": {"type": "array", "minItems": 1}},
-        "variants": {"type": "array", "minItems": 1, "description": "runs of their own, each "
-                     "under the whole grid: --set path -> value, and label:, diagram:",
-                     "items": {"type": "object", "minProperties": 1, "propertyNames": _PATH,
-                               "properties": variant_keys}},
+        **_variants(),
         "metrics": {"type": "array", "minItems": 1, "items": {"type": "string"},
                     "description": "the metrics of the summary (default: all)"},
         "table": {"type": "object", "required": ["columns"], "additionalProperties": False,
@@ -93,16 +101,46 @@ def tune_schema() -> dict:
                   "bounds)"},
     }, "tune parameter")
     cell_names = {"pattern": text_pattern(CELL.pattern)}
+    cell = {"type": "string", **cell_names}
+    per = "; with scenarios also a mapping of scenario names to "
+    target = {"type": "number", "not": {"const": 0}}
     kinds = {"distance": ("metric cell -> target; minimises sqrt(mean(((m - target) / "
-                          "target)^2))", {"type": "number", "not": {"const": 0}}),
-             "weighted_sum": ("metric cell -> weight; minimises sum(w m)", number)}
-    objective = _described(tune_file.OBJECTIVE_KINDS + ("penalty",), {
-        **{k: {"type": "object", "minProperties": 1, "description": text,
-               "propertyNames": cell_names, "additionalProperties": value}
+                          "target)^2)) per scenario; 'reference': the targets of the scenario "
+                          "sweep file's table", {"anyOf": [target, {
+                              "type": "object", "minProperties": 1,
+                              "additionalProperties": target,
+                              "description": per + "targets"}]}),
+             "weighted_sum": ("metric cell -> weight; minimises sum(w m) per scenario",
+                              {"anyOf": [number, {"type": "object", "minProperties": 1,
+                                                  "additionalProperties": number,
+                                                  "description": per + "weights"}]})}
+    objective = _described(tune_objective.OBJECTIVE_KEYS, {
+        **{k: {"anyOf": [{"type": "object", "minProperties": 1, "description": text,
+                          "propertyNames": cell_names, "additionalProperties": value}]
+                         + ([{"const": tune_objective.REFERENCE}] if k == "distance" else [])}
            for k, (text, value) in kinds.items()},
+        "metric": {"description": "minimise one metric cell (per scenario: a mapping of "
+                                  "scenario names to cells)",
+                   "anyOf": [cell, {"type": "object", "minProperties": 1,
+                                    "additionalProperties": cell}]},
+        "combine": {"enum": list(tune_objective.COMBINE), "default": "sum", "description":
+                    "how the scenarios' objectives combine: sum(w J) or worst: max(w J)"},
+        "weights": {"type": "object", "minProperties": 1, "description": "scenario name -> "
+                    "its weight (default 1)", "additionalProperties": {
+                        "type": "number", "exclusiveMinimum": 0}},
         "penalty": {"type": "number", "default": 1000, "description": "the objective of a "
-                    "failed or diverging run"},
+                    "failed or diverging run (of a scenario)"},
     }, "tune objective")
+    variants = _variants()
+    scenarios = {"description": "the runs of every evaluation: a sweep file (relative to this "
+                 "file), a list of variants, or a mapping with grid: and/or variants:",
+                 "anyOf": [{"type": "null"}, {"type": "string", "pattern": r"\S"},
+                           variants["variants"],
+                           {"type": "object", "additionalProperties": False,
+                            "properties": _described(
+                                tune_scenarios.SCENARIO_KEYS, variants, "tune scenarios"),
+                            "anyOf": [{"required": [k]} for k in
+                                      tune_scenarios.SCENARIO_KEYS]}]}
     options = [{"if": {"properties": {"method": {"const": m}}, "required": ["method"]},
                 "then": {"properties": {"options": {"anyOf": [
                     {"type": "null"}, {"type": "object", "additionalProperties": False,
@@ -122,8 +160,9 @@ def tune_schema() -> dict:
                        "additionalProperties": {"type": "object", "required": ["set", "bounds"],
                                                 "additionalProperties": False,
                                                 "properties": param}},
+        "scenarios": scenarios,
         "objective": {"type": "object", "additionalProperties": False, "properties": objective,
-                      "oneOf": [{"required": [k]} for k in tune_file.OBJECTIVE_KINDS]},
+                      "oneOf": [{"required": [k]} for k in tune_objective.OBJECTIVE_KINDS]},
         "optimizer": {"description": "one stage or a list of stages, run one after the other",
                       "anyOf": [{"$ref": "#/definitions/Stage"},
                                 {"type": "array", "minItems": 1,

@@ -48,8 +48,9 @@ from fmuloop.runner.app.sweep_workers import (DASK_HINT, _outcome, completed_run
                                               run_variant)
 
 __all__ = ["DASK_HINT", "SWEEP_KEYS", "Sweep", "TABLE_KEYS", "TableSpec", "VARIANT_KEYS",
-           "Variant", "check_variants", "format_summary", "format_table", "load_sweep",
-           "run_sweep", "run_variant", "summary_columns", "write_summary"]
+           "Variant", "check_variant", "check_variants", "format_summary", "format_table",
+           "load_sweep", "run_sweep", "run_variant", "summary_columns", "warm_compiled",
+           "write_summary"]
 
 
 def _load_and_build(diagram: str, overrides: list[str], plots: bool = False):
@@ -90,23 +91,7 @@ def check_variants(sweep: Sweep, diagram: str, overrides: list[str],
                                     f"{diagram}{hint}; its metrics: {', '.join(known) or 'none'}")
     single: dict[tuple[str, str], FmuloopError | None] = {}
     for v in sweep.variants:
-        vd = v.diagram or diagram
-        try:
-            d, widths = _load_and_build(vd, overrides + v.overrides(), plots)
-        except FmuloopError as err:
-            for key, value in v.values.items():
-                text = override_text(key, value)
-                if (vd, text) not in single:
-                    try:
-                        _load_and_build(vd, overrides + [text], plots)
-                        single[(vd, text)] = None
-                    except FmuloopError as err1:
-                        single[(vd, text)] = err1
-                if single[(vd, text)] is not None:
-                    raise DiagramError(_blame(key, value, single[(vd, text)]), sweep.file,
-                                       v.lines[key]) from single[(vd, text)]
-            raise DiagramError(f"variant {v.name} ({describe_variant(v) or vd}): {err}", sweep.file,
-                               v.line) from err
+        d, widths = check_variant(v, sweep.file, diagram, overrides, plots, single)
         missing = [m for m in (sweep.metrics or known) if m not in d.spec.metrics]
         if missing:
             raise DiagramError(f"variant {v.name} ({describe_variant(v) or vd}) has no metric "
@@ -114,6 +99,32 @@ def check_variants(sweep: Sweep, diagram: str, overrides: list[str],
         if sweep.table is not None:
             _check_table_columns(sweep, v, d, widths)
     return base, list(sweep.metrics or known)
+
+
+def check_variant(v: Variant, file: str, diagram: str, overrides: list[str],
+                  plots: bool = False, single: dict | None = None) -> tuple[Any, dict]:
+    """Load and check one variant (``diagram`` unless it has its own, ``overrides`` first);
+    return it and its metric widths. An error is a ``DiagramError`` at the line of ``file``
+    (the sweep file, or the tune file of inline scenarios) of the value to blame, or of the
+    variant when only the combination fails. ``single`` caches each value's check alone."""
+    single = {} if single is None else single
+    vd = v.diagram or diagram
+    try:
+        return _load_and_build(vd, overrides + v.overrides(), plots)
+    except FmuloopError as err:
+        for key, value in v.values.items():
+            text = override_text(key, value)
+            if (vd, text) not in single:
+                try:
+                    _load_and_build(vd, overrides + [text], plots)
+                    single[(vd, text)] = None
+                except FmuloopError as err1:
+                    single[(vd, text)] = err1
+            if single[(vd, text)] is not None:
+                raise DiagramError(_blame(key, value, single[(vd, text)]), file,
+                                   v.lines[key]) from single[(vd, text)]
+        raise DiagramError(f"variant {v.name} ({describe_variant(v) or vd}): {err}", file,
+                           v.line) from err
 
 
 def _check_table_columns(sweep: Sweep, v: Variant, d: Any, widths: dict[str, int]) -> None:
@@ -130,7 +141,7 @@ def _check_table_columns(sweep: Sweep, v: Variant, d: Any, widths: dict[str, int
                                f"{m!r} of {d.file} has {widths[m]} value(s)", sweep.file, line)
 
 
-def _warm_compiled(diagram: str, overrides: list[str]) -> None:
+def warm_compiled(diagram: str, overrides: list[str]) -> None:
     """With the compiled backend, build or load the step loop of the first variant in this
     process (one grid step, nothing written), and the compiled CSV writer
     (``results/fast_rows.py``), before the local workers fork: they inherit both instead of
@@ -193,7 +204,7 @@ def run_sweep(sweep: Sweep, diagram: str, overrides: list[str], out: Path, *,
     interrupted = False
     if tasks:
         if scheduler is None:
-            _warm_compiled(*tasks[0][1][:2])
+            warm_compiled(*tasks[0][1][:2])
         with open_pool(workers, scheduler, len(tasks), retries) as pool:
             interrupted = pool.run(tasks, done)
     rows = []

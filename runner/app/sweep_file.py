@@ -192,21 +192,31 @@ def _read_table(tab: Any, lm: LineMap, labels: list[str]) -> TableSpec:
     return TableSpec(title, columns, reference, rl, digits, lines)
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read and check the structure of a sweep file (not yet against the diagram)."""
-    file = str(path)
-    data, lm = read_mapping_file(path, "sweep", "'grid' and/or 'variants'")
-    for key in data:
-        if key not in SWEEP_KEYS:
-            close = difflib.get_close_matches(str(key), SWEEP_KEYS, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise lm.error((key,), f"unknown key {key!r}{hint}; a sweep file takes "
-                                   + ", ".join(SWEEP_KEYS))
+class SubLines:
+    """The lines of a mapping nested in a file (a tune file's ``scenarios:``), addressed from
+    that mapping: ``SubLines(lm, ("scenarios",)).line(("grid",))`` is the line of
+    ``scenarios.grid``."""
+
+    def __init__(self, lm: LineMap, prefix: tuple):
+        self.lm, self.prefix, self.file = lm, tuple(prefix), lm.file
+
+    def line(self, path: tuple) -> int | None:
+        return self.lm.line(self.prefix + tuple(path))
+
+    def error(self, path: tuple, msg: str, where: str | None = None) -> DiagramError:
+        return self.lm.error(self.prefix + tuple(path), msg, where)
+
+
+def variants_of(data: dict, lm: LineMap | SubLines, base: Path, file: str,
+                line: int | None = 1, what: str = "a sweep") -> list[Variant]:
+    """The variants of a mapping with ``grid:`` and/or ``variants:`` (a sweep file, or a tune
+    file's inline ``scenarios:``; ``lm`` its lines, ``base`` the folder a variant's
+    ``diagram:`` is relative to, ``line`` where the mapping starts, ``what`` its name)."""
     if "grid" not in data and "variants" not in data:
-        raise DiagramError("a sweep needs 'grid' (a cartesian product) and/or 'variants' (a "
-                           "list)", file, 1)
+        raise DiagramError(f"{what} needs 'grid' (a cartesian product) and/or 'variants' (a "
+                           "list)", file, line)
     axes = _read_grid(data["grid"], lm) if "grid" in data else []
-    items = _read_variants(data["variants"], lm, Path(path).parent) if "variants" in data \
+    items = _read_variants(data["variants"], lm, base) if "variants" in data \
         else [({}, {}, None, {})]
     grid_keys = {k for k, _, _ in axes}
     for k in grid_keys & set(VARIANT_KEYS):
@@ -220,17 +230,31 @@ def load_sweep(path: str | Path) -> Sweep:
                                    "place", file, lines[k])
     grid_line = lm.line(("grid",))
     variants = []
-    for values, lines, line, extra in items:
+    for values, lines, at, extra in items:
         for combo in itertools.product(*[range(len(v)) for _, v, _ in axes]):
             vals, lns = dict(values), dict(lines)
             for (key, vs, ls), i in zip(axes, combo):
                 vals[key], lns[key] = vs[i], ls[i]
-            variants.append(Variant(len(variants), vals, lns, line or grid_line,
+            variants.append(Variant(len(variants), vals, lns, at or grid_line,
                                     label=extra.get("label"), diagram=extra.get("diagram"),
                                     grid_keys=tuple(k for k, _, _ in axes)))
     width = max(3, len(str(len(variants) - 1)))
     for v in variants:
         v.name = f"{v.index:0{width}d}"
+    return variants
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and check the structure of a sweep file (not yet against the diagram)."""
+    file = str(path)
+    data, lm = read_mapping_file(path, "sweep", "'grid' and/or 'variants'")
+    for key in data:
+        if key not in SWEEP_KEYS:
+            close = difflib.get_close_matches(str(key), SWEEP_KEYS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise lm.error((key,), f"unknown key {key!r}{hint}; a sweep file takes "
+                                   + ", ".join(SWEEP_KEYS))
+    variants = variants_of(data, lm, Path(path).parent, file)
     keys = list(dict.fromkeys(k for v in variants for k in v.values))
     metrics = None
     if "metrics" in data:

@@ -10,6 +10,11 @@ does one that crashes (an FMU's SIGSEGV, ``exit()``, the worker killed) or excee
 ``timeout`` (``--timeout``, ``simulation.wall_timeout``): evaluations with an FMU or a
 timeout are supervised runs (supervise.py), and a worker that dies is replaced (LocalPool).
 
+Scenarios (tune_scenarios.py): with ``scenarios:`` a point is one run per scenario, all of a
+batch's runs in parallel; each run's J_s and their combination are tune_objective.py's
+(``score``), a failed scenario scoring the penalty; the evaluation's status is that of its
+worst run, so one whose scenario crashed or timed out has not finished and runs again whole.
+
 Resuming: every evaluation goes to ``history.csv`` as it completes. Rerunning the same tune
 into the same folder replays the (deterministic) optimisers; points already in the history
 are not run again (but those that crashed or timed out, which had not finished: tune_output's
@@ -22,7 +27,7 @@ import hashlib
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +36,12 @@ import yaml
 
 from fmuloop.errors import FmuloopError
 from fmuloop.runner.frontend.loader import override_text
+from fmuloop.runner.app.sweep import warm_compiled
 from fmuloop.runner.app.sweep_workers import open_pool
 from fmuloop.runner.app.tune_file import Tune, parse_cell
-from fmuloop.runner.app.tune_output import History, Record
+from fmuloop.runner.app.tune_objective import ONLY
+from fmuloop.runner.app.tune_output import SEVERITY, History, Record, Run
+from fmuloop.runner.app.tune_scenarios import ScenarioRun
 from fmuloop.runner.results.atomic import write_json_atomic
 
 #: evaluations never record anything but metrics (no signals kept, no plots)
@@ -48,23 +56,10 @@ class TuneInterrupted(FmuloopError):
     """Ctrl-C: the finished evaluations are in history.csv."""
 
 
-def objective_of(tune: Tune, cells: dict[str, float | None]) -> float | None:
-    """The objective from the metric cells (None if a cell is missing or not finite):
-    distance = sqrt(mean(((m - target) / target)^2)); weighted_sum = sum(w m)."""
-    vals = []
-    for c, ref in tune.cells.items():
-        v = cells.get(c)
-        if v is None or not math.isfinite(v):
-            return None
-        vals.append((v, ref))
-    if tune.kind == "distance":
-        return math.sqrt(sum(((v - t) / t) ** 2 for v, t in vals) / len(vals))
-    return sum(w * v for v, w in vals)
-
-
-def metric_cells(tune: Tune, metrics: dict | None) -> dict[str, float | None]:
+def metric_cells(cells, metrics: dict | None) -> dict[str, float | None]:
+    """The values of the metric ``cells`` (``name`` or ``name[i]``) in a run's ``metrics``."""
     out = {}
-    for c in tune.cells:
+    for c in cells:
         name, i = parse_cell(c)
         v = None if not metrics else metrics.get(name)
         if isinstance(v, list):
@@ -73,11 +68,48 @@ def metric_cells(tune: Tune, metrics: dict | None) -> dict[str, float | None]:
     return out
 
 
+def score(tune: Tune, rec: Record) -> None:
+    """Each run's J_s (``penalty`` for a failed one; an ok run whose cells are not all finite
+    becomes failed), the evaluation's status (its worst run's), message and objective."""
+    obj = tune.objective
+    for run in rec.runs.values():
+        run.objective = obj.penalty
+    for s, run in rec.runs.items():
+        if run.status != "ok":
+            continue
+        j = obj.value(s, run.cells)
+        if j is None:
+            bad = [c for c in obj.terms[s] if run.cells.get(c) is None
+                   or not math.isfinite(run.cells[c])]
+            run.status = "failed"
+            run.message = f"metric cell(s) {', '.join(bad)} n/a" if bad else \
+                "the objective of its metric cells is not finite"
+        else:
+            run.objective = j
+    rec.objective = obj.combined({s: r.objective for s, r in rec.runs.items()})
+    worst = [st for st in SEVERITY if any(r.status == st for r in rec.runs.values())]
+    rec.status = worst[0] if worst else "ok"
+    if tune.scenarios is None:
+        rec.message = rec.runs[ONLY].message
+    elif any(r.message for r in rec.runs.values()):      # the worst runs first
+        rank = {st: i for i, st in enumerate(SEVERITY)}
+        order = sorted(rec.runs.items(), key=lambda sr: rank.get(sr[1].status, len(rank)))
+        rec.message = "; ".join(f"{r.status}: in scenario {s!r}: {_without_status(r)}"
+                                for s, r in order if r.message)
+
+
+def _without_status(run: Run) -> str:
+    """A run's message without its leading ``status:`` (a crash's and a timeout's have one)."""
+    text = run.message.strip()
+    return text[len(run.status) + 1:].strip() if text.startswith(run.status + ":") else text
+
+
 @dataclass
 class Evaluator:
-    """Runs batches of points through the sweep's pools, with the history as a cache."""
+    """Runs batches of points through the sweep's pools, with the history as a cache: each
+    point is one run per scenario (``runs``; one run without scenarios), all in parallel."""
     tune: Tune
-    diagram: str
+    runs: list[ScenarioRun]
     overrides: list[str]
     history: History
     pool: Any = None
@@ -104,13 +136,6 @@ class Evaluator:
     def best(self) -> Record | None:
         return min(self.visited, key=lambda r: r.objective, default=None)
 
-    def _score(self, rec: Record) -> None:
-        obj = objective_of(self.tune, rec.cells) if rec.status == "ok" else None
-        if obj is None and rec.status == "ok":
-            bad = [c for c, v in rec.cells.items() if v is None or not math.isfinite(v)]
-            rec.status, rec.message = "failed", f"metric cell(s) {', '.join(bad)} n/a"
-        rec.objective = self.tune.penalty if obj is None else obj
-
     def batch(self, units) -> list[float]:
         """The objective at each point (rows of unit-cube coordinates); raises _Exhausted
         after running what the budget allows."""
@@ -130,7 +155,7 @@ class Evaluator:
             if k in self.cache:
                 rec = self.cache[k]
                 rec.number, rec.stage = number, self.stage
-                self._score(rec)
+                score(self.tune, rec)
                 self.visited.append(rec)
             else:
                 todo[k] = (number, v)
@@ -141,23 +166,33 @@ class Evaluator:
         return [self.cache[k].objective for k in keys]
 
     def _run(self, todo: dict[tuple, tuple[int, dict]]) -> None:
+        """Run every scenario of every point in ``todo`` on the pool; an evaluation is scored,
+        cached, written to the history and reported once all its runs are in (one that was
+        interrupted or cancelled is not: it has not finished)."""
         order = list(todo)
-        tasks = []
-        for i, k in enumerate(order):
+        tasks, of = [], []
+        for k in order:
             sets = [override_text(q, todo[k][1][p.name]) for p in self.tune.params
                     for q in p.paths]
-            tasks.append((i, (self.diagram, self.overrides + sets + EVAL_OVERRIDES, None, False,
-                              self.timeout)))
+            for run in self.runs:
+                of.append((k, run.name))
+                tasks.append((len(tasks), (run.diagram, self.overrides + run.overrides + sets
+                                           + EVAL_OVERRIDES, None, False, self.timeout)))
+        parts: dict[tuple, dict[str, Run | None]] = {k: {} for k in order}
         pending = []
 
         def done(i: int, r: dict) -> None:
-            k = order[i]
-            number, values = todo[k]
-            if r["status"] in ("interrupted", "cancelled"):
+            k, name = of[i]
+            cells = self.tune.objective.terms[name]
+            parts[k][name] = None if r["status"] in ("interrupted", "cancelled") else \
+                Run(r["status"], r["message"] or "", metric_cells(cells, r["metrics"]), r["wall"])
+            if len(parts[k]) < len(self.runs) or None in parts[k].values():
                 return
-            rec = Record(values, metric_cells(self.tune, r["metrics"]), r["status"],
-                         r["message"] or "", r["wall"], number, self.stage)
-            self._score(rec)
+            number, values = todo[k]
+            runs = {run.name: parts[k][run.name] for run in self.runs}
+            rec = Record(values, runs, "ok", "", sum(x.wall for x in runs.values()), number,
+                         self.stage)
+            score(self.tune, rec)
             self.cache[k] = rec
             pending.append(rec)
             self.history.append(rec, self.method)
@@ -233,26 +268,35 @@ def _run_stage(ev: Evaluator, st, base_data: dict) -> None:
 NOT_EVALUATED = ("log", "plots", "tables", "description")
 
 
-def fingerprint(tune: Tune, base_data: dict) -> str:
-    """What the history depends on: the resolved base diagram (but ``NOT_EVALUATED`` and the
-    backend, whose runs agree to 1e-10) and the parameters' paths."""
-    data = {k: v for k, v in base_data.items() if k not in NOT_EVALUATED}
+def _evaluated(data: dict) -> dict:
+    """A resolved diagram without ``NOT_EVALUATED`` and the backend (whose runs agree to
+    1e-10)."""
+    data = {k: v for k, v in data.items() if k not in NOT_EVALUATED}
     if isinstance(data.get("simulation"), dict) and "backend" in data["simulation"]:
         data["simulation"] = {k: v for k, v in data["simulation"].items() if k != "backend"}
-    text = yaml.safe_dump({"diagram": data,
-                           "params": [[p.name, p.paths, p.integer] for p in tune.params]},
-                          sort_keys=True)
+    return data
+
+
+def fingerprint(tune: Tune, base_data: dict, runs: list[ScenarioRun] | None = None) -> str:
+    """What the history depends on: the resolved base diagram (``_evaluated``), the
+    parameters' paths and, with scenarios, each scenario's name and resolved diagram."""
+    doc = {"diagram": _evaluated(base_data),
+           "params": [[p.name, p.paths, p.integer] for p in tune.params]}
+    if tune.scenarios is not None and runs is not None:
+        doc["scenarios"] = [[r.name, _evaluated(r.data)] for r in runs]
+    text = yaml.safe_dump(doc, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def run_tune(tune: Tune, diagram: str, overrides: list[str], base_data: dict, out: Path, *,
-             workers: int | None = None, scheduler: str | None = None, fresh: bool = False,
-             report: Callable | None = None, timeout: float | None = None,
-             retries: int = 1) -> tuple[Evaluator, int, bool]:
+             runs: list[ScenarioRun] | None = None, workers: int | None = None,
+             scheduler: str | None = None, fresh: bool = False, report: Callable | None = None,
+             timeout: float | None = None, retries: int = 1) -> tuple[Evaluator, int, bool]:
     """Run the stages into ``out`` (resuming from its history unless ``fresh``); return the
     evaluator (``visited``, ``best``), how many evaluations came from the history, and
-    whether the tune was interrupted. ``timeout`` limits each evaluation's wall time; an
-    evaluation whose worker died runs again at most ``retries`` times."""
+    whether the tune was interrupted. ``runs`` are what each evaluation runs (check_tune's;
+    default: one run of ``diagram``). ``timeout`` limits each run's wall time; a run whose
+    worker died runs again at most ``retries`` times."""
     import json
 
     from fmuloop.errors import OutputError
@@ -261,7 +305,8 @@ def run_tune(tune: Tune, diagram: str, overrides: list[str], base_data: dict, ou
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OutputError(f"cannot create {out}: {err}") from err
-    fp = fingerprint(tune, base_data)
+    runs = runs or [ScenarioRun(ONLY, diagram, [], base_data, {})]
+    fp = fingerprint(tune, base_data, runs)
     info = out / "tune.json"
     if not fresh and info.exists():
         try:
@@ -272,16 +317,18 @@ def run_tune(tune: Tune, diagram: str, overrides: list[str], base_data: dict, ou
             raise FmuloopError(f"{out} holds the history of another tune (a different diagram, "
                                "--set or parameter paths); use another --out, or --fresh to "
                                "start over")
-    remote = scheduler is not None
+    if scheduler is not None:                      # Dask workers: paths from anywhere
+        runs = [replace(r, diagram=os.path.abspath(r.diagram)) for r in runs]
     hist = History(out / "history.csv", tune)
-    ev = Evaluator(tune, os.path.abspath(diagram) if remote else diagram, overrides, hist,
-                   None, report, timeout=timeout)
+    ev = Evaluator(tune, runs, overrides, hist, None, report, timeout=timeout)
     previous = [] if fresh else hist.read()
     ev.restore(previous)
     hist.start(fresh)
     write_json_atomic(info, {"fingerprint": fp, "diagram": diagram, "tune": tune.file,
                              "overrides": overrides, "status": "running"})
     interrupted = False
+    if scheduler is None:        # the compiled loop built once, before the workers fork
+        warm_compiled(runs[0].diagram, overrides + runs[0].overrides + EVAL_OVERRIDES)
     with open_pool(workers, scheduler, retries=retries) as pool:
         ev.pool = pool
         try:

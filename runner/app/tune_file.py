@@ -9,16 +9,20 @@
         log: true                       # optional: search log(value) (bounds > 0)
         integer: false                  # optional: round to a whole number
         start: 60                       # optional: the local optimisers' first point
-    objective:                          # one of distance / weighted_sum, plus penalty
+    scenarios: table.yaml               # optional: run every evaluation in each variant of
+                                        # a sweep file (or inline variants; tune_scenarios.py)
+    objective:                          # one of distance / weighted_sum / metric, plus penalty
       distance: {"rms_tracking[0]": 0.2278, "rms_tracking[1]": 0.3024}
       penalty: 1000                     # value of a failed or diverging evaluation
+      # combine: worst                  # with scenarios: sum (default) or worst; weights:
     optimizer:                          # one stage or a list; later stages start from the best
       - {method: differential_evolution, budget: 60, options: {popsize: 5, seed: 1}}
       - {method: nelder_mead, budget: 30}
     budget: 90                          # evaluations in all (default: the stages' sum)
 
-``load_tune`` checks the structure (errors at the file's lines); ``check_tune`` checks it
-against the diagram (every path set at both bounds, every metric cell) before anything runs.
+``load_tune`` checks the structure (errors at the file's lines; the objective's keys are
+tune_objective.py's); ``check_tune`` checks it against the diagram (every scenario built, every
+path set at both bounds, every metric cell) before anything runs.
 """
 from __future__ import annotations
 
@@ -33,10 +37,13 @@ from fmuloop.runner.frontend.loader import (LineMap, is_set_path, override_text,
                                             read_mapping_file)
 from fmuloop.runner.frontend.parameters import NAME
 from fmuloop.runner.results.metrics import parse_cell
+from fmuloop.runner.app.tune_objective import (ONLY, Objective, number, read_objective,
+                                               unknown_key)
+from fmuloop.runner.app.tune_scenarios import (ScenarioRun, Scenarios, check_scenarios,
+                                               read_scenarios)
 
-TUNE_KEYS = ("parameters", "objective", "optimizer", "budget")
+TUNE_KEYS = ("parameters", "scenarios", "objective", "optimizer", "budget")
 PARAM_KEYS = ("set", "bounds", "log", "integer", "start")
-OBJECTIVE_KINDS = ("distance", "weighted_sum")
 #: method -> the options a tune file may pass to it (scipy's names; see its docs)
 METHODS = {
     "differential_evolution": ("popsize", "seed", "strategy", "mutation", "recombination",
@@ -87,12 +94,15 @@ class Stage:
 class Tune:
     file: str
     params: list[Param]
-    kind: str                               # distance | weighted_sum
-    cells: dict[str, float]                 # metric cell -> target (distance) or weight
-    penalty: float
+    objective: Objective
     stages: list[Stage]
     budget: int
     lines: LineMap = field(repr=False)
+    scenarios: Scenarios | None = None      # None: each evaluation is one run of the diagram
+
+    @property
+    def penalty(self) -> float:
+        return self.objective.penalty
 
     def budgets(self) -> list[int]:
         """Each stage's budget: given ones first, the rest of the total shared equally."""
@@ -109,18 +119,6 @@ class Tune:
         return out
 
 
-def _number(lm: LineMap, path: tuple, v: Any, what: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise lm.error(path, f"{what} must be a finite number, got {v!r}")
-    return float(v)
-
-
-def _unknown(lm: LineMap, path: tuple, key: Any, allowed, what: str) -> DiagramError:
-    close = difflib.get_close_matches(str(key), allowed, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return lm.error(path, f"unknown key {key!r}{hint}; {what} takes " + ", ".join(allowed))
-
-
 def _param(name: Any, spec: Any, lm: LineMap) -> Param:
     path = ("parameters", name)
     if not isinstance(name, str) or not NAME.fullmatch(name):
@@ -129,7 +127,7 @@ def _param(name: Any, spec: Any, lm: LineMap) -> Param:
         raise lm.error(path, f"parameter {name}: expects a mapping with set: and bounds:")
     for k in spec:
         if k not in PARAM_KEYS:
-            raise _unknown(lm, path + (k,), k, PARAM_KEYS, "a parameter")
+            raise unknown_key(lm, path + (k,), k, PARAM_KEYS, "a parameter")
     for k in ("set", "bounds"):
         if k not in spec:
             raise lm.error(path, f"parameter {name}: missing {k}:")
@@ -142,7 +140,7 @@ def _param(name: Any, spec: Any, lm: LineMap) -> Param:
     b = spec["bounds"]
     if not isinstance(b, list) or len(b) != 2:
         raise lm.error(path + ("bounds",), f"parameter {name}: bounds: expects [low, high]")
-    lo, hi = (_number(lm, path + ("bounds", i), x, f"parameter {name}: bound") for i, x in
+    lo, hi = (number(lm, path + ("bounds", i), x, f"parameter {name}: bound") for i, x in
               enumerate(b))
     if not lo < hi:
         raise lm.error(path + ("bounds",), f"parameter {name}: bounds [{lo:g}, {hi:g}] need "
@@ -158,44 +156,12 @@ def _param(name: Any, spec: Any, lm: LineMap) -> Param:
                                            f"got [{lo:g}, {hi:g}]")
     start = spec.get("start")
     if start is not None:
-        start = _number(lm, path + ("start",), start, f"parameter {name}: start")
+        start = number(lm, path + ("start",), start, f"parameter {name}: start")
         if not lo <= start <= hi:
             raise lm.error(path + ("start",), f"parameter {name}: start {start:g} is outside "
                                               f"the bounds [{lo:g}, {hi:g}]")
     return Param(name, [p.strip() for p in paths], lo, hi, flags["log"], flags["integer"],
                  start, lm.line(path))
-
-
-def _objective(obj: Any, lm: LineMap) -> tuple[str, dict[str, float], float]:
-    if not isinstance(obj, dict):
-        raise lm.error(("objective",), "objective: expects a mapping with distance: or "
-                                       "weighted_sum: (and optionally penalty:)")
-    for k in obj:
-        if k not in OBJECTIVE_KINDS + ("penalty",):
-            raise _unknown(lm, ("objective", k), k, OBJECTIVE_KINDS + ("penalty",),
-                           "objective")
-    kinds = [k for k in OBJECTIVE_KINDS if k in obj]
-    if len(kinds) != 1:
-        raise lm.error(("objective",), "objective: give exactly one of distance: (relative "
-                                       "distance of metric cells to targets) or weighted_sum:")
-    kind = kinds[0]
-    cells = obj[kind]
-    if not isinstance(cells, dict) or not cells:
-        raise lm.error(("objective", kind), f"objective: {kind}: expects a mapping of metric "
-                                            "cells to numbers, e.g. {\"rms_tracking[0]\": 0.2}")
-    out = {}
-    for c, v in cells.items():
-        path = ("objective", kind, c)
-        if parse_cell(c) is None:
-            raise lm.error(path, f"objective: {c!r} is not a metric cell (a metric name, or "
-                                 "name[i] for one component)")
-        out[c.strip()] = _number(lm, path, v, f"objective: {c}")
-        if kind == "distance" and out[c.strip()] == 0:
-            raise lm.error(path, f"objective: distance: the target of {c} is 0; a relative "
-                                 "distance needs a non-zero target")
-    penalty = _number(lm, ("objective", "penalty"), obj.get("penalty", 1000.0),
-                      "objective: penalty")
-    return kind, out, penalty
 
 
 def _stages(opt: Any, lm: LineMap) -> list[Stage]:
@@ -210,11 +176,11 @@ def _stages(opt: Any, lm: LineMap) -> list[Stage]:
                                  + ", ".join(METHODS) + "), budget: and options:")
         for k in st:
             if k not in ("method", "budget", "options"):
-                raise _unknown(lm, path + (k,), k, ("method", "budget", "options"),
+                raise unknown_key(lm, path + (k,), k, ("method", "budget", "options"),
                                "an optimizer stage")
         m = st["method"]
         if not isinstance(m, str) or m not in METHODS:
-            raise _unknown(lm, path + ("method",), m, tuple(METHODS), "optimizer: method")
+            raise unknown_key(lm, path + ("method",), m, tuple(METHODS), "optimizer: method")
         budget = st.get("budget")
         if budget is not None and (isinstance(budget, bool) or not isinstance(budget, int)
                                    or budget < 1):
@@ -225,7 +191,7 @@ def _stages(opt: Any, lm: LineMap) -> list[Stage]:
             raise lm.error(path + ("options",), "optimizer: options: expects a mapping")
         for k in opts:
             if k not in METHODS[m]:
-                raise _unknown(lm, path + ("options", k), k, METHODS[m], f"{m} options")
+                raise unknown_key(lm, path + ("options", k), k, METHODS[m], f"{m} options")
         out.append(Stage(m, budget, dict(opts), lm.line(path)))
     return out
 
@@ -236,7 +202,7 @@ def load_tune(path: str | Path) -> Tune:
     data, lm = read_mapping_file(path, "tune", "parameters:, objective: and optimizer:")
     for k in data:
         if k not in TUNE_KEYS:
-            raise _unknown(lm, (k,), k, TUNE_KEYS, "a tune file")
+            raise unknown_key(lm, (k,), k, TUNE_KEYS, "a tune file")
     for k in ("parameters", "objective", "optimizer"):
         if k not in data:
             raise DiagramError(f"the tune file has no {k}:", file, 1)
@@ -252,7 +218,9 @@ def load_tune(path: str | Path) -> Tune:
                 raise lm.error(("parameters", p.name, "set"), f"parameter {p.name}: {q} is "
                                                               f"already set by {seen[q]}")
             seen[q] = p.name
-    kind, cells, penalty = _objective(data["objective"], lm)
+    scenarios = None if data.get("scenarios") is None else \
+        read_scenarios(data["scenarios"], lm, file)
+    objective = read_objective(data["objective"], lm, scenarios)
     stages = _stages(data["optimizer"], lm)
     given = [s.budget for s in stages if s.budget is not None]
     budget = data.get("budget")
@@ -267,40 +235,58 @@ def load_tune(path: str | Path) -> Tune:
     elif sum(given) > budget or (len(given) == len(stages) and sum(given) != budget):
         raise lm.error(("budget",), f"budget: {budget} does not match the stages' budgets "
                                     f"(sum {sum(given)})")
-    return Tune(file, params, kind, cells, penalty, stages, budget, lm)
+    return Tune(file, params, objective, stages, budget, lm, scenarios)
 
 
 # --------------------------------------------------------------------------- against the diagram
-def check_tune(tune: Tune, diagram: str, overrides: list[str]):
-    """Load and check (as ``fmuloop validate`` does, plots aside) the diagram at every
-    parameter's bounds and check the metric cells; return the base diagram. Errors name the
-    tune file's line."""
+def check_tune(tune: Tune, diagram: str, overrides: list[str]) -> tuple[Any, list[ScenarioRun]]:
+    """Load and check (as ``fmuloop validate`` does, plots aside) the diagram, every scenario,
+    every parameter at both bounds (on each diagram file the scenarios run) and the metric
+    cells; return the base diagram and what each evaluation runs. Errors name the tune file's
+    line (a scenario's: the line of its file)."""
     from fmuloop.runner.app.api import check_diagram, load_diagram
     from fmuloop.runner.results.metrics import result_width
 
     base = load_diagram(diagram, overrides)
     widths = {m.name: result_width(m.kind, m.signal.size)
               for m in check_diagram(base, plots=False).metric_specs}
-    for c in tune.cells:
-        name, i = parse_cell(c)
-        path = ("objective", tune.kind, c)
-        if name not in widths:
-            close = difflib.get_close_matches(name, widths, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise tune.lines.error(path, f"objective: {name!r} is not a metric of {diagram}"
-                                         f"{hint}; its metrics: {', '.join(widths) or 'none'}")
-        if i is None and widths[name] != 1:
-            raise tune.lines.error(path, f"objective: metric {name} has {widths[name]} "
-                                         f"components; name one, e.g. {name}[0]")
-        if i is not None and i >= widths[name]:
-            raise tune.lines.error(path, f"objective: {c}: metric {name} has {widths[name]} "
-                                         f"component(s) (0 ... {widths[name] - 1})")
+    runs = [ScenarioRun(ONLY, diagram, [], base.data, widths)] if tune.scenarios is None else \
+        check_scenarios(tune.scenarios, diagram, overrides, tune.params)
+    obj = tune.objective
+    for run in runs:
+        for c in obj.terms[run.name]:
+            _check_cell(tune, run, c)
+    firsts = {}                               # each diagram file with the first scenario on it
+    for run in runs:
+        firsts.setdefault(run.diagram, run)
     for p in tune.params:
         for v in sorted({p.value(0.0), p.value(1.0)}):
             texts = [override_text(q, v) for q in p.paths]
-            try:
-                check_diagram(load_diagram(diagram, overrides + texts), plots=False)
-            except FmuloopError as err:
-                raise DiagramError(f"parameter {p.name} = {v!r}: {err}", tune.file,
-                                   p.line) from err
-    return base
+            for run in firsts.values():
+                try:
+                    check_diagram(load_diagram(run.diagram, overrides + run.overrides + texts),
+                                  plots=False)
+                except FmuloopError as err:
+                    where = f" (scenario {run.name!r})" if run.name != ONLY else ""
+                    raise DiagramError(f"parameter {p.name} = {v!r}{where}: {err}", tune.file,
+                                       p.line) from err
+    return base, runs
+
+
+def _check_cell(tune: Tune, run: ScenarioRun, c: str) -> None:
+    """The objective's cell ``c`` names a metric (and component) of the scenario's diagram."""
+    name, i = parse_cell(c)
+    widths = run.widths
+    path = tune.objective.paths[(run.name, c)]
+    of = run.diagram + (f" (scenario {run.name!r})" if run.name != ONLY else "")
+    if name not in widths:
+        close = difflib.get_close_matches(name, widths, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise tune.lines.error(path, f"objective: {name!r} is not a metric of {of}{hint}; its "
+                                     f"metrics: {', '.join(widths) or 'none'}")
+    if i is None and widths[name] != 1:
+        raise tune.lines.error(path, f"objective: metric {name} has {widths[name]} "
+                                     f"components; name one, e.g. {name}[0]")
+    if i is not None and i >= widths[name]:
+        raise tune.lines.error(path, f"objective: {c}: metric {name} has {widths[name]} "
+                                     f"component(s) (0 ... {widths[name] - 1})")

@@ -14,24 +14,45 @@ import yaml
 
 from fmuloop.errors import FmuloopError, OutputError
 from fmuloop.runner.app.tune_file import Tune
+from fmuloop.runner.app.tune_objective import ONLY
 from fmuloop.runner.results.atomic import write_text_atomic
 
 
 @dataclass
-class Record:
-    """One evaluation: parameter values, the metric cells it produced, its status."""
-    values: dict[str, Any]
-    cells: dict[str, float | None]
+class Run:
+    """One scenario's run within an evaluation (the only run of a tune without scenarios)."""
     status: str                       # ok | failed | crashed | timeout | error
+    message: str
+    cells: dict[str, float | None]    # metric cell -> value (None: not available)
+    wall: float = 0.0
+    objective: float = float("nan")   # J_s (the penalty if it failed)
+
+
+@dataclass
+class Record:
+    """One evaluation: parameter values, each scenario's run, the combined objective."""
+    values: dict[str, Any]
+    runs: dict[str, Run]              # scenario name ("" without scenarios) -> its run
+    status: str                       # ok, or the status of the worst run (UNFINISHED first)
     message: str
     wall: float
     number: int = 0                   # evaluation number in the tune's visiting order
     stage: int = 0
     objective: float = float("nan")
 
+    @property
+    def cells(self) -> dict[str, float | None]:
+        """The metric cells by their history column: ``cell`` without scenarios, else
+        ``scenario: cell``."""
+        if list(self.runs) == [ONLY]:
+            return dict(self.runs[ONLY].cells)
+        return {f"{s}: {c}": v for s, r in self.runs.items() for c, v in r.cells.items()}
+
 
 #: statuses of evaluations that did not finish (a crash, a hang): a resumed tune runs them again
 UNFINISHED = ("crashed", "timeout")
+#: the order in which a run's status makes its evaluation's (the first that occurs)
+SEVERITY = UNFINISHED + ("error", "failed")
 
 
 def _cell(line: str, col: int) -> str:
@@ -40,19 +61,39 @@ def _cell(line: str, col: int) -> str:
     return cells[col] if len(cells) > col else ""
 
 
+def _scenario_columns(tune: Tune) -> list[tuple[str, str, str | None]]:
+    """``(column, scenario, cell)`` of the per-scenario part of history.csv (cell None: the
+    scenario's objective; "status": its status)."""
+    terms = tune.objective.terms
+    if tune.scenarios is None:
+        return [(c, ONLY, c) for c in terms[ONLY]]
+    out = []
+    for s in tune.scenarios.names:
+        out += [(f"{s}: objective", s, None), (f"{s}: status", s, "status")]
+        out += [(f"{s}: {c}", s, c) for c in terms[s]]
+    return out
+
+
 def history_header(tune: Tune) -> list[str]:
     return (["eval", "stage", "method"] + [p.name for p in tune.params]
-            + ["objective", "status"] + list(tune.cells) + ["wall_s", "message"])
+            + ["objective", "status"] + [c for c, _, _ in _scenario_columns(tune)]
+            + ["wall_s", "message"])
+
+
+def _float(text: str) -> float | None:
+    return float(text) if text != "" else None
 
 
 class History:
     """``history.csv``: a header, then one line per evaluation written (with one ``write`` of
     the whole line, flushed) as soon as it completes, so an interrupted tune keeps every
-    finished evaluation."""
+    finished evaluation. With scenarios, each scenario's objective, status and metric cells
+    have columns of their own (``scenario: cell``)."""
 
     def __init__(self, path: Path, tune: Tune):
         self.path, self.tune = path, tune
         self.header = history_header(tune)
+        self.columns = _scenario_columns(tune)
 
     def read(self) -> list[Record]:
         """The finished evaluations of an earlier run of this tune (a truncated last line is
@@ -76,13 +117,23 @@ class History:
             row = dict(zip(self.header, r))
             try:
                 values = {k: types[k](row[k]) for k in types}
-                cells = {c: (float(row[c]) if row[c] != "" else None) for c in self.tune.cells}
                 wall = float(row["wall_s"])
+                runs = self._runs(row, wall)
             except ValueError:
                 continue
             if row["status"] not in UNFINISHED:
-                out.append(Record(values, cells, row["status"], row["message"], wall))
+                out.append(Record(values, runs, row["status"], row["message"], wall))
         return out
+
+    def _runs(self, row: dict, wall: float) -> dict[str, Run]:
+        if self.tune.scenarios is None:
+            return {ONLY: Run(row["status"], row["message"],
+                              {c: _float(row[col]) for col, _, c in self.columns}, wall)}
+        runs = {s: Run(row[f"{s}: status"], "", {}) for s in self.tune.scenarios.names}
+        for col, s, c in self.columns:
+            if c not in (None, "status"):
+                runs[s].cells[c] = _float(row[col])
+        return runs
 
     def start(self, fresh: bool) -> None:
         """Create the file with its header (``fresh``: replace an existing one); drop a last
@@ -104,11 +155,15 @@ class History:
             raise OutputError(f"cannot write {self.path}: {err}") from err
 
     def append(self, rec: Record, method: str) -> None:
+        cells = []
+        for _, s, c in self.columns:
+            run = rec.runs[s]
+            v = run.objective if c is None else run.status if c == "status" else run.cells.get(c)
+            cells.append(v if isinstance(v, str) else "" if v is None else repr(v))
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow(
             [rec.number, rec.stage, method] + [repr(rec.values[p.name]) for p in self.tune.params]
-            + [repr(rec.objective), rec.status]
-            + ["" if rec.cells.get(c) is None else repr(rec.cells[c]) for c in self.tune.cells]
+            + [repr(rec.objective), rec.status] + cells
             + [f"{rec.wall:.3f}", (rec.message or "").strip().replace("\n", " | ")])
         data = buf.getvalue().encode("utf-8")
         try:
@@ -217,22 +272,12 @@ def finish(tune: Tune, diagram: str, base, overrides: list[str], out: Path, visi
         paths = [o.partition("=")[0].strip() for o in overrides] + \
             [q for p in tune.params for q in p.paths]
         header = [f"best of `fmuloop tune {diagram} {tune.file}`: objective "
-                  f"{best.objective:.6g} ({tune.kind}) at evaluation {best.number} of "
+                  f"{best.objective:.6g} ({how(tune)}) at evaluation {best.number} of "
                   f"{len(visited)}",
                   "   " + ", ".join(f"{k} = {v!r}" for k, v in best.values.items())]
         text = best_diagram_text(tune, diagram, d.data, base.base_dir, paths, out, header)
         files.append(write_text_atomic(out / "best.yaml", text))
-        lines.append(f"best objective {best.objective:.6g} at evaluation {best.number} "
-                     f"(stage {best.stage}, {best.status})")
-        w = max(len(p.name) for p in tune.params)
-        for p in tune.params:
-            lines.append(f"  {p.name:<{w}} = {best.values[p.name]!r}   "
-                         f"[{p.lo:g}, {p.hi:g}]{' log' if p.log else ''}")
-        cw = max(len(c) for c in tune.cells)
-        what = "target" if tune.kind == "distance" else "weight"
-        for c, t in tune.cells.items():
-            v = best.cells.get(c)
-            lines.append(f"  {c:<{cw}} = {'n/a' if v is None else f'{v:.6g}'}   ({what} {t:g})")
+        lines += best_lines(tune, best)
     if visited:
         files.append(convergence_plot(visited, tune.penalty, out / "convergence.png",
                                       [st.method for st in tune.stages]))
@@ -240,6 +285,43 @@ def finish(tune: Tune, diagram: str, base, overrides: list[str], out: Path, visi
         "fingerprint": fingerprint, "diagram": diagram, "tune": tune.file,
         "overrides": overrides, "status": "interrupted" if interrupted else "done",
         "evaluations": len(visited), "failed": len(visited) - len(ok),
-        "best": None if best is None else {"objective": best.objective, "values": best.values,
-                                           "cells": best.cells, "evaluation": best.number}}))
+        "best": None if best is None else {
+            "objective": best.objective, "values": best.values, "cells": best.cells,
+            "evaluation": best.number, **({} if tune.scenarios is None else {"scenarios": {
+                s: {"objective": r.objective, "status": r.status, "cells": r.cells}
+                for s, r in best.runs.items()}})}}))
     return files, "\n".join(lines)
+
+
+def how(tune: Tune) -> str:
+    """How the objective is made: ``distance``, or ``worst of 4 scenario(s), distance``."""
+    obj = tune.objective
+    if tune.scenarios is None:
+        return obj.kind
+    n = len(tune.scenarios.items)
+    weighted = " weighted" if obj.weights else ""
+    return f"{obj.combine}{weighted} of {n} scenario(s), {obj.kind}"
+
+
+def best_lines(tune: Tune, best: Record) -> list[str]:
+    """The summary of the best evaluation: its parameters and each scenario's cells."""
+    obj = tune.objective
+    lines = [f"best objective {best.objective:.6g} at evaluation {best.number} "
+             f"(stage {best.stage}, {best.status}; {how(tune)})"]
+    w = max(len(p.name) for p in tune.params)
+    for p in tune.params:
+        lines.append(f"  {p.name:<{w}} = {best.values[p.name]!r}   "
+                     f"[{p.lo:g}, {p.hi:g}]{' log' if p.log else ''}")
+    cw = max(len(c) for c in obj.cells())
+    indent = "  " if tune.scenarios is None else "    "
+    for s, run in best.runs.items():
+        if tune.scenarios is not None:
+            weight = f", weight {obj.weight(s):g}" if obj.weights else ""
+            lines.append(f"  scenario {s!r}: objective {run.objective:.6g} ({run.status}"
+                         f"{weight})")
+        for c, t in obj.terms[s].items():
+            v = run.cells.get(c)
+            what = "minimised" if obj.kind == "metric" else f"{obj.what} {t:g}"
+            lines.append(f"{indent}{c:<{cw}} = {'n/a' if v is None else f'{v:.6g}'}   "
+                         f"({what})")
+    return lines

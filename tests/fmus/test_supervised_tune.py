@@ -99,3 +99,49 @@ def test_an_evaluation_whose_dask_worker_dies_runs_again_at_most_retries_times(b
     check(rc, stderr, rows, out, "crashed", "the worker process running this variant died 1 "
           "time(s) (killed from outside or out of memory); it is run again at most 0 time(s) "
           "(--retries 0)", 5)
+
+
+
+SCENARIOS = f"""\
+parameters:
+  ct: {{set: blocks.plant.start.crash_time, bounds: [0.1, 1.0]}}
+scenarios:
+  - {{label: short, simulation.stop_time: 0.25}}
+  - {{label: long}}
+objective:
+  weighted_sum: {{"u_rms[0]": 1, "u_rms[1]": 1}}
+  penalty: {PENALTY:g}
+optimizer: {{method: differential_evolution, budget: 10, options: {{popsize: 10, seed: 1}}}}
+"""
+
+
+def test_a_crashing_scenario_is_penalised_and_runs_again_on_resume(built_fmus, tmp_path):
+    """Every evaluation runs the FMU for 0.25 s (``short``) and 0.4 s (``long``); a run
+    segfaults from ``ct`` on. With 0.25 < ct < 0.4 only the long scenario crashes: the
+    evaluation is ``crashed`` and scores the penalty plus the short run's objective (sum), and
+    the short run's metrics are in the history; a resumed tune runs such evaluations again
+    (a crash has not finished) and takes the others from the history."""
+    rc, stderr, rows, out = tune(built_fmus, tmp_path, 1, SCENARIOS, "--workers", "2")
+    assert rc == 1 and len(rows) == 10
+    ct = {r["eval"]: float(r["ct"]) for r in rows}
+    half = [r for r in rows if 0.25 + 2e-3 < ct[r["eval"]] < STOP - 2e-3]
+    fine = [r for r in rows if ct[r["eval"]] > STOP + 2e-3]
+    assert half and fine, sorted(ct.values())
+    for r in half:
+        assert r["status"] == r["long: status"] == "crashed", r
+        assert r["short: status"] == "ok" and float(r["short: u_rms[0]"]) > 0
+        assert r["long: u_rms[0]"] == "" and float(r["long: objective"]) == PENALTY
+        assert float(r["objective"]) == PENALTY + float(r["short: objective"])
+        assert r["message"].startswith("crashed: in scenario 'long': the process running "
+                                       "the time loop was killed by signal SIGSEGV (11)"), r
+    for r in fine:
+        assert r["status"] == "ok" and float(r["objective"]) < 100, r
+    broken = sorted(int(r["eval"]) for r in rows if r["status"] == "crashed")
+    assert stderr.splitlines()[-1] == (
+        f"fmuloop: error: {len(broken)} of 10 evaluation(s) crashed or timed out: "
+        + ", ".join(f"#{n}" for n in broken) + " (penalised; the results above are written)")
+    rc, stderr, again, _ = tune(built_fmus, tmp_path, 1, SCENARIOS, "--workers", "2")
+    assert rc == 1 and f"{10 - len(broken)} evaluation(s) taken from" in stderr
+    assert stderr.count(": crashed: in scenario") == len(broken)
+    key = lambda r: (r["eval"], r["ct"], r["status"], r["short: u_rms[0]"])  # noqa: E731
+    assert sorted(map(key, again)) == sorted(map(key, rows))

@@ -203,6 +203,19 @@ optimizer: {method: nelder_mead, budget: 4}
      "optimizer: options: expects a mapping"),
     (("method: nelder_mead", "method: [nelder_mead]"), "optimizer/method",
      "unknown key ['nelder_mead'] (did you mean 'nelder_mead'?); optimizer: method takes"),
+    # scenarios (tune_scenarios.py) and how the objective combines them (tune_objective.py)
+    (("objective:", "scenarios: 3\nobjective:"), "scenarios",
+     "scenarios: expects a sweep file (relative to the tune file), a list of variants"),
+    (("objective:", "scenarios: {variants: [{label: a}], table: {}}\nobjective:"),
+     "scenarios", "unknown key 'table'; scenarios: takes grid, variants"),
+    (("objective:", "scenarios: [{label: a, simulation.seed: 1}]\nobjective:\n  combine: "
+                    "minimax"), "objective/combine", "unknown key 'minimax'"),
+    (("objective:", "scenarios: [{label: a, simulation.seed: 1}]\nobjective:\n  weights: "
+                    "{a: -1}"), "objective/weights/a", "a weight must be > 0"),
+    (("distance: {\"q_final[0]\": 0.1}", "metric: 3"), "objective/metric",
+     "objective: metric: expects a metric cell"),
+    (("{\"q_final[0]\": 0.1}", "{\"q_final[0]\": {a: 0}}"),       # a: not a scenario
+     "objective/distance/q_final[0]/a", "must be a finite number, got {'a': 0}"),
 ])
 def test_invalid_tune_files_are_refused(validators, tmp_path, edit, where, loader_says):
     assert edit[0] in TUNE
@@ -293,6 +306,33 @@ def sweep_files(draw) -> dict:
     return d
 
 
+#: the sweep file a drawn tune file may name as its scenarios (written beside it)
+SCENARIO_SWEEP = """\
+variants:
+  - {label: a, simulation.seed: 1}
+  - {label: b, simulation.seed: 2}
+table:
+  columns: {x: "x"}
+  reference: {a: [1.5], b: [2]}
+"""
+
+
+@st.composite
+def scenario_specs(draw) -> tuple[list[str], object]:
+    """No scenarios, the sweep file ``SCENARIO_SWEEP``, or inline ones (a list of variants,
+    or a mapping with variants: and/or grid:); with the scenario names."""
+    form = draw(st.sampled_from(["none", "file", "list", "variants", "grid"]))
+    if form == "none":
+        return [], None
+    if form == "file":
+        return ["a", "b"], "scen.yaml"
+    if form == "grid":
+        return ["000", "001"], {"grid": {"simulation.seed": [1, 2]}}
+    items = [{"label": lab, draw(st.sampled_from(VARIANT_PATHS)): draw(VALUES)}
+             for lab in ("p", "q")]
+    return ["p", "q"], items if form == "list" else {"variants": items}
+
+
 PATH_POOL = ["blocks.ctrl.params.kp", " blocks.ctrl.params.kd ", "parameters.k",
              "blocks.f.params.k.0", "simulation.seed"]
 
@@ -316,9 +356,22 @@ def tune_files(draw) -> dict:
             if draw(st.booleans()):
                 p[key] = draw(values)
         params[name] = p
-    kind = draw(st.sampled_from(["distance", "weighted_sum"]))
+    names, scenarios = draw(scenario_specs())
+    kind = draw(st.sampled_from(["distance", "weighted_sum", "metric"]))
     nonzero = st.one_of(st.integers(1, 9), st.floats(-9, -0.1), st.floats(0.1, 9))
-    objective: dict = {kind: draw(st.dictionaries(CELLS, nonzero, min_size=1, max_size=2))}
+    per = st.fixed_dictionaries({n: nonzero for n in names}) if names else nonzero
+    if kind == "metric":
+        spec = draw(st.one_of(CELLS, st.fixed_dictionaries({n: CELLS for n in names}))
+                    if names else CELLS)
+    elif kind == "distance" and scenarios == "scen.yaml" and draw(st.booleans()):
+        spec = "reference"
+    else:
+        spec = draw(st.dictionaries(CELLS, st.one_of(nonzero, per), min_size=1, max_size=2))
+    objective: dict = {kind: spec}
+    if names and draw(st.booleans()):
+        objective["combine"] = draw(st.sampled_from(["sum", "worst"]))
+    if names and draw(st.booleans()):
+        objective["weights"] = {n: draw(st.floats(0.1, 9)) for n in names[:1]}
     if draw(st.booleans()):
         objective["penalty"] = draw(st.integers(0, 10 ** 4))
     stages = []
@@ -334,6 +387,8 @@ def tune_files(draw) -> dict:
     given = sum(s.get("budget", 0) for s in stages)
     d = {"parameters": params, "objective": objective,
          "optimizer": stages[0] if len(stages) == 1 and draw(st.booleans()) else stages}
+    if scenarios is not None:
+        d["scenarios"] = scenarios
     if any("budget" not in s for s in stages) or draw(st.booleans()):
         d["budget"] = given + draw(st.integers(1, 3)) * any("budget" not in s for s in stages)
     if draw(st.booleans()):
@@ -368,7 +423,9 @@ def test_the_sweep_schema_never_flags_what_load_sweep_reads(validators, tmp_path
                                                                    HealthCheck.filter_too_much])
 @given(data=tune_files())
 def test_the_tune_schema_never_flags_what_load_tune_reads(validators, tmp_path_factory, data):
-    assume(_accepted(validators, "tune", data, tmp_path_factory.mktemp("tune")))
+    folder = tmp_path_factory.mktemp("tune")
+    (folder / "scen.yaml").write_text(SCENARIO_SWEEP)
+    assume(_accepted(validators, "tune", data, folder))
 
 
 def test_schema_command_writes_each_kind(tmp_path):
