@@ -113,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _export(a) -> int:
-    from fmuloop.fmus.export import export_fmu
+    from fmuloop.runner.app.export import export_fmu
 
     path = export_fmu(a.diagram, a.outputs, a.inputs, a.params, a.output, a.overrides)
     print(f"wrote {path} (FMI 2.0 co-simulation, PythonFMU; needs a Python with fmuloop "
@@ -252,8 +252,8 @@ COMMANDS = {"run": _run, "validate": _validate, "sweep": batch_cli.sweep,
 def main(argv: list[str] | None = None) -> int:
     """Run the command ``argv`` (default: the program's arguments); return its exit code.
     Called as the program (no ``argv``), it then freezes what is left (``gc.freeze``): the
-    interpreter's collections at exit skip those objects, which cost 0.2-0.3 s at the end of
-    every compiled run or sweep (numba's and LLVM's objects); every file is closed by then."""
+    interpreter's collections at exit skip those objects, which would slow the end of every
+    compiled run or sweep (numba's and LLVM's objects); every file is closed by then."""
     try:
         return _main_with_warnings(argv)
     finally:
