@@ -4,6 +4,7 @@
 #   fmuloop run diagrams/ch5_ofb.yaml                                     # proposed controller
 #   fmuloop run diagrams/ch5_pid.yaml                                     # PID baseline
 #   fmuloop sweep diagrams/ch5_ofb.yaml diagrams/ch5_table5_1.yaml        # Table 5-1
+#   fmuloop sweep diagrams/ch5_ofb.yaml diagrams/ch5_table5_1_link2.yaml  # + link 2 without friction
 #   fmuloop sweep diagrams/ch5_ofb.yaml diagrams/ch5_network.yaml         # what the DNN adds
 #   fmuloop run diagrams/ch5_ofb.yaml --set blocks.dnn.params.adapt=false # frozen network
 description: >

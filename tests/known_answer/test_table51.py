@@ -81,6 +81,67 @@ def test_each_run_names_its_metrics_and_summary_has_labels(table):
     assert all(r["status"] == "ok" for r in summary)
 
 
+# ------------------------------------------------------------------ link 2 without friction
+def inverse_dynamics_rms_torque(fd2: float, fs2: float) -> np.ndarray:
+    """RMS over 10-20 s of the torque (4-41) needs to follow x_d of 5.6 exactly, per link, with
+    link 2's viscous and static friction ``fd2``, ``fs2`` (link 1's as printed)."""
+    p1, p2, p3 = 3.473, 0.196, 0.242
+    t = np.linspace(0, 20, 400001)
+    deg = np.pi / 180
+
+    def xd(a, w, c):                 # q, q', q'' of a sin(w t)(1 - exp(-c t^3)), exact
+        s, ds, dds = (1 - np.exp(-c * t ** 3), 3 * c * t ** 2 * np.exp(-c * t ** 3),
+                      (6 * c * t - 9 * c ** 2 * t ** 4) * np.exp(-c * t ** 3))
+        f, df, ddf = a * np.sin(w * t), a * w * np.cos(w * t), -a * w * w * np.sin(w * t)
+        return f * s, df * s + f * ds, ddf * s + 2 * df * ds + f * dds
+    q1, d1, dd1 = xd(30 * deg, 1.5, 0.01)
+    q2, d2, dd2 = xd(30 * deg, 2.0, 0.05)
+    c2, s2 = np.cos(q2), np.sin(q2)
+    tau1 = ((p1 + 2 * p3 * c2) * dd1 + (p2 + p3 * c2) * dd2 - p3 * s2 * d2 * d1
+            - p3 * s2 * (d1 + d2) * d2 + 5.3 * d1 + 8.45 * np.tanh(d1))
+    tau2 = (p2 + p3 * c2) * dd1 + p2 * dd2 + p3 * s2 * d1 ** 2 + fd2 * d2 + fs2 * np.tanh(d2)
+    w = t >= 10
+    return np.sqrt([np.mean(tau1[w] ** 2), np.mean(tau2[w] ** 2)])
+
+
+@pytest.fixture(scope="module")
+def link2(table):
+    """diagrams/ch5_table5_1_link2.yaml rerun into the folder of ``table``: its first two
+    variants are that sweep's (resumed, not run again), the last two run the same
+    controllers with link 2's printed friction removed."""
+    out = table[2]
+    p = subprocess.run([sys.executable, "-m", "fmuloop.runner", "sweep", str(OFB),
+                        str(DIAGRAMS / "ch5_table5_1_link2.yaml"), "--out", str(out),
+                        "--workers", "2"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.count("finished before in") == 2           # PID, proposed: resumed
+    with open(out / "table.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    return {r[0]: np.array([float(v) for v in r[1:5]]) for r in rows[1:] if r[0] != "paper"}
+
+
+def test_the_printed_model_cannot_give_the_papers_link_2_torque(link2):
+    """The paper's proposed link-2 torque (0.6944 N m) is below the inverse dynamics of the
+    printed model along x_d (2.303 N m) and above that of the model without link 2's
+    friction (0.450); removing it brings the simulated torque to the latter and the link-2
+    errors near the paper's (PID 0.286 deg, paper 0.270; proposed 0.152, paper 0.174),
+    while the paper's PID torque (2.41) is the printed model's: no one plant of the printed
+    form gives both rows. Measured: PID 0.5544 / 0.2858 deg, 7.780 / 0.4753 N m; proposed
+    0.2039 / 0.1523 deg, 7.629 / 0.4494 N m."""
+    printed, bare = inverse_dynamics_rms_torque(1.1, 2.35), inverse_dynamics_rms_torque(0, 0)
+    np.testing.assert_allclose(printed, INVERSE_DYNAMICS_TORQUE, rtol=1e-3)
+    np.testing.assert_allclose(bare, [7.634, 0.4498], rtol=1e-3)
+    assert bare[1] < 0.6944 < printed[1]
+    np.testing.assert_allclose(link2["PID"], MEASURED["PID"], rtol=0.05)       # unchanged
+    np.testing.assert_allclose(link2["proposed"], MEASURED["proposed"], rtol=0.05)
+    free_pid, free = link2["PID, no link-2 friction"], link2["proposed, no link-2 friction"]
+    np.testing.assert_allclose(free_pid, [0.5544, 0.2858, 7.780, 0.4753], rtol=0.05)
+    np.testing.assert_allclose(free, [0.2039, 0.1523, 7.629, 0.4494], rtol=0.05)
+    np.testing.assert_allclose(free[2:], bare, rtol=0.02)          # the model's torque again
+    assert free[1] < 0.6944 < link2["proposed"][3]
+    assert abs(free_pid[1] / 0.2700 - 1) < 0.1 and abs(free[1] / 0.1740 - 1) < 0.15
+
+
 # ------------------------------------------------------------------ what the network adds
 @pytest.fixture(scope="module")
 def network():
@@ -126,7 +187,7 @@ def test_every_chapter_5_diagram_and_sweep_builds():
 
     for name in ("ch5_ofb", "ch5_pid", "ch5_figures"):
         build(load_diagram(DIAGRAMS / f"{name}.yaml"))
-    for sweep in ("ch5_table5_1", "ch5_network"):
+    for sweep in ("ch5_table5_1", "ch5_table5_1_link2", "ch5_network"):
         s = load_sweep(DIAGRAMS / f"{sweep}.yaml")
         check_variants(s, str(OFB), [])
         assert [v.label for v in s.variants][0] in ("PID", "proposed")
