@@ -67,6 +67,14 @@ class TableSpec:
 
 
 # --------------------------------------------------------------------------- reading
+def unknown_key(lm: LineMap, path: tuple, key: Any, allowed, what: str) -> DiagramError:
+    """An unknown ``key`` at ``path`` of a sweep or tune file, with the nearest of
+    ``allowed`` as a hint."""
+    close = difflib.get_close_matches(str(key), allowed, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return lm.error(path, f"unknown key {key!r}{hint}; {what} takes " + ", ".join(allowed))
+
+
 def _check_key(key: Any, lm: LineMap, path: tuple) -> str:
     if not isinstance(key, str) or not key.strip():
         raise lm.error(path, f"key {key!r} must be a dotted path into the diagram, e.g. "
@@ -250,10 +258,7 @@ def load_sweep(path: str | Path) -> Sweep:
     data, lm = read_mapping_file(path, "sweep", "'grid' and/or 'variants'")
     for key in data:
         if key not in SWEEP_KEYS:
-            close = difflib.get_close_matches(str(key), SWEEP_KEYS, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise lm.error((key,), f"unknown key {key!r}{hint}; a sweep file takes "
-                                   + ", ".join(SWEEP_KEYS))
+            raise unknown_key(lm, (key,), key, SWEEP_KEYS, "a sweep file")
     variants = variants_of(data, lm, Path(path).parent, file)
     keys = list(dict.fromkeys(k for v in variants for k in v.values))
     metrics = None

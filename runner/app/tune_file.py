@@ -37,8 +37,8 @@ from fmuloop.runner.frontend.loader import (LineMap, is_set_path, override_text,
                                             read_mapping_file)
 from fmuloop.runner.frontend.parameters import NAME
 from fmuloop.runner.results.metrics import parse_cell
-from fmuloop.runner.app.tune_objective import (ONLY, Objective, number, read_objective,
-                                               unknown_key)
+from fmuloop.runner.app.sweep_file import unknown_key
+from fmuloop.runner.app.tune_objective import ONLY, Objective, number, read_objective
 from fmuloop.runner.app.tune_scenarios import (ScenarioRun, Scenarios, check_scenarios,
                                                read_scenarios)
 

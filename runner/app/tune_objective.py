@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from fmuloop.errors import DiagramError
+from fmuloop.runner.app.sweep_file import unknown_key
 from fmuloop.runner.frontend.loader import LineMap
 from fmuloop.runner.results.metrics import parse_cell
 
@@ -90,13 +90,6 @@ def number(lm: LineMap, path: tuple, v: Any, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise lm.error(path, f"{what} must be a finite number, got {v!r}")
     return float(v)
-
-
-def unknown_key(lm: LineMap, path: tuple, key: Any, allowed, what: str) -> DiagramError:
-    """An unknown ``key`` at ``path``, with the nearest of ``allowed`` as a hint."""
-    close = difflib.get_close_matches(str(key), allowed, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return lm.error(path, f"unknown key {key!r}{hint}; {what} takes " + ", ".join(allowed))
 
 
 def _scenario(lm: LineMap, path: tuple, key: Any, names: list[str], what: str) -> str:

@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from fmuloop.errors import DiagramError
-from fmuloop.runner.app.sweep_file import SubLines, Sweep, Variant, load_sweep, variants_of
-from fmuloop.runner.app.tune_objective import unknown_key
+from fmuloop.runner.app.sweep_file import (SubLines, Sweep, Variant, load_sweep, unknown_key,
+                                           variants_of)
 from fmuloop.runner.frontend.loader import LineMap
 
 #: keys of an inline ``scenarios:`` mapping

@@ -188,16 +188,21 @@ def test_interrupted_tune_keeps_its_history_and_resumes(tmp_path):
      "budget: 7 does not match the stages' budgets (sum 60)"),
 ])
 def test_bad_tune_files_are_errors_at_their_line(tmp_path, capsys, text, line, msg):
-    """In process (``cli.main``, what the console script calls): one line on stderr, exit 1,
-    nothing run (the subprocess path is covered by the other tests)."""
+    d, t = write(tmp_path, text)
+    refused_at(capsys, d, t, tmp_path / "out", f"{t}:{line}", msg.format(d=d))
+
+
+def refused_at(capsys, d: Path, t: Path, out: Path, where: str, msg: str) -> None:
+    """``fmuloop tune d t`` in process (``cli.main``, what the console script calls): one
+    line on stderr naming ``where`` (file:line) and saying ``msg``, exit 1, nothing run (the
+    subprocess path is covered by the other tests)."""
     from fmuloop.runner.app.cli import main
 
-    d, t = write(tmp_path, text)
-    assert main(["tune", str(d), str(t), "--out", str(tmp_path / "out")]) == 1
+    assert main(["tune", str(d), str(t), "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert err.startswith(f"fmuloop: error: {t}:{line}: "), err
-    assert msg.format(d=d) in err and err.count("\n") == 1, err
-    assert not (tmp_path / "out").exists()                      # nothing ran
+    assert err.startswith(f"fmuloop: error: {where}: "), err
+    assert msg in err and err.count("\n") == 1, err
+    assert not out.exists()                                     # nothing ran
 
 
 def test_tune_on_a_dask_cluster_gives_the_local_history(tmp_path):

@@ -32,6 +32,8 @@ import pytest
 
 from fmuloop.runner.app.api import load_diagram, run_diagram
 
+from .test_tune import refused_at
+
 CMD = [sys.executable, "-m", "fmuloop.runner", "tune"]
 LOOP = """\
 simulation: {stop_time: 20, step: 0.05, solver: rk4}
@@ -280,26 +282,15 @@ optimizer: {method: differential_evolution, budget: 10, options: {popsize: 10, s
      "objective: metric: expects a metric cell"),
 ])
 def test_bad_scenario_keys_are_errors_at_their_line(tmp_path, capsys, tune_text, line, msg):
-    """In process (``cli.main``): one line naming the tune file's line, exit 1, nothing run."""
-    from fmuloop.runner.app.cli import main
-
     d, t = write(tmp_path, tune_text)
-    assert main(["tune", str(d), str(t), "--out", str(tmp_path / "out")]) == 1
-    err = capsys.readouterr().err
-    assert err.startswith(f"fmuloop: error: {t}:{line}: "), err
-    assert msg.format(d=d) in err and err.count("\n") == 1, err
-    assert not (tmp_path / "out").exists()
+    refused_at(capsys, d, t, tmp_path / "out", f"{t}:{line}", msg.format(d=d))
 
 
 def test_a_bad_value_in_the_scenario_sweep_file_is_an_error_at_its_line(tmp_path, capsys):
-    from fmuloop.runner.app.cli import main
-
     d, t = write(tmp_path, WORST)
     (tmp_path / "plants.yaml").write_text(PLANTS.replace("B: [[4.0]]", "B: [[4.0, 1.0]]"))
-    assert main(["tune", str(d), str(t), "--out", str(tmp_path / "out")]) == 1
-    err = capsys.readouterr().err
-    assert err.startswith(f"fmuloop: error: {tmp_path / 'plants.yaml'}:3: "
-                          "blocks.plant.params.B = [[4.0, 1.0]]: "), err
+    refused_at(capsys, d, t, tmp_path / "out", f"{tmp_path / 'plants.yaml'}:3",
+               "blocks.plant.params.B = [[4.0, 1.0]]: ")
 
 
 def test_scenarios_on_a_dask_cluster_give_the_local_history(tmp_path):
