@@ -16,6 +16,8 @@
 # from the best; run as 60, then resumed from history.csv with the budget raised to 120).
 # Best objective 0.132 (link 1 within 1 %, link 2 tracking +14 %, estimation -22 %); values
 # rounded to 4 digits here. The other rows of Tables 6-1 and 6-2 use these gains untouched.
+# (ch6_delay_fit_all.yaml extends this file with the gains tuned on all four rows at once,
+# ch6_tune_all.yaml.)
 #   k = [248.5, 24.79], alpha = [6.090, 15.11] (per joint, the same in filter, observer and
 #   controller), Gamma_w = 0.5958, Gamma_v = 0.5823, L = 12 neurons, run length 20 s.
 # Not tuned: w_init U[-1, 1] (as Chapter 4's observer); proj_bound 10 (the weight matrices'

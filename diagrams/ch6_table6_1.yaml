@@ -3,7 +3,9 @@
 # controller's delay (pred, used in e_z (6-7) and by the observer) equal to the plant's.
 #   fmuloop sweep diagrams/ch6_delay.yaml diagrams/ch6_table6_1.yaml --out results/table6-1
 # Gains: those of ch6_delay.yaml, tuned on the 2 sin(t/10) + 10 row only; the other rows are
-# predictions.
+# predictions. With the gains tuned on all four rows (this file is the scenarios of
+# ch6_tune_all.yaml, its reference rows the targets):
+#   fmuloop sweep diagrams/ch6_delay_fit_all.yaml diagrams/ch6_table6_1.yaml
 variants:
   - label: 2 sin(t/10) + 5
     blocks.plant_delay.params.tau_ms: 2*sin(t/10) + 5

@@ -3,7 +3,9 @@
 # observer's u_tau) while the delay the plant sees is varied in magnitude (the sine's amplitude
 # 2 ms) and/or offset (10 ms) by the percentages of the table.
 #   fmuloop sweep diagrams/ch6_delay.yaml diagrams/ch6_table6_2.yaml --out results/table6-2
-# Gains: those of ch6_delay.yaml (tuned on Table 6-1's 2 sin(t/10) + 10 row), untouched.
+# Gains: those of ch6_delay.yaml (tuned on Table 6-1's 2 sin(t/10) + 10 row), untouched; or
+# those tuned on all of Table 6-1:
+#   fmuloop sweep diagrams/ch6_delay_fit_all.yaml diagrams/ch6_table6_2.yaml
 variants:
   - {label: -30% magnitude, blocks.plant_delay.params.tau_ms: 1.4*sin(t/10) + 10}
   - {label: -10% magnitude, blocks.plant_delay.params.tau_ms: 1.8*sin(t/10) + 10}
