@@ -70,8 +70,17 @@ class _Compiled(Block, abstract=True):
     def _make_kernels(self) -> Kernels:  # pragma: no cover - every subclass defines it
         raise NotImplementedError
 
-    def _expression_error(self, t: float, port: str, err: Exception) -> NonFiniteError:
-        return NonFiniteError(self.name, f"output {port} = {list(self.fn.texts)} ({err})", t)
+    #: the output port that carries the expressions' values (named in the error)
+    expression_port = "y"
+
+    def output(self, t, x, u, y):
+        """The ``output`` kernel; an expression that cannot be evaluated at ``t`` (a domain
+        error, an overflow) is a ``NonFiniteError`` naming the port and the texts."""
+        try:
+            self.kernels.output(t, x, u, y, self.kernel_params, ())
+        except _EVAL_ERRORS as err:
+            raise NonFiniteError(self.name, f"output {self.expression_port} = "
+                                            f"{list(self.fn.texts)} ({err})", t) from err
 
 
 class Constant(Block):
@@ -149,6 +158,8 @@ class Trajectory(_Compiled):
     NonFiniteError naming this block.
     """
 
+    expression_port = "q"
+
     out_ports = {"q": Port("n", "rad"), "dq": Port("n", "rad/s"),
                  "ddq": Port("n", "rad/s^2"), "x": Port("nx", "rad|rad/s")}
 
@@ -164,11 +175,6 @@ class Trajectory(_Compiled):
         self.kernel_params = (self.fn.constants_of(k),)
         return Kernels(output=k)
 
-    def output(self, t, x, u, y):
-        try:
-            self.kernels.output(t, x, u, y, self.kernel_params, ())
-        except _EVAL_ERRORS as err:
-            raise self._expression_error(t, "q", err) from err
 
 
 class Expression(_Compiled):
@@ -208,11 +214,6 @@ class Expression(_Compiled):
         self.kernel_params = (self.fn.constants_of(k),)
         return Kernels(output=k)
 
-    def output(self, t, x, u, y):
-        try:
-            self.kernels.output(t, x, u, y, self.kernel_params, ())
-        except _EVAL_ERRORS as err:
-            raise self._expression_error(t, "y", err) from err
 
 
 class Step(Block):

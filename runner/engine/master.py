@@ -39,6 +39,7 @@ from fmuloop.blocks.base import Block, has_method, method_calls
 from fmuloop.errors import FmuloopError, NonFiniteError, SolverError, TerminationRequested
 from fmuloop.runner.engine.failures import block_failure, solver_failure
 from fmuloop.runner.engine.graph import Plan
+from fmuloop.runner.engine.grid import whole_steps
 from fmuloop.runner.engine.progress import Progress  # noqa: F401 (re-exported)
 from fmuloop.runner.engine.solvers.registry import make_solver
 from fmuloop.runner.engine.stepping import Stepping
@@ -109,10 +110,11 @@ class Master(Stepping):
                  solver_options: dict | None = None,
                  progress: Callable[[float], None] | None = None):
         self.plan, self.t0, self.t1, self.h = plan, float(t0), float(t1), float(h)
-        self.N = int(round((self.t1 - self.t0) / self.h))
-        if abs(self.N * self.h - (self.t1 - self.t0)) > 1e-9 * max(1.0, self.t1):
+        N = whole_steps(self.t1 - self.t0, self.h)
+        if N is None:
             raise SolverError(f"stop_time - start_time = {self.t1 - self.t0:g} s is not a whole "
                               f"number of steps of {self.h:g} s")
+        self.N = N
         self.seed = seed
         self.on_record = on_record or _no_record
         self.progress = progress

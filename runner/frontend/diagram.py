@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from fmuloop.errors import DiagramError
+from fmuloop.runner.engine.grid import whole_steps
 from fmuloop.runner.frontend.loader import (LineMap, apply_override, as_overrides, load_yaml,
                                             merge_extends, read_diagram_file)
 from fmuloop.runner.frontend.parameters import substitute_parameters
@@ -128,7 +129,6 @@ def check_simulation(spec: DiagramSpec, lm: LineMap) -> None:
                        f"{sim.stop_time:g} s in steps of {sim.step:g} s takes {n:.3g} steps, "
                        f"more than simulation.max_steps = {sim.max_steps}; choose a larger "
                        "step or raise max_steps", "simulation.step")
-    k = round(n)
-    if abs(k * sim.step - span) > 1e-9 * max(1.0, span):
+    if whole_steps(span, sim.step) is None:
         raise lm.error(("simulation", "stop_time"), f"stop_time - start_time = {span:g} s is "
                        f"not a whole number of steps of {sim.step:g} s", "simulation.stop_time")

@@ -37,93 +37,10 @@ from fmuloop.errors import DiagramError
 from fmuloop.runner.frontend import timecode
 from fmuloop.timefunc import TimeFunction, time_symbol
 
-MAX_TEXT = 10_000          #: characters in one expression
-MAX_NODES = 2_000          #: AST nodes in one expression
-MAX_ELEMENTS = 1_000_000   #: elements of any intermediate array (eye(1000) is the largest eye)
-MAX_FLOPS = 100_000_000    #: multiplications of one `@` or inv (inv: n <= 464)
-MAX_DEPTH = 200            #: nesting depth of the syntax tree
-MAX_TIME_NODES = 400       #: AST nodes per component of a time expression
-MAX_TIME_POWER = 1_000     #: product of nested numeric exponents in a time expression
-
-CONSTANTS = {"pi": math.pi, "e": math.e, "inf": math.inf}
-
-
-# ----------------------------------------------------------------------- numeric functions
-def _deg(x):
-    return x * (math.pi / 180.0)
-
-
-#: elementwise functions of one argument (numpy ufuncs on float64 arrays)
-_UNARY = {
-    "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "log10": np.log10,
-    "sin": np.sin, "cos": np.cos, "tan": np.tan, "asin": np.arcsin, "acos": np.arccos,
-    "atan": np.arctan, "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh,
-    "abs": np.abs, "sign": np.sign, "deg": _deg,
-}
-
-#: functions allowed in time expressions (all scalar; ``deg(x)`` = x*pi/180 converts degrees)
-TIME_FUNCTIONS = tuple(sorted([*_UNARY, "atan2"]))
-
-
-class _Fn:
-    """An allowed function: arity lo..hi (hi None: any), numpy callable (None: special-cased
-    in ``_Evaluator.call``) and a usage line for error messages."""
-
-    __slots__ = ("name", "lo", "hi", "fn", "usage")
-
-    def __init__(self, name, lo, hi, fn, usage):
-        self.name, self.lo, self.hi, self.fn, self.usage = name, lo, hi, fn, usage
-
-
-def _table() -> dict[str, _Fn]:
-    t = {k: _Fn(k, 1, 1, f, f"{k}(x)") for k, f in _UNARY.items()}
-    t["atan2"] = _Fn("atan2", 2, 2, np.arctan2, "atan2(y, x)")
-    t["diag"] = _Fn("diag", 1, None, None, "diag(10, 15), diag([10, 15]), diag(A, B) (block)")
-    t["eye"] = _Fn("eye", 1, 2, None, "eye(n), eye(n, m)")
-    t["zeros"] = _Fn("zeros", 1, 2, None, "zeros(n), zeros(n, m)")
-    t["ones"] = _Fn("ones", 1, 2, None, "ones(n), ones(n, m)")
-    t["linspace"] = _Fn("linspace", 3, 3, None, "linspace(start, stop, n)")
-    t["inv"] = _Fn("inv", 1, 1, np.linalg.inv, "inv(M)")
-    t["transpose"] = _Fn("transpose", 1, 1, np.transpose, "transpose(M)")
-    t["kron"] = _Fn("kron", 2, 2, None, "kron(A, B)")
-    t["hstack"] = _Fn("hstack", 1, None, None, "hstack(a, b, ...)")
-    t["vstack"] = _Fn("vstack", 1, None, None, "vstack(a, b, ...)")
-    return t
-
-
-_FUNCS = _table()
-#: functions allowed in constant expressions
-FUNCTIONS = tuple(sorted(_FUNCS))
-
-_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**",
-           ast.MatMult: "@"}
-_BAD_BINOPS = {ast.BitXor: "`^` is not an allowed operator (write powers as **)",
-               ast.Mod: "`%` is not an allowed operator", ast.FloorDiv: "`//` is not an "
-               "allowed operator", ast.LShift: "`<<` is not an allowed operator",
-               ast.RShift: "`>>` is not an allowed operator",
-               ast.BitAnd: "`&` is not an allowed operator",
-               ast.BitOr: "`|` is not an allowed operator"}
-_NODE_NAMES = {   # what, with its verb
-    ast.Attribute: "attribute access is", ast.Subscript: "indexing `x[...]` is",
-    ast.Lambda: "lambda is", ast.ListComp: "comprehensions are",
-    ast.SetComp: "comprehensions are", ast.DictComp: "comprehensions are",
-    ast.GeneratorExp: "generator expressions are",
-    ast.IfExp: "a conditional expression `a if c else b` is", ast.Compare: "comparisons are",
-    ast.BoolOp: "`and`/`or` are", ast.Dict: "dict literals `{...}` are",
-    ast.Set: "set literals `{...}` are", ast.JoinedStr: "f-strings are",
-    ast.NamedExpr: "assignment expressions `:=` are", ast.Starred: "star arguments `*x` are",
-    ast.Await: "await is", ast.Yield: "yield is", ast.YieldFrom: "yield is",
-    ast.Slice: "slices are",
-}
-
-
-def _summary(time: bool) -> str:
-    names = "t, pi, e, inf" if time else "pi, e, inf"
-    funcs = TIME_FUNCTIONS if time else FUNCTIONS
-    ops = "+ - * / **" if time else "+ - * / ** @"
-    return (f"allowed: numbers, {ops}, unary -, parentheses, "
-            f"{'a top-level list of components' if time else 'lists [..]'}, names {names}, "
-            f"functions {', '.join(funcs)}")
+from fmuloop.runner.frontend.whitelist import (  # noqa: F401 (the limits are public here)
+    BAD_BINOPS, BINOPS, CONSTANTS, FUNCS, FUNCTIONS, MAX_DEPTH, MAX_ELEMENTS, MAX_FLOPS,
+    MAX_NODES, MAX_TEXT, MAX_TIME_NODES, MAX_TIME_POWER, NODE_NAMES, TIME_FUNCTIONS, Fn,
+    summary)
 
 
 class _Evaluator:
@@ -146,15 +63,15 @@ class _Evaluator:
     def not_allowed(self, node: ast.AST) -> DiagramError:
         if isinstance(node, ast.Attribute):
             return self.error(f"attribute access `.{node.attr}` is not allowed", node,
-                              _summary(self.time))
+                              summary(self.time))
         if isinstance(node, ast.Constant):
             kind = {str: "strings (quoted text) are", bytes: "bytes are",
                     bool: f"`{node.value}` is", complex: "complex numbers are",
                     type(None): "`None` is", type(...): "`...` is"}.get(
                         type(node.value), f"{type(node.value).__name__} is")
-            return self.error(f"{kind} not allowed", node, _summary(self.time))
-        what = _NODE_NAMES.get(type(node), f"`{type(node).__name__}` syntax is")
-        return self.error(f"{what} not allowed", node, _summary(self.time))
+            return self.error(f"{kind} not allowed", node, summary(self.time))
+        what = NODE_NAMES.get(type(node), f"`{type(node).__name__}` syntax is")
+        return self.error(f"{what} not allowed", node, summary(self.time))
 
     # ------------------------------------------------------------------ parse
     def parse(self) -> ast.AST:
@@ -168,7 +85,7 @@ class _Evaluator:
         except SyntaxError as err:
             raise self.error(f"syntax error: {err.msg}"
                              + (f" at column {err.offset}" if err.offset else ""),
-                             allowed=_summary(self.time)) from err
+                             allowed=summary(self.time)) from err
         except (ValueError, RecursionError, MemoryError) as err:
             raise self.error(f"cannot be parsed ({err})") from err
         nodes = list(ast.walk(tree))
@@ -206,10 +123,10 @@ class _Evaluator:
                 return np.asarray(CONSTANTS[node.id])
             if node.id == "t" and not self.time:
                 raise self.error("`t` (time) is only allowed in time expressions (e.g. the "
-                                 "`q` of a trajectory source)", node, _summary(False))
-            if node.id in _FUNCS:
+                                 "`q` of a trajectory source)", node, summary(False))
+            if node.id in FUNCS:
                 raise self.error(f"`{node.id}` is a function: call it, e.g. "
-                                 f"{_FUNCS[node.id].usage}", node)
+                                 f"{FUNCS[node.id].usage}", node)
             raise self.error(f"unknown name `{node.id}`", None,
                              f"allowed names: {'t, ' if self.time else ''}pi, e, inf")
         if isinstance(node, ast.UnaryOp):
@@ -218,7 +135,7 @@ class _Evaluator:
             if isinstance(node.op, ast.UAdd):
                 return self.num(node.operand)
             raise self.error(f"unary `{_unary_sym(node.op)}` is not allowed", node,
-                             _summary(self.time))
+                             summary(self.time))
         if isinstance(node, ast.BinOp):
             op = self.binop(node)
             a, b = self.num(node.left), self.num(node.right)
@@ -254,11 +171,11 @@ class _Evaluator:
         raise self.not_allowed(node)
 
     def binop(self, node: ast.BinOp) -> str:
-        if type(node.op) in _BAD_BINOPS:
-            raise self.error(_BAD_BINOPS[type(node.op)], node, _summary(self.time))
-        if type(node.op) not in _BINOPS:
+        if type(node.op) in BAD_BINOPS:
+            raise self.error(BAD_BINOPS[type(node.op)], node, summary(self.time))
+        if type(node.op) not in BINOPS:
             raise self.not_allowed(node)
-        return _BINOPS[type(node.op)]
+        return BINOPS[type(node.op)]
 
     def size(self, shape, node) -> None:
         if math.prod(shape) > MAX_ELEMENTS:
@@ -279,20 +196,20 @@ class _Evaluator:
         except ValueError as err:
             raise self.error(f"invalid operation ({err})", node) from err
 
-    def func_of(self, node: ast.Call) -> _Fn:
+    def func_of(self, node: ast.Call) -> Fn:
         if isinstance(node.func, ast.Attribute):
             raise self.error(f"attribute access `.{node.func.attr}` is not allowed (only "
-                             "calls of named functions, like sin(x))", node, _summary(self.time))
+                             "calls of named functions, like sin(x))", node, summary(self.time))
         if not isinstance(node.func, ast.Name):
             raise self.error("only calls of named functions are allowed, like sin(x)", node,
-                             _summary(self.time))
+                             summary(self.time))
         name = node.func.id
         allowed = TIME_FUNCTIONS if self.time and id(node) in self.uses_t else FUNCTIONS
-        if name not in _FUNCS or name not in allowed:
-            extra = (" of time" if name in _FUNCS else "")
+        if name not in FUNCS or name not in allowed:
+            extra = (" of time" if name in FUNCS else "")
             raise self.error(f"`{name}` is not an allowed function{extra}", node,
                              "allowed: " + ", ".join(allowed))
-        fn = _FUNCS[name]
+        fn = FUNCS[name]
         if node.keywords:
             raise self.error(f"keyword arguments are not allowed; usage: {fn.usage}", node)
         for a in node.args:
@@ -388,12 +305,12 @@ class _Evaluator:
             if isinstance(node.op, ast.UAdd):
                 return self.sym(node.operand)
             raise self.error(f"unary `{_unary_sym(node.op)}` is not allowed", node,
-                             _summary(True))
+                             summary(True))
         if isinstance(node, ast.BinOp):
             op = self.binop(node)
             if op == "@":
                 raise self.error("`@` is not allowed in time expressions (scalar components)",
-                                 node, _summary(True))
+                                 node, summary(True))
             if op == "**":
                 p = 1.0
                 if id(node.right) not in self.uses_t:

@@ -335,11 +335,6 @@ class Recorder:
         if err is not None and ok:
             raise err
 
-    def _abandon(self) -> None:
-        if self._f is not None and not self._f.closed:
-            self._f.close()
-        unlink_quiet(self._part)
-
     def __enter__(self) -> "Recorder":
         return self
 

@@ -36,12 +36,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmuloop.blocks.base import kernel_functions
+from fmuloop.blocks.kernels import KERNEL_VIEWS, kernel_functions
 
 DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
 
-_ARGS = {"output": ("x", "u", "y"), "derivative": ("x", "u", "dx"), "update": ("x", "u"),
-         "accept": ("x", "u")}
 #: the generated loop function's name (numba names its library after it, jit._light_passes)
 FUNCTION = "chunk"
 _SIG = "n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, C"
@@ -79,10 +77,14 @@ def import_name(fn) -> tuple[str, str] | None:
     return (mod, name) if m is not None and getattr(m, name, None) is fn else None
 
 
-def _offset(base: np.ndarray, v: np.ndarray) -> int | None:
+def value_offset(base: np.ndarray, v: np.ndarray) -> int | None:
+    """Element offset of the C-contiguous float64 view ``v`` (any shape) in the float64 buffer
+    ``base``, or None when ``v`` is not such a view of it."""
+    if v.dtype != np.float64 or not v.flags.c_contiguous:
+        return None
     off, rem = divmod(v.__array_interface__["data"][0] - base.__array_interface__["data"][0],
                       8)
-    if rem or off < 0 or off + v.size > base.size or not v.flags.c_contiguous:
+    if rem or off < 0 or off + v.size > base.size:
         return None
     return off
 
@@ -132,7 +134,7 @@ class _Source:
         """The expression of view ``v`` carved out of values, DX or (inputs) zeros."""
         plan = self.plan
         for base, name in ((plan.values, "values"), (plan.DX, "DX")):
-            off = _offset(base, v)
+            off = value_offset(base, v)
             if off is not None:
                 break
         else:
@@ -150,7 +152,7 @@ class _Source:
         if key not in self.arguments:
             s = self.plan.slots[i]
             names = []
-            for a in _ARGS[method]:
+            for a in KERNEL_VIEWS[method]:
                 views = "".join(self.view(v, a == "u") + ", " for v in getattr(s, a))
                 if views not in self.view_names:
                     self.view_names[views] = f"v{len(self.view_names)}"

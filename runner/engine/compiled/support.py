@@ -8,7 +8,7 @@ import importlib.util
 import numpy as np
 
 from fmuloop.blocks.base import KERNEL_METHODS, Block, kernel_functions, overrides
-from fmuloop.runner.engine.compiled.codegen import import_name
+from fmuloop.runner.engine.compiled.codegen import import_name, value_offset
 from fmuloop.runner.engine.solvers.registry import FIXED
 
 BACKENDS = ("interpreted", "compiled")
@@ -51,17 +51,6 @@ def plan_obstacle(plan, solver: str, views: list[np.ndarray] = ()) -> str | None
     if importlib.util.find_spec("numba") is None:
         return "numba is not installed (pip install numba)"
     return None
-
-
-def value_offset(values: np.ndarray, v: np.ndarray) -> int | None:
-    """Element offset of the contiguous float64 view ``v`` in ``values``, or None."""
-    if v.dtype != np.float64 or (v.size > 1 and v.strides != (8,)):
-        return None
-    off, rem = divmod(v.__array_interface__["data"][0] - values.__array_interface__["data"][0],
-                      8)
-    if rem or off < 0 or off + v.size > values.size:
-        return None
-    return off
 
 
 def describe(requested: str, why: str | None) -> str:

@@ -30,10 +30,6 @@ SOLVERS: dict[str, SolverEntry] = {
 }
 
 
-def solver_names() -> list[str]:
-    return list(SOLVERS)
-
-
 def make_solver(name: str, X, DX, eval_derivs, eval_stage, **options) -> Solver:
     """The solver ``name`` on the state ``X``; ``options`` go to variable-step solvers only."""
     entry = SOLVERS.get(name)
