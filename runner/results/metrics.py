@@ -20,25 +20,14 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from fmuloop.errors import DiagramError
+from fmuloop.runner.results.metric_kinds import KIND_TABLE, KINDS, Kind, Slices
 
-__all__ = ["KINDS", "SCALAR_KINDS", "CELL", "parse_cell", "MetricSpec", "result_width",
+__all__ = ["KINDS", "KIND_TABLE", "Kind", "CELL", "parse_cell", "MetricSpec", "result_width",
            "Metrics", "check_window",
            "window_pair", "window_notes", "check_tables",
            "format_metrics_table", "format_tables", "format_value"]
 
-#: kind -> meaning (the same text goes into the JSON schema / docs)
-KINDS = {
-    "rms": "root mean square over the window, per component",
-    "max_abs": "maximum of |s| over the window, per component",
-    "mean": "mean over the window, per component",
-    "final": "value at the last sample of the window, per component",
-    "final_abs": "|value| at the last sample of the window, per component",
-    "drift_norm": "Euclidean norm ||s(t_last) - s(t_first)|| over the window (one number)",
-    "rms_norm": "root mean square of the Euclidean norm ||s(t)|| over the window (one number)",
-}
 _TOL = 1e-9
-#: kinds whose result is one number whatever the signal's width
-SCALAR_KINDS = frozenset({"drift_norm", "rms_norm"})
 
 
 #: a metric cell (a sweep table's column, a tune objective's key): a metric, or metric[i]
@@ -53,7 +42,7 @@ def parse_cell(text: Any) -> tuple[str, int | None] | None:
 
 def result_width(kind: str, size: int) -> int:
     """How many numbers a metric of ``kind`` over a signal of ``size`` elements reports."""
-    return 1 if kind in SCALAR_KINDS else size
+    return 1 if KIND_TABLE[kind].scalar else size
 
 
 def window_pair(window: Sequence[float], where: str | None = None) -> tuple[float, float]:
@@ -156,8 +145,6 @@ class Metrics:
     #: per group: pre-transform (0 none, 1 square, 2 abs) and how it combines into its
     #: accumulator (None: the last value replaces it)
     _OPS = {"sq": (1, np.add), "sum": (0, np.add), "max": (2, np.maximum), "last": (0, None)}
-    _GROUP_OF = {"rms": "sq", "rms_norm": "sq", "mean": "sum", "max_abs": "max", "final": "last",
-                 "final_abs": "last", "drift_norm": "last"}
 
     def __init__(self, specs: Sequence[MetricSpec]):
         self.specs = list(specs)
@@ -166,14 +153,14 @@ class Metrics:
             raise ValueError("Metrics: duplicate metric names")
         # layout: metrics ordered by accumulator group (stable), each metric one slice
         order = sorted(range(len(self.specs)),
-                       key=lambda i: self._GROUPS.index(self._GROUP_OF[self.specs[i].kind]))
+                       key=lambda i: self._GROUPS.index(KIND_TABLE[self.specs[i].kind].group))
         self._slices: list[slice] = [slice(0, 0)] * len(self.specs)
         off = 0
         self._group_range = {g: [None, None] for g in self._GROUPS}
         for i in order:
             w = self.specs[i].signal.size
             self._slices[i] = slice(off, off + w)
-            g = self._group_range[self._GROUP_OF[self.specs[i].kind]]
+            g = self._group_range[KIND_TABLE[self.specs[i].kind].group]
             g[0] = off if g[0] is None else g[0]
             g[1] = off + w
             off += w
@@ -362,25 +349,15 @@ class Metrics:
         out: dict[str, Any] = {}
         counts = self.samples()
         for i, s in enumerate(self.specs):
-            c, sl, k = counts[s.name], self._slices[i], s.kind
+            c, sl = counts[s.name], self._slices[i]
             if c == 0:
                 out[s.name] = None
                 continue
-            if k == "rms":
-                v = np.sqrt(self.acc_sq[sl] / c) * abs(s.scale)
-            elif k == "rms_norm":           # sqrt(mean ||e||^2) = sqrt(sum of per-component ms)
-                out[s.name] = float(math.sqrt(float(np.sum(self.acc_sq[sl])) / c) * abs(s.scale))
-                continue
-            elif k == "mean":
-                v = self.acc_sum[sl] / c * s.scale
-            elif k == "max_abs":
-                v = self.acc_max[sl] * abs(s.scale)
-            elif k == "final":
-                v = self.last[sl] * s.scale
-            elif k == "final_abs":
-                v = np.abs(self.last[sl] * s.scale)
-            else:  # drift_norm
-                out[s.name] = float(abs(s.scale) * np.linalg.norm(self.last[sl] - self.first[sl]))
+            kind = KIND_TABLE[s.kind]
+            v = kind.result(Slices(self.acc_sq[sl], self.acc_sum[sl], self.acc_max[sl],
+                                   self.last[sl], self.first[sl]), c, s.scale)
+            if kind.scalar:
+                out[s.name] = v
                 continue
             vals = [float(x) for x in v]
             out[s.name] = vals[0] if len(vals) == 1 else vals

@@ -15,6 +15,7 @@ from fmuloop.blocks.registry import all_block_types, plugin_modules
 from fmuloop.runner.engine.solvers import registry as solvers
 from fmuloop.runner.engine.solvers.explicit_rk import ExplicitRK
 from fmuloop.runner.frontend.json_schema import diagram_schema
+from fmuloop.runner.results.metric_kinds import KIND_TABLE, Kind
 from fmuloop.runner.results.metrics import KINDS, Metrics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -182,4 +183,26 @@ def test_unknown_solver_lists_the_registry():
 def test_schema_reads_the_metric_kinds():
     kind = diagram_schema()["definitions"]["MetricSpec"]["properties"]["kind"]
     assert kind["anyOf"][0]["enum"] == list(KINDS)
-    assert set(Metrics._GROUP_OF) == set(KINDS)           # every kind has its accumulator
+    assert all(KIND_TABLE[k].group in Metrics._GROUPS for k in KINDS)   # an accumulator each
+
+
+MEAN_SQUARE = """\
+simulation: {stop_time: 1, step: 0.01, solver: rk4}
+blocks:
+  ref: {type: trajectory, params: {q: ["sin(3*t)", "2*t"]}}
+metrics:
+  ms: {kind: mean_square, signal: ref.q, window: [0.2, 1]}
+  rms: {kind: rms, signal: ref.q, window: [0.2, 1]}
+"""
+
+
+def test_a_new_metric_kind_is_one_table_entry(monkeypatch):
+    """The recipe of docs/architecture.md: one entry, and the schema, the loader and the
+    results know the kind."""
+    from fmuloop.runner.app.api import load_text, run_diagram
+    monkeypatch.setitem(KIND_TABLE, "mean_square", Kind(
+        "mean of s^2 over the window, per component", "sq", lambda a, c, s: a.sq / c * s * s))
+    kind = diagram_schema()["definitions"]["MetricSpec"]["properties"]["kind"]
+    assert "mean_square" in kind["anyOf"][0]["enum"]
+    m = run_diagram(load_text(MEAN_SQUARE), plots=False).metrics
+    np.testing.assert_allclose(m["ms"], np.square(m["rms"]), rtol=1e-14)
