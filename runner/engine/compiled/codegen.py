@@ -37,10 +37,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fmuloop.blocks.kernels import KERNEL_VIEWS, kernel_functions
+from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
 
 DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
 
-#: the generated loop function's name (numba names its library after it, jit._light_passes)
+#: the generated loop function's name (numba names its library after it,
+#: numba_internals.light_passes)
 FUNCTION = "chunk"
 _SIG = "n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, C"
 
@@ -191,9 +193,9 @@ def generate(plan) -> LoopSource:
     derivs = [i for i, s in enumerate(slots) if s.x and not s.sampled]
     w.out.accepting = [i for i, s in enumerate(slots) if kernel_functions(s.blk, "accept")]
 
-    w("# no reference counting in the loop (see jit.KERNEL_OPTIONS): the caller owns the")
+    w("# no reference counting in the loop (see numba_internals.py): the caller owns the")
     w("# arguments")
-    w("@njit(cache=True, error_model='numpy', nogil=True, _nrt=False)")
+    w(LOOP_DECORATOR)
     w(f"def {FUNCTION}({_SIG}):")
     w.depth = 1
     w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")

@@ -12,10 +12,8 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
   allocate);
 * ``failed(status)``: ``False`` for a kernel that returns nothing, ``status != 0`` for one
   that returns an int (the generated loop checks every call with it);
-* ``loop_options()``: numba's LLVM optimisation level 2 while a step loop compiles (unless
-  ``NUMBA_OPT`` is set): level 3 compiles a large loop markedly longer and runs it no
-  faster; the loop function's own function passes, before inlining, at level 0
-  (``_light_passes``);
+* ``loop_options()``: how a step loop is optimised while it compiles (numba's internals,
+  like the jit options ``KERNEL_OPTIONS``, are all in ``numba_internals.py``);
 * ``jitable(fn)`` makes a kernel and every package function it calls by name compilable from
   the generated loop (``numba.extending.register_jitable``); ``code_digest(fns)`` hashes their
   byte code, so a changed kernel means a new cache entry.
@@ -24,20 +22,16 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import types as pytypes
-from contextlib import contextmanager
 
 from numba import types
 from numba.extending import overload, overload_method, register_jitable
 
 from fmuloop.blocks import kernelops
 from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled.numba_internals import (  # noqa: F401 (public here)
+    KERNEL_OPTIONS, opt_level, optimisation)
 
-#: jit options of every kernel: IEEE semantics of numpy (1/0 = inf, no exception), and no
-#: reference counting (numba's NRT): kernels allocate nothing and get borrowed views, and the
-#: atomic incref/decref of every array taken from a tuple cost more than a small kernel
-KERNEL_OPTIONS = {"error_model": "numpy", "_nrt": False}
 _PACKAGE = "fmuloop."
 #: package functions with a numba implementation of their own (not compiled from Python)
 _OWN = {id(kernelops.copy_into), id(kernelops.dot_into), id(kernelops.clip_into),
@@ -192,77 +186,13 @@ def _flat_into(dst, off, a):
     return flat2
 
 
-#: numba's LLVM optimisation level for the step loop when NUMBA_OPT does not say
-LOOP_OPT = 2
-
-
-def opt_level() -> int:
-    """The optimisation level a step loop is compiled at (part of its cache key)."""
-    from numba.core import config
-    return int(config.OPT) if "NUMBA_OPT" in os.environ else LOOP_OPT
-
-
 #: the name numba gives the library of the generated loop: its function's
 LOOP_NAME = codegen.FUNCTION
 
 
-@contextmanager
 def loop_options():
-    """Compile at ``opt_level()``: numba reads ``config.OPT`` when it builds a pass manager
-    and leaves a value set in its config module alone (config.py); restored after. The
-    loop function's own passes: ``_light_passes``."""
-    from numba.core import config
-    old = config.OPT
-    config.OPT = type(old)(opt_level())
-    undo = _light_passes()
-    try:
-        yield
-    finally:
-        undo()
-        config.OPT = old
-
-
-def _light_passes():
-    """Run the function passes over the loop function at level 0; return what undoes this.
-
-    numba runs LLVM's function passes over every function it lowers, then links in what the
-    function calls and runs the module passes (inlining, then every function pass again) over
-    the whole. For the loop function, not yet inlined (dozens of kernel calls, each with its
-    flattened tuples of arrays), the first of those is a large share of the compile, mostly
-    SROA over the unpacked tuples, which the module passes do again after inlining. At level 0
-    a large loop compiles in about two thirds of the time and runs a few per cent slower. The
-    kernels' own passes and the loop's module passes stay at ``opt_level()``; nothing changes
-    what the code computes.
-
-    Wraps numba's private ``CPUCodeLibrary._optimize_functions`` (numba 0.68); a numba
-    without it keeps its own passes. The loop's library is recognised by its name, which numba
-    takes from the loop function's (``LOOP_NAME``)."""
-    from numba.core import codegen as numba_codegen, config
-    lib = getattr(numba_codegen, "CPUCodeLibrary", None)
-    name = "_optimize_functions"
-    functions = getattr(lib, name, None)
-    if not callable(functions):
-        return lambda: None
-    own = name in lib.__dict__
-
-    def optimize_functions(self, ll_module):
-        if self.name != LOOP_NAME:
-            return functions(self, ll_module)
-        level = config.OPT
-        config.OPT = type(level)(0)
-        try:
-            return functions(self, ll_module)
-        finally:
-            config.OPT = level
-
-    setattr(lib, name, optimize_functions)
-
-    def undo():
-        if own:
-            setattr(lib, name, functions)
-        else:
-            delattr(lib, name)
-    return undo
+    """The optimisation of a step loop while it compiles (``numba_internals.optimisation``)."""
+    return optimisation(LOOP_NAME)
 
 
 def failed(status) -> bool:

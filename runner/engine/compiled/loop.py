@@ -19,6 +19,7 @@ import numpy as np
 from fmuloop.blocks.kernels import KERNEL_VIEWS
 from fmuloop.errors import SolverError
 from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled.numba_internals import entry_point
 from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
 from fmuloop.runner.engine.solvers.registry import FIXED
@@ -103,8 +104,7 @@ class CompiledMaster(Master):
         them."""
         fn = self._chunk
         args = (0, 0, -1, self.t0, self.h, self.N, blocks, *self._static)
-        cres = fn.overloads.get(tuple(fn.typeof_pyval(a) for a in args))
-        return fn if cres is None else cres.entry_point
+        return entry_point(fn, args)
 
     # ------------------------------------------------------------------ run
     def _run(self) -> None:
