@@ -60,9 +60,11 @@ as *kernel functions* that both the interpreted master and the generated machine
       update(t, x, u, p, w)         accept(t, x, u, p, w)
 
   ``x``/``u``/``y``/``dx`` are the same tuples of views as for the methods. ``p`` is the
-  parameter tuple (floats, ints, C-contiguous float64 arrays, tuples of those; read only);
-  ``w`` the work tuple (everything the kernels may change: held discrete state, counters as
-  1-element arrays, scratch arrays, a ``numpy.random.Generator``). ``kernel_args()`` returns
+  parameter tuple (floats, ints, C-contiguous float64 arrays, tuples of those; read only),
+  best a ``typing.NamedTuple`` declared beside the kernels so that the block packs it by name
+  and the kernels read ``p.name`` (``blocks/observers.py``: ``ObserverParams``);
+  ``w`` the work tuple, named the same way (everything the kernels may change: held discrete
+  state, counters as 1-element arrays, scratch arrays, a ``numpy.random.Generator``). ``kernel_args()`` returns
   ``(p, w)`` after ``start()``: by default ``(self.kernel_params, self.kernel_work)``, which
   a block sets in ``__init__`` and/or ``start``. Held state lives in ``w`` and nowhere else,
   so the Python attributes see what compiled code did and vice versa (an attribute may name
@@ -74,7 +76,8 @@ as *kernel functions* that both the interpreted master and the generated machine
   (``q`` a name: unpack the view tuple first, ``q, dq = x``; in compiled code ``tolist`` is
   the array itself), NumPy ufuncs with a positional ``out`` (``np.add(a, b, out)``),
   ``copy_into(dst, src)`` and ``dot_into(A, x, out)`` of :mod:`fmuloop.blocks.kernelops`
-  instead of slice assignment and ``np.dot`` (slow in numba on tiny arrays),
+  (each with its NumPy and its numba form there) instead of slice assignment and ``np.dot``
+  (slow in numba on tiny arrays),
   ``sigmoid_into(x, out)`` (scipy.special.expit), and ``rng.standard_normal()``. It allocates
   nothing (in compiled code it runs without reference counting, so an allocation does not
   compile) and

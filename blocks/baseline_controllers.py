@@ -7,6 +7,8 @@ dissertation does not print its control law and no published form of it could be
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import (Kernels, as_gain_vector, as_sample_period, require_positive,
@@ -15,12 +17,35 @@ from .controllers import PDController, pd_controller_output
 from .kernelops import copy_into
 
 
+# ------------------------------------------------------------------ kernel data (named)
+class PIDParams(NamedTuple):
+    """``p`` of ``pid_controller``'s kernels: the PD law's parameters ``pd``, ``ki`` (2),
+    ``limited`` (0/1) with the limits ``lim`` (2), ``clamp`` (0/1: anti-windup), the sample
+    period ``T``."""
+
+    pd: tuple
+    ki: Any
+    limited: int
+    lim: Any
+    clamp: int
+    T: float
+
+
+class PIDWork(NamedTuple):
+    """``w``: the integral ``I`` = I_{k-1}, ``I_new`` = I_k of the current hit, and ``u``,
+    scratch of the law evaluated again at the update."""
+
+    I: Any
+    I_new: Any
+    u: Any
+
+
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def pid_law(u, out, p, w):
-    """u_k into ``out`` and I_k into ``w[1]`` from the inputs at a hit (I_{k-1} in ``w[0]``).
-    p = (PD parameters, (ki1, ki2), limited, (lim1, lim2), clamp, T)."""
-    pdp, ki, limited, lim, clamp, T = p
-    I, I_new = w[0], w[1]
+    """u_k into ``out`` and I_k into ``w.I_new`` from the inputs at a hit (I_{k-1} in ``w.I``;
+    ``PIDParams``, ``PIDWork``)."""
+    pdp, ki, limited, lim, clamp, T = p.pd, p.ki, p.limited, p.lim, p.clamp, p.T
+    I, I_new = w.I, w.I_new
     pd_controller_output(0.0, (), u, (out,), pdp, ())          # -Kp e - Kd (dq - dq_d)
     q, qd = u[0], u[2]
     for j in range(2):
@@ -43,8 +68,8 @@ def pid_controller_output(t, x, u, y, p, w):
 
 def pid_controller_update(t, x, u, p, w):
     """I_{k-1} <- I_k (the law evaluated again on the hit's inputs)."""
-    pid_law(u, w[2], p, w)
-    copy_into(w[0], w[1])
+    pid_law(u, w.u, p, w)
+    copy_into(w.I, w.I_new)
 
 
 class PIDController(PDController):
@@ -125,7 +150,8 @@ class PIDController(PDController):
         T = require_sample_period(self)
         self._I[:] = 0.0
         lim = (0.0, 0.0) if self._lim is None else self._lim
-        self.kernel_params = (self._pd_params, self._ki,
-                              int(self._lim is not None), lim, int(self._clamp), T)
-        self.kernel_work = (self._I, self._I_new, self._u)
+        self.kernel_params = PIDParams(pd=self._pd_params, ki=self._ki,
+                                       limited=int(self._lim is not None), lim=lim,
+                                       clamp=int(self._clamp), T=T)
+        self.kernel_work = PIDWork(I=self._I, I_new=self._I_new, u=self._u)
         return None

@@ -2,6 +2,8 @@
 chapter 3 (Figure 3-2)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import (Block, Kernels, Port, as_array, as_gain_vector, as_positive_floats,
@@ -26,6 +28,41 @@ def pd_controller_output(t, x, u, y, p, w):
     out[1] = -kp2 * (q2 - r2) - kd2 * (w2 - s2)
 
 
+class RiseParams(NamedTuple):
+    """``p`` of ``rise_controller``'s kernels, per joint 1, 2: the gains ``k``, ``alpha``
+    (``a``), ``k alpha_r`` (``kar``), ``beta1`` (``b``), the entries of A1, A2 (row major),
+    the robot's ``p1``, ``p2``, ``p3`` and the activation ``kind``."""
+
+    k1: float
+    k2: float
+    a1: float
+    a2: float
+    kar1: float
+    kar2: float
+    b1: float
+    b2: float
+    A1_11: float
+    A1_12: float
+    A1_21: float
+    A1_22: float
+    A2_11: float
+    A2_12: float
+    A2_21: float
+    A2_22: float
+    p1: float
+    p2: float
+    p3: float
+    kind: int
+
+
+class RiseWork(NamedTuple):
+    """``w``: scratch ``xi`` = V^T x_d (L), ``sig`` (L+1) and ``nn`` = W^T sigma (2)."""
+
+    xi: Any
+    sig: Any
+    nn: Any
+
+
 def rise_e2(xm, xd, a1, a2):
     """e2 = e1' + alpha e1 per joint, e1 = q - q_d, from x = [q; q'] and x_d."""
     q1, q2, dq1, dq2 = xm.tolist()
@@ -35,9 +72,10 @@ def rise_e2(xm, xd, a1, a2):
 
 def rise_controller_output(t, x, u, y, p, w):
     """u = M(x) {q_d'' - A1 q_d - A2 q_d' - W^T sigma(V^T x_d) - mu}, mu = k e2 + nu; u_nn."""
-    (k1, k2, a1, a2, kar1, kar2, b1, b2, A1_11, A1_12, A1_21, A1_22,
-     A2_11, A2_12, A2_21, A2_22, p1, p2, p3, kind) = p
-    xi, sig, nn = w
+    k1, k2, a1, a2, p1, p2, p3, kind = p.k1, p.k2, p.a1, p.a2, p.p1, p.p2, p.p3, p.kind
+    A1_11, A1_12, A1_21, A1_22 = p.A1_11, p.A1_12, p.A1_21, p.A1_22
+    A2_11, A2_12, A2_21, A2_22 = p.A2_11, p.A2_12, p.A2_21, p.A2_22
+    xi, sig, nn = w.xi, w.sig, w.nn
     xm, xd, ddqd, W, V = u
     yu, ynn = y
     dot_into(xd, V, xi)
@@ -64,7 +102,7 @@ def rise_controller_output(t, x, u, y, p, w):
 
 def rise_controller_derivative(t, x, u, dx, p, w):
     """nu' = k alpha_r e2 + beta1 sgn(e2), sgn(0) = 0."""
-    a1, a2, kar1, kar2, b1, b2 = p[2], p[3], p[4], p[5], p[6], p[7]
+    a1, a2, kar1, kar2, b1, b2 = p.a1, p.a2, p.kar1, p.kar2, p.b1, p.b2
     e21, e22 = rise_e2(u[0], u[1], a1, a2)
     dnu = dx[0]
     dnu[0] = kar1 * e21 + (b1 if e21 > 0.0 else (-b1 if e21 < 0.0 else 0.0))
@@ -212,11 +250,13 @@ class RISEController(Block):
         self.e2_0 = None if e2_0 is None else as_array(self, "e2_0", e2_0, (2,))
         self.p1, self.p2, self.p3 = as_positive_floats(self, p1=p1, p2=p2, p3=p3)
         # the kernels' parameter tuple and scratch (see rise_controller_output)
-        self.kernel_params = (*map(float, self.k), *map(float, self.alpha),
-                   *map(float, self.k * self.alpha_r), *map(float, self.beta1),
-                   *map(float, self.A1.ravel()), *map(float, self.A2.ravel()),
-                   self.p1, self.p2, self.p3, ACTIVATION_KIND[self.act.kind])
-        self.kernel_work = (np.empty(self.L), np.empty(self.L1), np.empty(2))
+        self.kernel_params = RiseParams(
+            *map(float, self.k), *map(float, self.alpha),
+            *map(float, self.k * self.alpha_r), *map(float, self.beta1),
+            *map(float, self.A1.ravel()), *map(float, self.A2.ravel()),
+            p1=self.p1, p2=self.p2, p3=self.p3, kind=ACTIVATION_KIND[self.act.kind])
+        self.kernel_work = RiseWork(xi=np.empty(self.L), sig=np.empty(self.L1),
+                                    nn=np.empty(2))
 
     def start(self, t0, rng):
         return {"nu": -self.k * (self.e2_0 if self.e2_0 is not None else 0.0)}

@@ -1,18 +1,38 @@
 """The predictor-PD output-feedback controller of Chapter 6 for an input-delayed plant (6-22)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array, as_count, as_gain_vector, require_positive
 from .kernelops import dot_into
 
 
+# ------------------------------------------------------------------ kernel data (named)
+class PredictorPDParams(NamedTuple):
+    """``p`` of ``predictor_pd_controller``: ``alpha``, ``K`` = k + alpha (n), ``B`` and
+    its inverse ``B_inv`` (n, n)."""
+
+    alpha: Any
+    K: Any
+    B: Any
+    B_inv: Any
+
+
+class PredictorPDWork(NamedTuple):
+    """``w``: scratch ``s`` = ehat' + alpha ehat and ``z`` = B u (n each)."""
+
+    s: Any
+    z: Any
+
+
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def predictor_pd_output(t, x, u, y, p, w):
     """u = -B^-1 K (ehat' + alpha ehat + B ez_past) / (1 + w K), ez = ez_past + w u (6-22).
-    p = (alpha, K, B, B^-1); w = (s, z) scratch."""
-    alpha, K, B, B_inv = p
-    s, z = w
+    ``PredictorPDParams``; ``w`` the scratch ``s``, ``z``."""
+    alpha, K, B, B_inv = p.alpha, p.K, p.B, p.B_inv
+    s, z = w.s, w.z
     xh, dxh, qd, dqd, past, wt = u
     uu, ez = y
     n = s.shape[0]
@@ -108,5 +128,6 @@ class PredictorPDController(Block):
         self.B = as_input_gain(self, B, self.n)
         self.B_inv = np.linalg.inv(self.B)
         self.K = self.k + self.alpha
-        self.kernel_params = (self.alpha, self.K, self.B, self.B_inv)
-        self.kernel_work = (np.empty(self.n), np.empty(self.n))
+        self.kernel_params = PredictorPDParams(alpha=self.alpha, K=self.K, B=self.B,
+                                               B_inv=self.B_inv)
+        self.kernel_work = PredictorPDWork(s=np.empty(self.n), z=np.empty(self.n))

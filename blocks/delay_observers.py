@@ -4,6 +4,8 @@ input term B u_tau and the filter feedback -(k + 3 alpha) eta of (6-10) in place
 g networks and v."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 
 from fmuloop.errors import ParameterError
 
@@ -17,12 +19,38 @@ from .observers import DNNObserver, dnn_observer_output
 _RENAMED = {"L_f": "L", "gamma_wf": "gamma_w", "gamma_vf": "gamma_v", "m": "n"}
 
 
+# ------------------------------------------------------------------ kernel data (named)
+class DelayObserverParams(NamedTuple):
+    """``p`` of ``delay_dnn_observer``'s kernels: order ``N`` (2), ``n``, the chain ``C``
+    (1, n), the input gain ``B``, ``c_eta`` = k + 3 alpha, ``alpha``, ``adapt`` (0/1) and
+    the network's layer ``f`` (nnkernels' lp)."""
+
+    N: int
+    n: int
+    C: Any
+    B: Any
+    c_eta: Any
+    alpha: Any
+    adapt: int
+    f: tuple
+
+
+class DelayObserverWork(NamedTuple):
+    """``w``: scratch ``xt``, ``e``, ``d``, ``tn`` and the layer's ``f``."""
+
+    xt: Any
+    e: Any
+    d: Any
+    tn: Any
+    f: tuple
+
+
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def delay_dnn_observer_derivative(t, x, u, dx, p, w):
     """(6-10), (6-11) (see ``DelayDNNObserver``): xhat' and the projected weight laws.
-    p = (2, n, C, B, k + 3 alpha, alpha, adapt, layer); w = (xt, e, d, tn, layer scratch)."""
-    n, B, c_eta, alpha, adapt, lp = p[1], p[3], p[4], p[5], p[6], p[7]
-    e, tn, lw = w[1], w[3], w[4]
+    ``DelayObserverParams``, ``DelayObserverWork``."""
+    n, B, c_eta, alpha, adapt, lp = p.n, p.B, p.c_eta, p.alpha, p.adapt, p.f
+    e, tn, lw = w.e, w.tn, w.f
     xh, W, V = x
     yy, ut, eta = u
     dxh, dW, dV = dx
@@ -118,9 +146,11 @@ class DelayDNNObserver(DNNObserver):
         self.B = as_input_gain(self, B, self.n)
         self.nw = self.Lf1 * self.n + self.nx * self.L_f
         self._c_eta = self.k + 3.0 * self.alpha            # (k + 3 alpha) of (6-10)
-        self.kernel_params = (2, self.n, self._C, self.B, self._c_eta, self.alpha,
-                              int(self.adapt), self._f.lp)
-        self.kernel_work = (self._xt, self._e, self._d, self._tn, self._f.lw)
+        self.kernel_params = DelayObserverParams(
+            N=2, n=self.n, C=self._C, B=self.B, c_eta=self._c_eta, alpha=self.alpha,
+            adapt=int(self.adapt), f=self._f.lp)
+        self.kernel_work = DelayObserverWork(xt=self._xt, e=self._e, d=self._d, tn=self._tn,
+                                             f=self._f.lw)
 
     _weights = ("W", "V")
     kernels = Kernels(output=dnn_observer_output, derivative=delay_dnn_observer_derivative)

@@ -6,15 +6,28 @@ its derivative kernel, which adds ``e`` to ``dp`` after ``dynamic_filter_derivat
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array, as_gain_vector, require_positive
 
 
+# ------------------------------------------------------------------ kernel data (named)
+class FilterParams(NamedTuple):
+    """``p`` of the dynamic filters: ``K`` = k + alpha, ``alpha``, and the coefficients of
+    (4-7) ``a_p`` = -(K + alpha), ``b_p`` = K^2 + 1 (n each)."""
+
+    K: Any
+    alpha: Any
+    a_p: Any
+    b_p: Any
+
+
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def dynamic_filter_output(t, x, u, y, p, w):
-    """eta = p - K xtilde (4-6), xtilde_f. p = (K, alpha, -(K + alpha), K^2 + 1)."""
-    K = p[0]
+    """eta = p - K xtilde (4-6), xtilde_f (``FilterParams``)."""
+    K = p.K
     pp, xf = x
     xt = u[0]
     eta, xf_out = y
@@ -25,7 +38,7 @@ def dynamic_filter_output(t, x, u, y, p, w):
 
 def dynamic_filter_derivative(t, x, u, dx, p, w):
     """p' (4-7) and xtilde_f' (4-8)."""
-    K, alpha, a_p, b_p = p
+    K, alpha, a_p, b_p = p.K, p.alpha, p.a_p, p.b_p
     pp, xf = x
     xt = u[0]
     dp, dxf = dx
@@ -106,7 +119,8 @@ class DynamicFilter(Block):
         self.K = self.k + self.alpha                    # k + alpha
         self._a_p = -(self.K + self.alpha)              # -(k + 2 alpha)
         self._b_p = self.K * self.K + 1.0               # (k + alpha)^2 + 1
-        self.kernel_params = (self.K, self.alpha, self._a_p, self._b_p)
+        self.kernel_params = FilterParams(K=self.K, alpha=self.alpha, a_p=self._a_p,
+                                          b_p=self._b_p)
 
     def start(self, t0, rng):
         x0 = self.xtilde0 if self.xtilde0 is not None else 0.0

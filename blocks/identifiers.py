@@ -1,6 +1,8 @@
 """DNN identifiers: the robust multi-layer dynamic neural network of chapter 3 (Figure 3-2)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import (Block, Kernels, Port, as_array, as_gain_vector, as_positive_floats,
@@ -23,6 +25,48 @@ def dnn_identifier_output(t, x, u, y, p, w):
     copy_into(yV, V)
 
 
+class IdentifierParams(NamedTuple):
+    """``p`` of ``dnn_identifier``'s kernels: the robust gain ``beta``, ``k`` used when
+    ``use_k`` (0/1), ``As``, the robot's ``p1``, ``p2``, ``p3``, the activation ``kind``,
+    the gains Gamma_w, Gamma_v as a number ``gws``/``gvs`` (0: the matrix ``Gw``/``Gv``) and
+    the projections' ``qw``, ``qv``."""
+
+    beta: Any
+    k: Any
+    use_k: int
+    As: Any
+    p1: float
+    p2: float
+    p3: float
+    kind: int
+    gws: float
+    Gw: Any
+    gvs: float
+    Gv: Any
+    qw: Any
+    qv: Any
+
+
+class IdentifierWork(NamedTuple):
+    """``w`` (scratch): ``xt``, ``tmp4`` (4), ``xi``, ``sig`` (L+1), ``f`` (2), ``we``
+    (L+1), ``xis``, ``d`` (L), ``tw`` (L+1, 2), ``tv`` (4, L), the activation's ``sc`` and
+    the projections' ``GW_w``, ``GW_v``."""
+
+    xt: Any
+    tmp4: Any
+    xi: Any
+    sig: Any
+    f: Any
+    we: Any
+    xis: Any
+    d: Any
+    tw: Any
+    tv: Any
+    sc: Any
+    GW_w: Any
+    GW_v: Any
+
+
 def gained_outer(a, b, g, G, tmp, out):
     """out = Gamma a b^T with Gamma = g I (a number g > 0) or the matrix G (g = 0; ``tmp``
     scratch of out's shape)."""
@@ -38,8 +82,10 @@ def gained_outer(a, b, g, G, tmp, out):
 def dnn_identifier_derivative(t, x, u, dx, p, w):
     """(3-2) with (3-11) (see ``DNNIdentifier``): xhat' and the projected weight laws.
     A gain given as one number ``gws``/``gvs`` (0: the matrix ``Gw``/``Gv`` instead)."""
-    beta, k, use_k, As, p1, p2, p3, kind, gws, Gw, gvs, Gv, qw, qv = p
-    xt, tmp4, xi, sig, f, we, xis, d, tw, tv, sc, GWw, GWv = w
+    beta, k, use_k, As, p1, p2, p3 = p.beta, p.k, p.use_k, p.As, p.p1, p.p2, p.p3
+    kind, gws, Gw, gvs, Gv, qw, qv = p.kind, p.gws, p.Gw, p.gvs, p.Gv, p.qw, p.qv
+    xt, tmp4, xi, sig, f, we, xis = w.xt, w.tmp4, w.xi, w.sig, w.f, w.we, w.xis
+    d, tw, tv, sc, GWw, GWv = w.d, w.tw, w.tv, w.sc, w.GW_w, w.GW_v
     xh, W, V = x
     xm, uu, xs = u
     dxh, dW, dV = dx
@@ -259,12 +305,14 @@ class DNNIdentifier(Block):
         self._d = np.empty(L)
         self._tw = np.empty((L1, 2))
         self._tv = np.empty((4, L))
-        self.kernel_params = (self.beta, self.k, int(self._use_k), self.As, self.p1, self.p2,
-                              self.p3, self.act.code, self._gw or 0.0, self.gamma_w,
-                              self._gv or 0.0, self.gamma_v, self.proj_w.q, self.proj_v.q)
-        self.kernel_work = (self._xt, self._tmp4, self._xi, self._sig, self._f, self._we,
-                            self._xis, self._d, self._tw, self._tv, self.act._s,
-                            self.proj_w.scratch, self.proj_v.scratch)
+        self.kernel_params = IdentifierParams(
+            beta=self.beta, k=self.k, use_k=int(self._use_k), As=self.As, p1=self.p1,
+            p2=self.p2, p3=self.p3, kind=self.act.code, gws=self._gw or 0.0, Gw=self.gamma_w,
+            gvs=self._gv or 0.0, Gv=self.gamma_v, qw=self.proj_w.q, qv=self.proj_v.q)
+        self.kernel_work = IdentifierWork(
+            xt=self._xt, tmp4=self._tmp4, xi=self._xi, sig=self._sig, f=self._f, we=self._we,
+            xis=self._xis, d=self._d, tw=self._tw, tv=self._tv, sc=self.act._s,
+            GW_w=self.proj_w.scratch, GW_v=self.proj_v.scratch)
 
     def start(self, t0, rng):
         lo, hi = self.weight_init

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .nnkernels import (ACTIVATION_KIND, PROJ_FULL, PROJ_IDENTITY, PROJ_ROWS, activation_into,
+from .nnkernels import (ACTIVATION_KIND, PROJ_FULL, PROJ_IDENTITY, PROJ_ROWS, LayerParams,
+                        LayerWork, activation_into,
                         activation_slope_into, layer_forward, layer_rates, layer_sigma,
                         project_rate)
 
@@ -209,9 +210,10 @@ class AdaptiveLayer:
         off = SmoothProjection(None)
         pw, pv = (self.proj_w, self.proj_v) if proj is not None else (off, off)
         #: the kernel forms (nnkernels.layer_*): parameters and scratch
-        self.lp = (self.act.code, _NO_MATRIX if gw is None else gw,
-                   _NO_MATRIX if gv is None else gv, pw.q, pv.q)
-        self.lw = (self.xi, self.s, self._sd, self._w, self.act._s, pw.scratch, pv.scratch)
+        self.lp = LayerParams(kind=self.act.code, gw=_NO_MATRIX if gw is None else gw,
+                              gv=_NO_MATRIX if gv is None else gv, qw=pw.q, qv=pv.q)
+        self.lw = LayerWork(xi=self.xi, s=self.s, sd=self._sd, wrow=self._w, GW=pw.scratch,
+                            GV=pv.scratch)
 
     def sigma(self, V: np.ndarray, z: np.ndarray) -> np.ndarray:
         """sigma(V^T z) (kept with xi = V^T z for ``rates``)."""

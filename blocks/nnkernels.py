@@ -7,17 +7,42 @@ the math is written once for both backends.
 choice of sigmoid or tanh is data (one compiled code for both). A projection is the tuple
 ``q = (on, bound^2, eps^2 + 2 eps bound, mode, G)`` with ``mode`` the metric of the gain:
 ``PROJ_IDENTITY`` (G unused), ``PROJ_ROWS`` (G an (r, 1) column scaling the rows) or
-``PROJ_FULL`` (G an (r, r) matrix). An adaptive layer is ``lp = (kind, gw, gv, qw, qv)`` (gw,
-gv the (r, 1) row scalings of the laws) with the scratch ``lw = (xi, s, sd, wrow, sc, GW,
-GV)``.
+``PROJ_FULL`` (G an (r, r) matrix). An adaptive layer is ``lp = LayerParams(kind, gw, gv,
+qw, qv)`` (gw, gv the (r, 1) row scalings of the laws) with the scratch ``lw =
+LayerWork(xi, s, sd, wrow, GW, GV)``.
 """
 from __future__ import annotations
+
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .kernelops import dot_into, inner, outer_rows_into, sigmoid_into, sub_scaled_into
 
 ACTIVATION_KIND = {"sigmoid": 0, "tanh": 1}
+
+
+class LayerParams(NamedTuple):
+    """An adaptive layer's parameters: the activation ``kind``, the laws' row scalings
+    ``gw``, ``gv`` ((r, 1) columns) and the projections ``qw``, ``qv`` of W and V."""
+
+    kind: int
+    gw: Any
+    gv: Any
+    qw: tuple
+    qv: tuple
+
+
+class LayerWork(NamedTuple):
+    """An adaptive layer's scratch: ``xi`` = V^T z, ``s`` = sigma(xi) (with its bias row),
+    ``sd`` = s'(xi), ``wrow``, and the projections' ``GW``, ``GV``."""
+
+    xi: Any
+    s: Any
+    sd: Any
+    wrow: Any
+    GW: Any
+    GV: Any
 PROJ_IDENTITY, PROJ_ROWS, PROJ_FULL = 0, 1, 2
 
 
@@ -79,23 +104,23 @@ def project_rate(W, tau, q, GW):
 
 
 def layer_sigma(V, z, lp, lw):
-    """xi = V^T z and s = sigma(xi) into the layer's scratch ``lw[0]``, ``lw[1]``."""
-    xi, s = lw[0], lw[1]
+    """xi = V^T z and s = sigma(xi) into the layer's scratch ``lw.xi``, ``lw.s``."""
+    xi, s = lw.xi, lw.s
     dot_into(z, V, xi)
-    activation_into(lp[0], xi, s)
+    activation_into(lp.kind, xi, s)
 
 
 def layer_forward(W, V, z, out, lp, lw):
     """out = W^T sigma(V^T z) (keeps xi, s for ``layer_rates``)."""
     layer_sigma(V, z, lp, lw)
-    dot_into(lw[1], W, out)
+    dot_into(lw.s, W, out)
 
 
 def layer_rates(W, V, z, e, dW, dV, lp, lw):
     """dW = proj[Gw s e^T], dV = proj[Gv z ((W[1:] e) * s'(xi))^T] at the xi, s of the last
     ``layer_sigma``/``layer_forward``."""
-    kind, gw, gv, qw, qv = lp
-    xi, s, sd, wrow, sc, GW, GV = lw
+    kind, gw, gv, qw, qv = lp.kind, lp.gw, lp.gv, lp.qw, lp.qv
+    s, sd, wrow, GW, GV = lw.s, lw.sd, lw.wrow, lw.GW, lw.GV
     outer_rows_into(s, e, gw, dW)
     project_rate(W, dW, qw, GW)
     dot_into(W[1:], e, wrow)

@@ -2,6 +2,8 @@
 (4-37)-(4-40). The two comparison observers of section 4.6 are in ``baseline_observers.py``."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array, as_gain_vector, as_int, require_positive
@@ -9,6 +11,58 @@ from .kernelops import copy_into, dot_into, flat_into, outer_rows_into, sgn
 from .nn import ACTIVATIONS, Activation, AdaptiveLayer, SmoothProjection, require_inside
 from .nnkernels import (activation_into, activation_slope_from, layer_forward, layer_rates,
                         project_rate)
+
+
+# ------------------------------------------------------------------ kernel data (named)
+class GNetworks(NamedTuple):
+    """The g networks' parameters: activation ``kind`` (nnkernels' code), the gains Gw_g,
+    Gv_g as row scalings ``gw`` (m (L_g+1), 1), ``gv`` (N n, 1), and the projections' ``qw``,
+    ``qv`` (nn.SmoothProjection)."""
+
+    kind: int
+    gw: Any
+    gv: Any
+    qw: Any
+    qv: Any
+
+
+class ObserverParams(NamedTuple):
+    """``p`` of ``dnn_observer``'s kernels: order ``N``, ``n``, the (4-40) chain ``C``
+    (N-1, n), inputs ``m``, the (4-12) gains ``c_eta`` = -(gamma K + 2 alpha), ``c_xt`` =
+    gamma - alpha^2 and ``beta1``, ``adapt`` (0/1), the f network's layer ``f``
+    (nnkernels' lp) and the g networks ``g``."""
+
+    N: int
+    n: int
+    C: Any
+    m: int
+    c_eta: Any
+    c_xt: Any
+    beta1: Any
+    adapt: int
+    f: tuple
+    g: GNetworks
+
+
+class ObserverWork(NamedTuple):
+    """``w`` of ``dnn_observer``'s kernels (scratch): ``xt`` (n), ``e`` = xt + xtilde_f (n),
+    ``d`` (the size of y), ``tn`` (n), the f layer's ``f`` (nnkernels' lw), the g networks'
+    ``xi_g`` (L_g), ``s_g`` (m, L_g+1), ``su_g`` (m (L_g+1)), ``sd_g`` (L_g), ``w_g``
+    (m (L_g+1)), ``w_gi`` (L_g) and their projections' scratch ``GW_g``, ``GV_g``."""
+
+    xt: Any
+    e: Any
+    d: Any
+    tn: Any
+    f: tuple
+    xi_g: Any
+    s_g: Any
+    su_g: Any
+    sd_g: Any
+    w_g: Any
+    w_gi: Any
+    GW_g: Any
+    GV_g: Any
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
@@ -39,14 +93,18 @@ def observer_estimates(x, yy, y, N, n, C, d):
 
 
 def dnn_observer_output(t, x, u, y, p, w):
-    """xhat, xhat1, dxhat, xtilde, weights. p = (N, n, C, ...); w = (xt, e, d, ...)."""
-    observer_estimates(x, u[0], y, p[0], p[1], p[2], w[2])
+    """xhat, xhat1, dxhat, xtilde, weights; ``p`` has ``N``, ``n``, ``C`` and ``w`` a ``d``
+    (``ObserverParams``, ``ObserverWork``; the OFB and delay observers' too)."""
+    observer_estimates(x, u[0], y, p.N, p.n, p.C, w.d)
 
 
 def dnn_observer_derivative(t, x, u, dx, p, w):
     """(4-9), (4-12), (4-18) (see ``DNNObserver``): xhat' and the projected weight laws."""
-    N, n, C, m, c_eta, c_xt, beta1, adapt, fp, gp = p
-    xt, e, d, tn, fw, xi_g, sg, sgu, sd_g, wg, wgi, sc_g, GWg, GVg = w
+    N, n, C, m, c_eta, c_xt, beta1 = p.N, p.n, p.C, p.m, p.c_eta, p.c_xt, p.beta1
+    adapt, fp, gp = p.adapt, p.f, p.g
+    xt, e, d, tn, fw = w.xt, w.e, w.d, w.tn, w.f
+    xi_g, sg, sgu, sd_g, wg, wgi, GWg, GVg = (w.xi_g, w.s_g, w.su_g, w.sd_g, w.w_g, w.w_gi,
+                                              w.GW_g, w.GV_g)
     xh, W_f, V_f, W_g, V_g = x
     yy, uu, eta, xf = u
     dxh, dW_f, dV_f, dW_g, dV_g = dx
@@ -57,7 +115,7 @@ def dnn_observer_derivative(t, x, u, dx, p, w):
     copy_into(dxh[:nx - n], xh[n:])
     acc = dxh[nx - n:]
     layer_forward(W_f, V_f, xh, acc, fp, fw)               # W_f^T sigma(V_f^T xhat)
-    kind = gp[0]
+    kind = gp.kind
     for i in range(m):                                     # sum_i W_gi^T sigma_gi u_i
         dot_into(xh, V_g[i * nx:(i + 1) * nx], xi_g)
         activation_into(kind, xi_g, sg[i])
@@ -75,7 +133,7 @@ def dnn_observer_derivative(t, x, u, dx, p, w):
         dV_g.fill(0.0)
         return
     layer_rates(W_f, V_f, xh, e, dW_f, dV_f, fp, fw)       # W_f', V_f'
-    gwg, gvg, qwg, qvg = gp[1], gp[2], gp[3], gp[4]
+    gwg, gvg, qwg, qvg = gp.gw, gp.gv, gp.qw, gp.qv
     outer_rows_into(sgu, e, gwg, dW_g)                     # W_gi' = proj[Gw sigma_gi u_i e^T]
     dot_into(W_g, e, wg)
     for i in range(m):                                     # V_gi' = proj[Gv xhat u_i ...]
@@ -242,14 +300,16 @@ class DNNObserver(Block):
         self._scratch(n)
         Lg = self.L_g
         act_g = Activation(Lg, activation)
-        self.kernel_params = (N, n, self._C, m, self._c_eta, self._c_xt, self.beta1,
-                              int(self.adapt), self._f.lp,
-                              (act_g.code, self.gwg, self.gvg, self._proj_wg.q,
-                               self._proj_vg.q))
-        self.kernel_work = (self._xt, self._e, self._d, self._tn, self._f.lw,
-                            np.empty(Lg), np.empty((m, Lg + 1)), np.empty(m * (Lg + 1)),
-                            np.empty(Lg), np.empty(self.mLg1), np.empty(Lg), act_g._s,
-                            self._proj_wg.scratch, self._proj_vg.scratch)
+        self.kernel_params = ObserverParams(
+            N=N, n=n, C=self._C, m=m, c_eta=self._c_eta, c_xt=self._c_xt, beta1=self.beta1,
+            adapt=int(self.adapt), f=self._f.lp,
+            g=GNetworks(kind=act_g.code, gw=self.gwg, gv=self.gvg, qw=self._proj_wg.q,
+                        qv=self._proj_vg.q))
+        self.kernel_work = ObserverWork(
+            xt=self._xt, e=self._e, d=self._d, tn=self._tn, f=self._f.lw, xi_g=np.empty(Lg),
+            s_g=np.empty((m, Lg + 1)), su_g=np.empty(m * (Lg + 1)), sd_g=np.empty(Lg),
+            w_g=np.empty(self.mLg1), w_gi=np.empty(Lg), GW_g=self._proj_wg.scratch,
+            GV_g=self._proj_vg.scratch)
 
     kernels = Kernels(output=dnn_observer_output, derivative=dnn_observer_derivative)
 

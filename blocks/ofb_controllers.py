@@ -1,6 +1,8 @@
 """The DNN observer-based output-feedback (OFB) tracking controller of chapter 5, (5-23)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_gain_vector, as_positive_floats, require_positive
@@ -12,12 +14,39 @@ from .plants import nominal_mass, nominal_mass_matrix
 SINGULAR_M = 1
 
 
+# ------------------------------------------------------------------ kernel data (named)
+class OFBControllerParams(NamedTuple):
+    """``p`` of ``ofb_controller``'s kernel, per joint 1, 2: the gains ``K``, ``K alpha``
+    (``Ka``), ``beta2`` (``b``), the nominal robot's ``p1``, ``p2``, ``p3`` and the
+    network's layer ``f`` (forward pass only)."""
+
+    K1: float
+    K2: float
+    Ka1: float
+    Ka2: float
+    b1: float
+    b2: float
+    p1: float
+    p2: float
+    p3: float
+    f: tuple
+
+
+class OFBControllerWork(NamedTuple):
+    """``w``: scratch ``zd`` = [x_d; x_d'] (4), ``nn`` = W^T sigma_d (2), the layer's ``f``."""
+
+    zd: Any
+    nn: Any
+    f: tuple
+
+
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def ofb_controller_output(t, x, u, y, p, w):
     """u = M(q) [x_d'' - W^T sigma_d - K (xhat' - x_d') - K alpha (xhat - x_d) - beta2 sgn(e +
     v)] (5-23) and u_nn = -M W^T sigma_d; SINGULAR_M where M(q) has no inverse."""
-    K1, K2, Ka1, Ka2, b1, b2, p1, p2, p3, lp = p
-    zd, nn, lw = w
+    K1, K2, Ka1, Ka2, b1, b2 = p.K1, p.K2, p.Ka1, p.Ka2, p.b1, p.b2
+    p1, p2, p3, lp = p.p1, p.p2, p.p3, p.f
+    zd, nn, lw = w.zd, w.nn, w.f
     yy, xd, dxd, ddxd, xh, v, W, V = u
     yu, ynn = y
     zd[0], zd[1] = xd[0], xd[1]
@@ -139,9 +168,10 @@ class OFBController(Block):
         self._net = AdaptiveLayer(self.L, activation, None, None, None)   # forward pass only
         self._zd = np.empty(4)
         self._nn = np.empty(2)
-        self.kernel_params = (self._K1, self._K2, self._Ka1, self._Ka2, self._b1, self._b2,
-                              self.p1, self.p2, self.p3, self._net.lp)
-        self.kernel_work = (self._zd, self._nn, self._net.lw)
+        self.kernel_params = OFBControllerParams(
+            K1=self._K1, K2=self._K2, Ka1=self._Ka1, Ka2=self._Ka2, b1=self._b1, b2=self._b2,
+            p1=self.p1, p2=self.p2, p3=self.p3, f=self._net.lp)
+        self.kernel_work = OFBControllerWork(zd=self._zd, nn=self._nn, f=self._net.lw)
 
     def output(self, t, x, u, y):
         """The kernel; where M(q) is singular, the error naming p1 and the measured q2."""

@@ -7,6 +7,8 @@ driven by the desired trajectory: it subclasses :class:`DNNObserver` and shares 
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Kernels, Port, as_array, as_int, as_positive_floats
@@ -20,11 +22,40 @@ from .plants import nominal_mass, nominal_mass_matrix
 SINGULAR_M = 1
 
 
+# ------------------------------------------------------------------ kernel data (named)
+class OFBObserverParams(NamedTuple):
+    """``p`` of ``dnn_ofb_observer``'s kernels: order ``N`` (2), ``n``, the chain ``C``
+    (1, n), ``c_eta`` = -(k + 3 alpha), ``beta1``, ``adapt`` (0/1), the nominal robot's
+    ``p1``, ``p2``, ``p3`` and the network's layer ``f`` (nnkernels' lp)."""
+
+    N: int
+    n: int
+    C: Any
+    c_eta: Any
+    beta1: Any
+    adapt: int
+    p1: float
+    p2: float
+    p3: float
+    f: tuple
+
+
+class OFBObserverWork(NamedTuple):
+    """``w``: scratch ``xt``, ``E``, ``d``, ``tn`` (n), ``zd`` (N n) and the layer's ``f``."""
+
+    xt: Any
+    E: Any
+    d: Any
+    tn: Any
+    zd: Any
+    f: tuple
+
+
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def dnn_ofb_observer_output(t, x, u, y, p, w):
     """The DNN observer's estimates, e = x - x_d (5-4), W_hat, V_hat.
-    p = (N, n, C, ...), w = (xt, E, d, ...) as for ``dnn_observer_output``."""
-    observer_estimates(x, u[0], y, p[0], p[1], p[2], w[2])
+    ``OFBObserverParams``, ``OFBObserverWork``."""
+    observer_estimates(x, u[0], y, p.N, p.n, p.C, w.d)
     yy, xd = u[0], u[4]
     e = y[5]
     for i in range(e.shape[0]):
@@ -36,8 +67,8 @@ def dnn_ofb_observer_output(t, x, u, y, p, w):
 def dnn_ofb_observer_derivative(t, x, u, dx, p, w):
     """(5-8) and the weight laws (5-9) (see ``DNNOFBObserver``); SINGULAR_M where the
     nominal M(q) has no inverse."""
-    N, n, C, c_eta, beta1, adapt, p1, p2, p3, lp = p
-    xt, E, d, tn, zd, lw = w
+    c_eta, beta1, adapt, p1, p2, p3, lp = p.c_eta, p.beta1, p.adapt, p.p1, p.p2, p.p3, p.f
+    xt, E, zd, lw = w.xt, w.E, w.zd, w.f
     xh, W, V = x
     yy, uu, eta, v, xd, dxd = u
     dxh, dW, dV = dx
@@ -177,9 +208,11 @@ class DNNOFBObserver(DNNObserver):
         self._scratch(n)
         self._E = np.empty(n)
         self._zd = np.empty(self.nx)
-        self.kernel_params = (2, n, self._C, self._c_eta, self.beta1, int(self.adapt), self.p1,
-                              self.p2, self.p3, self._f.lp)
-        self.kernel_work = (self._xt, self._E, self._d, self._tn, self._zd, self._f.lw)
+        self.kernel_params = OFBObserverParams(
+            N=2, n=n, C=self._C, c_eta=self._c_eta, beta1=self.beta1, adapt=int(self.adapt),
+            p1=self.p1, p2=self.p2, p3=self.p3, f=self._f.lp)
+        self.kernel_work = OFBObserverWork(xt=self._xt, E=self._E, d=self._d, tn=self._tn,
+                                           zd=self._zd, f=self._f.lw)
 
     def _proj_parts(self, w: dict) -> list:
         return [w["W_f"], w["V_f"]]

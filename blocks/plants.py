@@ -1,6 +1,8 @@
 """Plant models: the two-link revolute robot of (3-43), (4-41)/(4-42) and (6-52)."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import math
 
 
@@ -30,9 +32,22 @@ def two_link_robot_output(t, x, u, y, p, w):
     ydq[1] = dq2
 
 
+class RobotParams(NamedTuple):
+    """``p`` of ``two_link_robot``'s kernels: the inertia parameters ``p1``, ``p2``, ``p3``,
+    viscous ``fd1``, ``fd2`` and Coulomb ``fs1``, ``fs2`` friction per joint."""
+
+    p1: float
+    p2: float
+    p3: float
+    fd1: float
+    fd2: float
+    fs1: float
+    fs2: float
+
+
 def two_link_robot_derivative(t, x, u, dx, p, w):
     """q'' = M(q)^-1 (u - tau_d - Vm(q, q') q' - Fd q' - Fs tanh(q')), (3-43)."""
-    p1, p2, p3, fd1, fd2, fs1, fs2 = p
+    p1, p2, p3, fd1, fd2, fs1, fs2 = p.p1, p.p2, p.p3, p.fd1, p.fd2, p.fs1, p.fs2
     q, dq = x
     uu, td = u
     q1, q2 = q.tolist()
@@ -128,8 +143,8 @@ class TwoLinkRobot(Block):
         require_positive(self, "fs", self.fs, strict=False)
         self.q0 = as_array(self, "q0", q0, (2,))
         self.dq0 = as_array(self, "dq0", dq0, (2,))
-        self.kernel_params = (self.p1, self.p2, self.p3, *map(float, self.fd),
-                              *map(float, self.fs))
+        self.kernel_params = RobotParams(self.p1, self.p2, self.p3, *map(float, self.fd),
+                                         *map(float, self.fs))
 
     def start(self, t0, rng):
         return {"q": self.q0, "dq": self.dq0}
