@@ -1,10 +1,16 @@
 """Array operations for kernels (see :mod:`fmuloop.blocks.base`) that CPython and numba each
-do fastest in their own way: here the NumPy form CPython runs; the compiled backend gives numba
-plain loops for them (``runner/engine/compiled/jit.py``), since numba's generic slice
-assignment, ``np.clip`` and its BLAS ``np.dot`` cost more than the arithmetic on the tiny
-arrays of a block diagram, and array expressions allocate (which compiled kernels may not).
+do fastest in their own way, both forms side by side: ``op`` is the NumPy form CPython runs,
+``_op_numba`` the numba form, plain loops (numba's generic slice assignment, ``np.clip`` and
+its BLAS ``np.dot`` cost more than the arithmetic on the tiny arrays of a block diagram, and
+array expressions allocate, which compiled kernels may not). A numba form is a function of
+the argument *types* (``.ndim``) returning the implementation, as numba's ``overload`` takes
+it; ``NUMBA_FORMS`` pairs them and the compiled backend registers them
+(``runner/engine/compiled/jit.py``). Nothing here imports numba. A new operation is its two
+forms here and its entry in ``NUMBA_FORMS``.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -12,6 +18,21 @@ import numpy as np
 def copy_into(dst, src) -> None:
     """dst[...] = src for arrays of the same shape (1-D or 2-D) that do not overlap."""
     dst[...] = src
+
+
+def _copy_into_numba(dst, src):
+    """numba: ``copy_into`` as plain loops (typed by the arguments' ranks)."""
+    if dst.ndim == 1:
+        def copy1(dst, src):
+            for i in range(dst.shape[0]):
+                dst[i] = src[i]
+        return copy1
+    if dst.ndim == 2:
+        def copy2(dst, src):
+            for i in range(dst.shape[0]):
+                for j in range(dst.shape[1]):
+                    dst[i, j] = src[i, j]
+        return copy2
 
 
 _expit = None
@@ -26,30 +47,121 @@ def sigmoid_into(x, out) -> None:
     _expit(x, out)
 
 
+def _sigmoid_into_numba(x, out):
+    """numba: ``sigmoid_into`` as plain loops (typed by the arguments' ranks)."""
+    def impl(x, out):
+        for i in range(x.size):
+            v = x[i]
+            if v >= 0.0:
+                out[i] = 1.0 / (1.0 + math.exp(-v))
+            else:
+                e = math.exp(v)
+                out[i] = e / (1.0 + e)
+    return impl
+
+
 def clip_into(x, lower, upper, out) -> None:
     """out = min(max(x, lower), upper) elementwise (1-D; a NaN passes through)."""
     np.maximum(x, lower, out=out)
     np.minimum(out, upper, out=out)
+
+def _clip_into_numba(x, lower, upper, out):
+    """numba: ``clip_into`` as plain loops (typed by the arguments' ranks)."""
+    def impl(x, lower, upper, out):
+        for i in range(x.shape[0]):
+            v = x[i]
+            lo, hi = lower[i], upper[i]
+            out[i] = lo if v < lo else (hi if v > hi else v)
+    return impl
 
 
 def dot_into(a, b, out) -> None:
     """out = a @ b for a matrix and a vector (either order) or two matrices."""
     np.dot(a, b, out)
 
+def _dot_into_numba(a, b, out):
+    """numba: ``dot_into`` as plain loops (typed by the arguments' ranks)."""
+    if a.ndim == 2 and b.ndim == 1:
+        def matvec(a, b, out):
+            for i in range(a.shape[0]):
+                s = 0.0
+                for j in range(a.shape[1]):
+                    s += a[i, j] * b[j]
+                out[i] = s
+        return matvec
+    if a.ndim == 1 and b.ndim == 2:
+        def vecmat(a, b, out):
+            for j in range(b.shape[1]):
+                s = 0.0
+                for i in range(b.shape[0]):
+                    s += a[i] * b[i, j]
+                out[j] = s
+        return vecmat
+    if a.ndim == 2 and b.ndim == 2:
+        def matmat(a, b, out):
+            for i in range(a.shape[0]):
+                for k in range(b.shape[1]):
+                    s = 0.0
+                    for j in range(a.shape[1]):
+                        s += a[i, j] * b[j, k]
+                    out[i, k] = s
+        return matmat
+
 
 def inner(a, b) -> float:
     """sum(a * b) over all elements of two arrays of the same shape (1-D or 2-D)."""
     return float(np.vdot(a, b))
+
+def _inner_numba(a, b):
+    """numba: ``inner`` as plain loops (typed by the arguments' ranks)."""
+    if a.ndim == 1:
+        def inner1(a, b):
+            s = 0.0
+            for i in range(a.shape[0]):
+                s += a[i] * b[i]
+            return s
+        return inner1
+
+    def inner2(a, b):
+        s = 0.0
+        for i in range(a.shape[0]):
+            for j in range(a.shape[1]):
+                s += a[i, j] * b[i, j]
+        return s
+    return inner2
 
 
 def sub_scaled_into(y, c, x) -> None:
     """y -= c * x for a float c and arrays of the same shape (1-D or 2-D)."""
     y -= c * x
 
+def _sub_scaled_into_numba(y, c, x):
+    """numba: ``sub_scaled_into`` as plain loops (typed by the arguments' ranks)."""
+    if y.ndim == 1:
+        def sub1(y, c, x):
+            for i in range(y.shape[0]):
+                y[i] -= c * x[i]
+        return sub1
+
+    def sub2(y, c, x):
+        for i in range(y.shape[0]):
+            for j in range(y.shape[1]):
+                y[i, j] -= c * x[i, j]
+    return sub2
+
 
 def outer_into(a, b, out) -> None:
     """out = a b^T for vectors a (r,), b (c,) and out (r, c)."""
     np.multiply(a.reshape(-1, 1), b, out)
+
+def _outer_into_numba(a, b, out):
+    """numba: ``outer_into`` as plain loops (typed by the arguments' ranks)."""
+    def impl(a, b, out):
+        for i in range(a.shape[0]):
+            ai = a[i]
+            for j in range(b.shape[0]):
+                out[i, j] = ai * b[j]
+    return impl
 
 
 def outer_rows_into(a, b, g, out) -> None:
@@ -58,6 +170,15 @@ def outer_rows_into(a, b, g, out) -> None:
     np.multiply(a.reshape(-1, 1), b, out)
     np.multiply(out, g, out)
 
+def _outer_rows_into_numba(a, b, g, out):
+    """numba: ``outer_rows_into`` as plain loops (typed by the arguments' ranks)."""
+    def impl(a, b, g, out):
+        for i in range(a.shape[0]):
+            ai, gi = a[i], g[i, 0]
+            for j in range(b.shape[0]):
+                out[i, j] = (ai * b[j]) * gi
+    return impl
+
 
 def flat_into(dst, off: int, a) -> int:
     """dst[off:off + a.size] = a in C order (a 1-D or 2-D); returns off + a.size."""
@@ -65,7 +186,41 @@ def flat_into(dst, off: int, a) -> int:
     dst[off:end] = a.reshape(-1)
     return end
 
+def _flat_into_numba(dst, off, a):
+    """numba: ``flat_into`` as plain loops (typed by the arguments' ranks)."""
+    if a.ndim == 1:
+        def flat1(dst, off, a):
+            for i in range(a.shape[0]):
+                dst[off + i] = a[i]
+            return off + a.shape[0]
+        return flat1
+
+    def flat2(dst, off, a):
+        k = off
+        for i in range(a.shape[0]):
+            for j in range(a.shape[1]):
+                dst[k] = a[i, j]
+                k += 1
+        return k
+    return flat2
+
 
 def sgn(v: float) -> float:
     """sign(v): 1, -1, 0 for 0 and NaN for NaN (as ``np.sign``)."""
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0 * v)
+
+
+#: the numba form of each operation: a function of the argument types (numba's
+#: ``overload``) that returns the implementation; the compiled backend registers them
+#: (``runner/engine/compiled/jit.py``), CPython runs the NumPy forms above
+NUMBA_FORMS = {
+    sigmoid_into: _sigmoid_into_numba,
+    copy_into: _copy_into_numba,
+    clip_into: _clip_into_numba,
+    dot_into: _dot_into_numba,
+    inner: _inner_numba,
+    sub_scaled_into: _sub_scaled_into_numba,
+    outer_into: _outer_into_numba,
+    outer_rows_into: _outer_rows_into_numba,
+    flat_into: _flat_into_numba,
+}

@@ -4,12 +4,9 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 
 * ``ndarray.tolist()`` is the array itself in compiled code, so ``q1, q2 = q.tolist()`` (fast
   plain floats in CPython) unpacks the array there;
-* ``blocks.kernelops.sigmoid_into(x, out)`` (``scipy.special.expit`` in CPython), the
-  overflow-free logistic function, elementwise;
-* ``blocks.kernelops.copy_into`` / ``dot_into`` / ``clip_into`` / ``inner`` /
-  ``sub_scaled_into`` / ``outer_into`` / ``outer_rows_into`` / ``flat_into`` as plain loops
-  (numba's slice assignment, BLAS dot and clip are slow on tiny arrays; array expressions
-  allocate);
+* the array operations of ``blocks.kernelops`` (``copy_into``, ``dot_into``, ``sigmoid_into``,
+  ...): their numba forms, which sit beside their NumPy forms there (``NUMBA_FORMS``), are
+  registered with ``numba.extending.overload``;
 * ``failed(status)``: ``False`` for a kernel that returns nothing, ``status != 0`` for one
   that returns an int (the generated loop checks every call with it);
 * ``loop_options()``: how a step loop is optimised while it compiles (numba's internals,
@@ -21,7 +18,6 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 from __future__ import annotations
 
 import hashlib
-import math
 import types as pytypes
 
 from numba import types
@@ -33,11 +29,9 @@ from fmuloop.runner.engine.compiled.numba_internals import (  # noqa: F401 (publ
     KERNEL_OPTIONS, opt_level, optimisation)
 
 _PACKAGE = "fmuloop."
-#: package functions with a numba implementation of their own (not compiled from Python)
-_OWN = {id(kernelops.copy_into), id(kernelops.dot_into), id(kernelops.clip_into),
-        id(kernelops.inner), id(kernelops.sub_scaled_into), id(kernelops.outer_into),
-        id(kernelops.flat_into), id(kernelops.outer_rows_into),
-        id(kernelops.sigmoid_into)}
+#: package functions with a numba implementation of their own (not compiled from Python):
+#: the array operations, whose numba forms sit beside their NumPy forms in blocks/kernelops.py
+_OWN = {id(fn) for fn in kernelops.NUMBA_FORMS}
 _registered: set[int] = set(_OWN)
 
 
@@ -46,144 +40,8 @@ def _tolist(a):
     return lambda a: a
 
 
-@overload(kernelops.sigmoid_into, jit_options=KERNEL_OPTIONS)
-def _sigmoid_into(x, out):
-    def impl(x, out):
-        for i in range(x.size):
-            v = x[i]
-            if v >= 0.0:
-                out[i] = 1.0 / (1.0 + math.exp(-v))
-            else:
-                e = math.exp(v)
-                out[i] = e / (1.0 + e)
-    return impl
-
-
-@overload(kernelops.copy_into, jit_options=KERNEL_OPTIONS)
-def _copy_into(dst, src):
-    if dst.ndim == 1:
-        def copy1(dst, src):
-            for i in range(dst.shape[0]):
-                dst[i] = src[i]
-        return copy1
-    if dst.ndim == 2:
-        def copy2(dst, src):
-            for i in range(dst.shape[0]):
-                for j in range(dst.shape[1]):
-                    dst[i, j] = src[i, j]
-        return copy2
-
-
-@overload(kernelops.clip_into, jit_options=KERNEL_OPTIONS)
-def _clip_into(x, lower, upper, out):
-    def impl(x, lower, upper, out):
-        for i in range(x.shape[0]):
-            v = x[i]
-            lo, hi = lower[i], upper[i]
-            out[i] = lo if v < lo else (hi if v > hi else v)
-    return impl
-
-
-@overload(kernelops.dot_into, jit_options=KERNEL_OPTIONS)
-def _dot_into(a, b, out):
-    if a.ndim == 2 and b.ndim == 1:
-        def matvec(a, b, out):
-            for i in range(a.shape[0]):
-                s = 0.0
-                for j in range(a.shape[1]):
-                    s += a[i, j] * b[j]
-                out[i] = s
-        return matvec
-    if a.ndim == 1 and b.ndim == 2:
-        def vecmat(a, b, out):
-            for j in range(b.shape[1]):
-                s = 0.0
-                for i in range(b.shape[0]):
-                    s += a[i] * b[i, j]
-                out[j] = s
-        return vecmat
-    if a.ndim == 2 and b.ndim == 2:
-        def matmat(a, b, out):
-            for i in range(a.shape[0]):
-                for k in range(b.shape[1]):
-                    s = 0.0
-                    for j in range(a.shape[1]):
-                        s += a[i, j] * b[j, k]
-                    out[i, k] = s
-        return matmat
-
-
-@overload(kernelops.inner, jit_options=KERNEL_OPTIONS)
-def _inner(a, b):
-    if a.ndim == 1:
-        def inner1(a, b):
-            s = 0.0
-            for i in range(a.shape[0]):
-                s += a[i] * b[i]
-            return s
-        return inner1
-
-    def inner2(a, b):
-        s = 0.0
-        for i in range(a.shape[0]):
-            for j in range(a.shape[1]):
-                s += a[i, j] * b[i, j]
-        return s
-    return inner2
-
-
-@overload(kernelops.sub_scaled_into, jit_options=KERNEL_OPTIONS)
-def _sub_scaled_into(y, c, x):
-    if y.ndim == 1:
-        def sub1(y, c, x):
-            for i in range(y.shape[0]):
-                y[i] -= c * x[i]
-        return sub1
-
-    def sub2(y, c, x):
-        for i in range(y.shape[0]):
-            for j in range(y.shape[1]):
-                y[i, j] -= c * x[i, j]
-    return sub2
-
-
-@overload(kernelops.outer_into, jit_options=KERNEL_OPTIONS)
-def _outer_into(a, b, out):
-    def impl(a, b, out):
-        for i in range(a.shape[0]):
-            ai = a[i]
-            for j in range(b.shape[0]):
-                out[i, j] = ai * b[j]
-    return impl
-
-
-@overload(kernelops.outer_rows_into, jit_options=KERNEL_OPTIONS)
-def _outer_rows_into(a, b, g, out):
-    def impl(a, b, g, out):
-        for i in range(a.shape[0]):
-            ai, gi = a[i], g[i, 0]
-            for j in range(b.shape[0]):
-                out[i, j] = (ai * b[j]) * gi
-    return impl
-
-
-@overload(kernelops.flat_into, jit_options=KERNEL_OPTIONS)
-def _flat_into(dst, off, a):
-    if a.ndim == 1:
-        def flat1(dst, off, a):
-            for i in range(a.shape[0]):
-                dst[off + i] = a[i]
-            return off + a.shape[0]
-        return flat1
-
-    def flat2(dst, off, a):
-        k = off
-        for i in range(a.shape[0]):
-            for j in range(a.shape[1]):
-                dst[k] = a[i, j]
-                k += 1
-        return k
-    return flat2
+for _fn, _form in kernelops.NUMBA_FORMS.items():
+    overload(_fn, jit_options=KERNEL_OPTIONS)(_form)
 
 
 #: the name numba gives the library of the generated loop: its function's
