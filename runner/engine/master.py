@@ -42,6 +42,7 @@ from fmuloop.runner.engine.graph import Plan
 from fmuloop.runner.engine.grid import whole_steps
 from fmuloop.runner.engine.progress import Progress  # noqa: F401 (re-exported)
 from fmuloop.runner.engine.solvers.registry import make_solver
+from fmuloop.runner.engine import step
 from fmuloop.runner.engine.stepping import Stepping
 
 _MAX_PATTERN = 20000
@@ -120,7 +121,7 @@ class Master(Stepping):
         self.progress = progress
         self.t = self.t0
         self.n = 0
-        visits = plan.visits or tuple(plan.slots)
+        visits = tuple(step.output_visits(plan))
         self._visits = visits
         self._events = [s for s in plan.slots if getattr(s.blk, "has_events", True) and (
             s.blk.n_event_indicators > 0
@@ -144,18 +145,19 @@ class Master(Stepping):
 
     def _build_passes(self) -> None:
         """The calls of every pass (after ``start``: kernels get the blocks' ``(p, w)``)."""
-        sampled = [s for s in self.plan.slots if s.sampled]
+        plan = self.plan
+        sampled = step.sampled_slots(plan)
         calls = self._calls
         out = {id(s): calls(s, "output", s.x, s.u, s.y) for s in self._visits}
-        self._cont_out = tuple(c for s in self._visits if not s.sampled for c in out[id(s)])
-        self._derivs = tuple(c for s in self.plan.slots if s.x and not s.sampled
+        self._cont_out = tuple(c for s in step.stage_visits(plan) for c in out[id(s)])
+        self._derivs = tuple(c for s in step.derivative_slots(plan)
                              for c in calls(s, "derivative", s.x, s.u, s.dx))
         passes, updates = [], []
         for k in range(self._L):
             hit = {id(s) for s in sampled if k % s.period_steps == 0}
             passes.append(tuple(c for s in self._visits if not s.sampled or id(s) in hit
                                 for c in out[id(s)]))
-            updates.append(tuple(c for s in self.plan.slots if s.sampled and id(s) in hit
+            updates.append(tuple(c for s in sampled if id(s) in hit
                                  for c in calls(s, "update", s.x, s.u)))
         self._passes, self._updates = tuple(passes), tuple(updates)
         self._has_sampled = bool(sampled)
@@ -172,7 +174,7 @@ class Master(Stepping):
                 compiled[key] = straight_line(calls)
             return compiled[key]
         self._run_pass = tuple(once(p) for p in self._passes)
-        accepting = tuple(c for s in self.plan.slots if has_method(s.blk, "accept")
+        accepting = tuple(c for s in step.accepting_slots(plan, _accepts)
                           for c in self._calls(s, "accept", s.x, s.u))
         self._run_accept = straight_line(accepting) if accepting else None
         self._run_updates = tuple(once(u) if u else None for u in self._updates)
@@ -239,48 +241,14 @@ class Master(Stepping):
 
     def _run(self) -> None:
         plan, h, t0, N = self.plan, self.h, self.t0, self.N
-        run_pass, run_updates, L = self._run_pass, self._run_updates, self._L
-        run_accept = self._run_accept
-        solver, on_record = self.solver, self.on_record
-        values = plan.values
-        zeros = np.zeros(values.size)
-        dot = np.dot
-        has_events, has_sampled = bool(self._events), self._has_sampled
-        isfinite = math.isfinite
-        progress = self.progress
-        tick = max(1, N // 200)
         self._initialize(t0)
-        if has_events:
+        if self._events:
             self._eval_outputs(t0)
             self._update_indicators(t0)
-        n = 0
-        while True:
-            t = t0 + n * h
-            self.t, self.n = t, n
-            run_pass[n % L](t)
-            # one reduction checks the new states and the signals: NaN * 0 and Inf * 0 are NaN
-            if not isfinite(dot(values, zeros)):
-                self._raise_nonfinite(t)
-            on_record(n, t)
-            if n == N:
-                break
-            if run_accept is not None:
-                run_accept(t)
-            if has_sampled:
-                ups = run_updates[n % L]
-                if ups is not None:
-                    ups(t)
-                    solver.made_jump()
-                    if has_events:
-                        self._eval_outputs(t)
-                        self._update_indicators(t)
-            if has_events:
-                self._advance_with_events(t, h)
-            else:
-                solver.step(t, h, True)
-            n += 1
-            if progress is not None and n % tick == 0:
-                progress(t + h)
+        _grid_loop(self, t0, h, N, self._L, self._run_pass, self._run_updates,
+                   self._run_accept, self.solver, self.on_record, plan.values,
+                   np.zeros(plan.values.size), bool(self._events), self._has_sampled,
+                   self.progress, max(1, N // 200))
 
     def _initialize(self, t0: float) -> None:
         """The passes at t0 that run the blocks' ``initialize`` hooks (states from initial
@@ -411,3 +379,66 @@ def hit_pattern_length(plan: Plan) -> int:
         raise SolverError(f"sample periods need a hit pattern of {L} steps; choose periods "
                           "with a smaller common multiple")
     return L
+
+
+def _accepts(blk) -> bool:
+    return has_method(blk, "accept")
+
+
+#: the code of each phase of ``step.GRID_STEP`` in the interpreted loop (``_grid_loop``)
+_PHASE_CODE = {
+    step.OUTPUTS: """\
+run_pass[n % L](t)""",
+    # one reduction checks the new states and the signals: NaN * 0 and Inf * 0 are NaN
+    step.CHECK: """\
+if not isfinite(dot(values, zeros)):
+    self._raise_nonfinite(t)""",
+    step.RECORD: """\
+on_record(n, t)
+if n == N:
+    break""",
+    step.ACCEPT: """\
+if run_accept is not None:
+    run_accept(t)""",
+    step.UPDATES: """\
+if has_sampled:
+    ups = run_updates[n % L]
+    if ups is not None:
+        ups(t)
+        solver.made_jump()
+        if has_events:
+            self._eval_outputs(t)
+            self._update_indicators(t)""",
+    step.SOLVE: """\
+if has_events:
+    self._advance_with_events(t, h)
+else:
+    solver.step(t, h, True)""",
+}
+
+
+def grid_loop_source() -> str:
+    """The interpreted master's time loop: the phases of ``step.GRID_STEP`` in order, one
+    snippet each (``_PHASE_CODE``), between the grid time and the step count."""
+    body = "".join("        " + line + "\n" for phase in step.GRID_STEP
+                   for line in _PHASE_CODE[phase].splitlines())
+    return ("def grid_loop(self, t0, h, N, L, run_pass, run_updates, run_accept, solver,\n"
+            "              on_record, values, zeros, has_events, has_sampled, progress, tick,\n"
+            "              isfinite=math.isfinite, dot=np.dot):\n"
+            "    n = 0\n"
+            "    while True:\n"
+            "        t = t0 + n * h\n"
+            "        self.t, self.n = t, n\n"
+            + body +
+            "        n += 1\n"
+            "        if progress is not None and n % tick == 0:\n"
+            "            progress(t + h)\n")
+
+
+def _compile_grid_loop():
+    env = {"math": math, "np": np}
+    exec(compile(grid_loop_source(), "<fmuloop grid step>", "exec"), env)
+    return env["grid_loop"]
+
+
+_grid_loop = _compile_grid_loop()

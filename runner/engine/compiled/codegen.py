@@ -1,7 +1,8 @@
 """Generate the source of one diagram's compiled step loop (numba) from its plan.
 
 The generated ``chunk`` function runs grid steps ``n .. n_end`` exactly as the interpreted
-master does (master.py): at ``t_n`` the outputs in visit order (a sampled block only when
+master does, both following the one description of a step (``runner/engine/step.py``): at
+``t_n`` the outputs in visit order (a sampled block only when
 ``n % period == 0``, else held), one finiteness check of ``values`` = [signals, states], one
 row of logged values into ``buf``, the ``accept`` kernels, the sampled ``update`` kernels at
 their hits, then one step of the explicit Runge-Kutta tableau (stage 0 reuses the outputs at
@@ -37,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fmuloop.blocks.kernels import KERNEL_VIEWS, kernel_functions
+from fmuloop.runner.engine import step
 from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
 
 DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
@@ -184,14 +186,22 @@ class _Source:
 
 
 def generate(plan) -> LoopSource:
-    """The loop of ``plan`` (see the module docstring)."""
+    """The loop of ``plan`` (see the module docstring): the phases of ``step.GRID_STEP`` in
+    order, one emitter each (``_PHASES``); the phases before ``accept`` run only when the loop
+    is not resuming after an accepting block's Python method."""
     slots = plan.slots
     index = {id(s): i for i, s in enumerate(slots)}
-    visits = [index[id(s)] for s in (plan.visits or slots)]
     w = _Source(plan)
-    cont = [i for i in visits if not slots[i].sampled]
-    derivs = [i for i, s in enumerate(slots) if s.x and not s.sampled]
-    w.out.accepting = [i for i, s in enumerate(slots) if kernel_functions(s.blk, "accept")]
+    w.out.accepting = [index[id(s)] for s in step.accepting_slots(
+        plan, lambda blk: bool(kernel_functions(blk, "accept")))]
+    phases = {step.OUTPUTS: lambda: _outputs(w, [index[id(s)] for s in step.output_visits(plan)]),
+              step.CHECK: lambda: _check(w),
+              step.RECORD: lambda: _record(w),
+              step.ACCEPT: lambda: _accept(w),
+              step.UPDATES: lambda: _updates(w, [index[id(s)] for s in step.sampled_slots(plan)]),
+              step.SOLVE: lambda: _solve(w, [index[id(s)] for s in step.stage_visits(plan)],
+                                         [index[id(s)] for s in step.derivative_slots(plan)])}
+    resumable = step.GRID_STEP.index(step.ACCEPT)
 
     w("# no reference counting in the loop (see numba_internals.py): the caller owns the")
     w("# arguments")
@@ -209,37 +219,15 @@ def generate(plan) -> LoopSource:
     w("t = t0 + n * h")
     w("if resume < 0:")
     w.depth = 3
-    w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
-    for i in visits:
-        w.call(i, "output", "t", None)
-    w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
-    w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
-    w("bad = 0")
-    w("for i in range(nv):")
-    w("    bad |= (bits[i] & EXPONENT) == EXPONENT")
-    w("if bad:")
-    w("    return n, r, NONFINITE, -1, t")
-    w("buf[r, 0] = t")
-    w("for i in range(ni):")
-    w("    buf[r, i + 1] = values[idx[i]]")
-    w("r += 1")
-    w("if n == N:")
-    w("    return n + 1, r, DONE, -1, t")
+    for phase in step.GRID_STEP[:resumable]:
+        phases[phase]()
     w("a = 0")
     w.depth = 2
     w("else:                                    # resume after accepting block resume - 1")
     w("    a = resume")
     w("    resume = -1")
-    for j, i in enumerate(w.out.accepting):
-        w(f"if a <= {j}:")
-        w.depth += 1
-        w.call(i, "accept", "t", None, f"n, r, SERVICE, {j}, t")
-        w.depth -= 1
-    for i in range(len(slots)):
-        if slots[i].sampled:
-            w.call(i, "update", "t", None)
-    if plan.X.size:
-        _solver_step(w, cont, derivs)
+    for phase in step.GRID_STEP[resumable:]:
+        phases[phase]()
     w("n += 1")
     w.depth = 1
     w("return n, r, MORE, -1, t")
@@ -250,6 +238,50 @@ def generate(plan) -> LoopSource:
     w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
     return w.out
+
+
+# ------------------------------------------------------------------ the phases (step.py)
+def _outputs(w: _Source, visits: list[int]) -> None:
+    w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
+    for i in visits:
+        w.call(i, "output", "t", None)
+
+
+def _check(w: _Source) -> None:
+    w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
+    w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
+    w("bad = 0")
+    w("for i in range(nv):")
+    w("    bad |= (bits[i] & EXPONENT) == EXPONENT")
+    w("if bad:")
+    w("    return n, r, NONFINITE, -1, t")
+
+
+def _record(w: _Source) -> None:
+    w("buf[r, 0] = t")
+    w("for i in range(ni):")
+    w("    buf[r, i + 1] = values[idx[i]]")
+    w("r += 1")
+    w("if n == N:")
+    w("    return n + 1, r, DONE, -1, t")
+
+
+def _accept(w: _Source) -> None:
+    for j, i in enumerate(w.out.accepting):
+        w(f"if a <= {j}:")
+        w.depth += 1
+        w.call(i, "accept", "t", None, f"n, r, SERVICE, {j}, t")
+        w.depth -= 1
+
+
+def _updates(w: _Source, sampled: list[int]) -> None:
+    for i in sampled:
+        w.call(i, "update", "t", None)
+
+
+def _solve(w: _Source, cont: list[int], derivs: list[int]) -> None:
+    if w.plan.X.size:
+        _solver_step(w, cont, derivs)
 
 
 def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
