@@ -13,7 +13,8 @@
     fmuloop fmu info FILE.fmu
     fmuloop fmu build NAME|DIR [-o OUT] [--fmi 2|3|all]
     fmuloop linearize DIAGRAM --inputs REF... --outputs REF... [--at T] [--dt DT] [-o FILE]
-    fmuloop ssp import SYSTEM.ssp -o DIAGRAM.yaml [--step S] [--stop-time T]
+    fmuloop ssp import SYSTEM.ssp|.ssd|OspSystemStructure.xml|FOLDER -o DIAGRAM.yaml [--step S]
+                [--stop-time T] [--overwrite] [--max-mb N]
     fmuloop export DIAGRAM --outputs BLOCK.PORT ... [--inputs BLOCK.PORT ...]
                    [--params BLOCK.PARAM ...] -o NAME.fmu
 
@@ -91,15 +92,21 @@ def _parser() -> argparse.ArgumentParser:
     linearize_cli.add_parser(diagram_cmd)
 
     sp = sub.add_parser("ssp", help="SSP tools")
-    ssub = sp.add_subparsers(dest="ssp_cmd", required=True)
-    si = ssub.add_parser("import", help="write an SSP 1.0 system as a diagram of fmu blocks "
-                                        "(FMUs extracted next to it)")
-    si.add_argument("ssp", help="the .ssp file")
+    ssub = sp.add_subparsers(dest="ssp_cmd", required=True, parser_class=_Parser)
+    si = ssub.add_parser("import", help="write an SSP system (or an OSP system structure) as a "
+                                        "diagram of fmu blocks (its FMUs copied next to it)")
+    si.add_argument("ssp", metavar="SOURCE", help="an .ssp archive, an .ssd file, an "
+                    "OspSystemStructure.xml (FMUs where its sources say), or a folder holding "
+                    "SystemStructure.ssd or OspSystemStructure.xml")
     si.add_argument("-o", "--output", required=True, help="diagram YAML file to write")
-    si.add_argument("--step", type=float, help="communication step in s (SSP 1.0 has none; "
-                                               "default: the components' default experiment)")
-    si.add_argument("--stop-time", type=float, help="stop time in s (default: the SSD's "
-                                                    "DefaultExperiment, else 1)")
+    si.add_argument("--step", type=float, help="communication step in s (default: the file's "
+                    "step annotation or BaseStepSize, else the components' default step)")
+    si.add_argument("--stop-time", type=float, help="stop time in s (default: the file's "
+                                                    "DefaultExperiment or EndTime, else start + 1)")
+    si.add_argument("--overwrite", action="store_true", help="replace the diagram and FMU files "
+                    "if they exist (never through a symbolic link)")
+    si.add_argument("--max-mb", type=float, default=None, metavar="N",
+                    help="largest FMU copied out of the source, in MB (default 2048)")
     e = diagram_cmd("export", "export a diagram (or the part computing --outputs) as an FMI 2.0 "
                               "co-simulation FMU built with PythonFMU")
     e.add_argument("--outputs", nargs="+", required=True, metavar="BLOCK.PORT",
@@ -234,12 +241,19 @@ def _linearize(a) -> int:
 
 
 def _ssp(a) -> int:
-    from fmuloop.runner.app.ssp import import_ssp
+    from fmuloop.runner.app.ssp import import_system
+    from fmuloop.runner.app.ssp.container import MAX_COPY_MB
 
-    diagram, fmus = import_ssp(a.ssp, a.output, step=a.step, stop_time=a.stop_time)
-    for f in fmus:
+    max_mb = MAX_COPY_MB if a.max_mb is None else a.max_mb
+    if not max_mb > 0:
+        raise FmuloopError(f"--max-mb must be a positive number of MB, got {a.max_mb}")
+    r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
+                      overwrite=a.overwrite, max_mb=max_mb)
+    for note in r.notes:
+        print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)
+    for f in r.fmus:
         print(f"extracted {f}")
-    print(f"wrote {diagram} (run it: fmuloop run {diagram})")
+    print(f"wrote {r.diagram} (run it: fmuloop run {r.diagram})")
     return 0
 
 

@@ -37,17 +37,36 @@ def test_fmus(tmp_path_factory) -> dict:
     return typed_fmus_module().build_all(tmp_path_factory.mktemp("test_fmus"))
 
 
-def typed_fmus_module():
-    """tests/fmus/typed_fmus.py as a module (the tests run with --import-mode=importlib)."""
+@pytest.fixture(scope="session")
+def ssp_fmus(tmp_path_factory) -> dict:
+    """The FMUs of the SSP/OSP import tests (``ssp_systems.py``: lag, lag_degc, lag_k,
+    lag_mm, add2; FMI 2.0, ME + CS), built once per session from C: {name: Path}."""
+    systems = helper_module("ssp_systems.py")
+    return systems.build_ssp_fmus(tmp_path_factory.mktemp("ssp_fmus"),
+                                  typed_fmus_module().build_test_fmu)
+
+
+@pytest.fixture(scope="session")
+def ssp_kit():
+    """``ssp_systems.py`` as a module: the SSD/OSP text builders of the import tests."""
+    return helper_module("ssp_systems.py")
+
+
+def helper_module(file: str):
+    """A helper module of tests/fmus/ by file name (the tests run with --import-mode=importlib)."""
     import importlib.util
     import sys
     from pathlib import Path
 
-    name = "fmuloop_tests_typed_fmus"
+    name = "fmuloop_tests_" + file.removesuffix(".py")
     if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(
-            "typed_fmus.py"))
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(file))
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod
         spec.loader.exec_module(mod)
     return sys.modules[name]
+
+
+def typed_fmus_module():
+    """tests/fmus/typed_fmus.py as a module."""
+    return helper_module("typed_fmus.py")

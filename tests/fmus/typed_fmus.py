@@ -6,8 +6,9 @@ with the harness of ``csrc/`` (FMI 2.0 or 3.0 wrapper), and zips the FMU (ME + C
 A spec: ``name``, ``source`` (the model .c in csrc/), ``variables`` (dicts with ``name``,
 ``type`` (FMI 3 names; Float64/Int32 become Real/Integer in FMI 2), ``causality``,
 ``variability``, optional ``start``, ``shape`` (FMI 3 arrays), ``depends`` (names),
-``derivative`` (of which state), ``declaredType``), optional ``enums`` {type: [(item, value)]},
-``resources`` {file: text} and ``extra_binaries`` (fake binaries of other platforms).
+``derivative`` (of which state), ``declaredType``, ``unit``), optional ``enums`` {type:
+[(item, value)]}, ``units`` {name: BaseUnit attributes} (UnitDefinitions), ``resources``
+{file: text} and ``extra_binaries`` (fake binaries of other platforms).
 """
 from __future__ import annotations
 
@@ -108,6 +109,11 @@ def _model_description(spec: dict, V: list[dict], version: str, token: str) -> b
                      {"needsCompletedIntegratorStep": "false"}))
     ET.SubElement(root, "CoSimulation", modelIdentifier=name,
                   canHandleVariableCommunicationStepSize="true")
+    if spec.get("units"):
+        ud = ET.SubElement(root, "UnitDefinitions")
+        for uname, base in spec["units"].items():
+            ET.SubElement(ET.SubElement(ud, "Unit", name=uname), "BaseUnit",
+                          {k: str(x) for k, x in base.items()})
     if spec.get("enums"):
         td = ET.SubElement(root, "TypeDefinitions")
         for tname, items in spec["enums"].items():
@@ -137,6 +143,8 @@ def _model_description(spec: dict, V: list[dict], version: str, token: str) -> b
         va = {}
         if v.get("declaredType"):
             va["declaredType"] = v["declaredType"]
+        if v.get("unit"):
+            va["unit"] = v["unit"]
         if "start" in v and t not in ("String", "Binary") or ("start" in v and version == "2.0"):
             va["start"] = _start_text(v, version)
         if v.get("derivative"):

@@ -1,0 +1,312 @@
+"""``fmuloop ssp import`` of SSP systems written as OMSimulator and libcosim write them (zips of
+an .ssd and FMUs built from C in the session, ``ssp_systems.py``): nested systems, parameter
+bindings at both levels (the higher one wins), .ssm mappings, LinearTransformation and unit
+conversion, OSP step annotations, unconnected outputs, a one-component system. Each imports
+and runs as it is; where fmpy's ``simulate_ssp`` reads the system the run equals it, where it
+does not (it ignores transformations, units and bindings) the logged signals obey the exact
+relation the connection states.
+
+fmpy labels the values after the step [t_k, t_k+1] with t_k, fmuloop with t_k+1, and fmpy
+feeds every input 0.0 before its first step where fmuloop (like libcosim and OMSimulator)
+feeds the outputs at the start time: the systems compared with fmpy start from zero outputs.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from fmuloop.runner.app.cli import main
+
+
+def do_import(ssp, diagram, *args, capsys=None) -> tuple[int, str]:
+    rc = main(["ssp", "import", str(ssp), "-o", str(diagram), *args])
+    err = capsys.readouterr().err if capsys is not None else ""
+    return rc, err
+
+
+def run(diagram, out) -> dict:
+    assert main(["run", str(diagram), "--out", str(out), "--no-plots", "--set",
+                 "simulation.format=npz"]) == 0
+    with np.load(out / "signals.npz") as z:
+        return {k: z[k][:, 0] if z[k].ndim == 2 else z[k] for k in z.files}
+
+
+def fmpy_run(ssp, stop, step, params: dict):
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+    ps = ParameterSet(parameters=[Parameter(name=n, type="Real", value=v)
+                                  for n, v in params.items()])
+    return simulate_ssp(str(ssp), stop_time=stop, step_size=step, parameter_set=ps)
+
+
+def assert_equals_fmpy(ref, sig, pairs: dict, tol=1e-12) -> float:
+    """Largest relative difference over ``{fmpy name: fmuloop column}``, checked <= tol."""
+    n = min(len(ref), len(sig["t"]) - 1)
+    np.testing.assert_allclose(ref["time"][:n], sig["t"][:n], rtol=0, atol=1e-12)
+    worst = 0.0
+    for a, b in pairs.items():
+        scale = max(1.0, float(np.max(np.abs(ref[a][:n]))))
+        d = float(np.max(np.abs(ref[a][:n] - sig[b][1:n + 1]))) / scale
+        assert d <= tol, (a, d)
+        worst = max(worst, d)
+    return worst
+
+
+def nested_ssd(k, root_params: str, comp_params: str = "") -> str:
+    """root { src (lag), sub { filt (lag), add (add2) } }: src.x -> sub.uin -> filt.u and
+    add.u2, filt.x -> add.u1, add.y -> sub.yout -> the root's output y."""
+    sub = k.system(
+        "sub",
+        k.component("filt", "lag", k.connectors(("u", "input"), ("x", "output")))
+        + k.component("add", "add2", k.connectors(("u1", "input"), ("u2", "input"),
+                                                  ("y", "output"), ("k1_out", "output"))
+                      + comp_params),
+        k.connection("uin", "filt.u") + k.connection("filt.x", "add.u1")
+        + k.connection("uin", "add.u2") + k.connection("add.y", "yout"),
+        body=k.connectors(("uin", "input"), ("yout", "output")))
+    return k.ssd(k.system(
+        "root", k.component("src", "lag", k.connectors(("x", "output"))
+                            + k.binding("resources/src.ssv")) + sub,
+        k.connection("src.x", "sub.uin") + k.connection("sub.yout", "y"),
+        body=k.connectors(("y", "output")) + root_params, annotations=k.oms_step(0.01)))
+
+
+def test_nested_system_with_parameters_at_both_levels_equals_fmpy(ssp_fmus, ssp_kit, tmp_path,
+                                                                   capsys):
+    """Flattened with the path in the block names; the root's .ssv (addP.k1 = -200, as in
+    OMSimulator's toplevelparameter test) wins over the component's own inline 10."""
+    k = ssp_kit
+    ssp = k.zip_ssp(tmp_path / "nested.ssp",
+                    nested_ssd(k, k.binding("resources/root.ssv"),
+                               k.inline(("k1", 10), ("k2", 20))),
+                    {"lag": ssp_fmus["lag"], "add2": ssp_fmus["add2"]},
+                    {"resources/src.ssv": k.ssv_file(("u", 1.0), ("k", 2.0)),
+                     "resources/root.ssv": k.ssv_file(("sub.add.k1", -200))})
+    diagram = tmp_path / "imp" / "nested.yaml"
+    assert do_import(ssp, diagram, capsys=capsys) == (0, "")
+    d = yaml.safe_load(diagram.read_text())
+    assert set(d["blocks"]) == {"src", "sub__filt", "sub__add"}
+    assert d["blocks"]["sub__add"]["start"] == {"k1": -200.0, "k2": 20.0}
+    assert d["blocks"]["src"]["start"] == {"u": 1.0, "k": 2.0}
+    assert d["connections"] == ["src.x -> sub__filt.u", "sub__filt.x -> sub__add.u1",
+                                "src.x -> sub__add.u2"]
+    assert d["simulation"]["step"] == 0.01 and d["simulation"]["stop_time"] == 1.0
+    sig = run(diagram, tmp_path / "run")
+    assert np.all(sig["sub__add.k1_out"] == -200.0)
+    ref = fmpy_run(ssp, 1.0, 0.01, {"src.u": 1.0, "src.k": 2.0, "sub.add.k1": -200.0,
+                                    "sub.add.k2": 20.0})
+    assert_equals_fmpy(ref, sig, {"src.x": "src.x", "sub.filt.x": "sub__filt.x",
+                                  "sub.add.y": "sub__add.y", "sub.yout": "sub__add.y"})
+    assert abs(sig["sub__add.y"][-1]) > 100            # the loop moves
+
+
+def test_one_level_precedence_later_binding_wins_and_prefix(ssp_fmus, ssp_kit, tmp_path):
+    k = ssp_kit
+    root = ("<ssd:ParameterBindings>"
+            '<ssd:ParameterBinding source="resources/a.ssv" prefix="sub.add."/>'
+            '<ssd:ParameterBinding source="resources/b.ssv"/></ssd:ParameterBindings>')
+    ssp = k.zip_ssp(tmp_path / "p.ssp", nested_ssd(k, root),
+                    {"lag": ssp_fmus["lag"], "add2": ssp_fmus["add2"]},
+                    {"resources/src.ssv": k.ssv_file(("u", 1.0)),
+                     "resources/a.ssv": k.ssv_file(("k1", 3), ("k2", 4)),
+                     "resources/b.ssv": k.ssv_file(("sub.add.k2", 5), ("nothing.here", 1))})
+    diagram = tmp_path / "p.yaml"
+    assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
+    d = yaml.safe_load(diagram.read_text())
+    assert d["blocks"]["sub__add"]["start"] == {"k1": 3.0, "k2": 5.0}
+    assert "1 parameter(s) of the binding at p.ssp: SystemStructure.ssd line 2 name no " \
+           "variable or connector of the root system and are ignored, as SSP allows: " \
+           "'nothing.here'" in diagram.read_text()
+
+
+def test_linear_transformations_and_unit_conversions_are_gain_and_offset(ssp_fmus, ssp_kit,
+                                                                        tmp_path):
+    """src.x (degC) drives: a K input (+273.15), a unitless input through factor 2 offset 1,
+    a K input with suppressUnitConversion (unchanged), a K input through both (the conversion
+    first), and, through a subsystem connector declared in degF, a K input (degC -> degF ->
+    K). Each y = u (k = 1, bias = 0) read one step later equals the map of src.x exactly."""
+    k = ssp_kit
+    lagc = k.connectors(("u", "input"), ("y", "output"))
+    sub = k.system("sub", k.component("d5", "lag_k", lagc), k.connection("tin", "d5.u"),
+                   body=k.connectors(("tin", "input", "degF")))
+    ssd = k.ssd(k.system(
+        "root",
+        k.component("src", "lag_degc", k.connectors(("x", "output"))
+                    + k.inline(("u", 50.0), ("tau", 0.2)))
+        + k.component("d1", "lag_k", lagc) + k.component("d2", "lag", lagc)
+        + k.component("d3", "lag_k", lagc) + k.component("d4", "lag_k", lagc) + sub,
+        k.connection("src.x", "d1.u") + k.connection("src.x", "d2.u", k.lt(2, 1))
+        + k.connection("src.x", "d3.u", attrs=' suppressUnitConversion="true"')
+        + k.connection("src.x", "d4.u", k.lt(factor=2, offset=1))
+        + k.connection("src.x", "sub.tin"), annotations=k.oms_step(0.01)),
+        units=k.unit_defs(degF={"K": 1, "factor": 5 / 9, "offset": 459.67 * 5 / 9}))
+    ssp = k.zip_ssp(tmp_path / "lt.ssp", ssd, {"lag_degc": ssp_fmus["lag_degc"],
+                                                "lag_k": ssp_fmus["lag_k"],
+                                                "lag": ssp_fmus["lag"]})
+    diagram = tmp_path / "lt.yaml"
+    assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
+    d = yaml.safe_load(diagram.read_text())
+    b = d["blocks"]
+    assert b["d1__u__offset"]["params"]["value"] == pytest.approx(273.15, rel=1e-15)
+    assert "d1__u__gain" not in b and "d3__u__gain" not in b and "d3__u__offset" not in b
+    assert (b["d2__u__gain"]["params"]["k"], b["d2__u__offset"]["params"]["value"]) == (2, 1)
+    assert b["d4__u__gain"]["params"]["k"] == 2
+    assert b["d4__u__offset"]["params"]["value"] == pytest.approx(2 * 273.15 + 1, rel=1e-15)
+    assert b["sub__d5__u__offset"]["params"]["value"] == pytest.approx(273.15, rel=1e-13)
+    assert "src.x -> d3.u" in d["connections"]
+    sig = run(diagram, tmp_path / "run")
+    x = sig["src.x"]
+    assert x[-1] > 40
+    maps = {"d1.y": lambda v: v + 273.15, "d2.y": lambda v: 2 * v + 1, "d3.y": lambda v: v,
+            "d4.y": lambda v: 2 * (v + 273.15) + 1, "sub__d5.y": lambda v: v + 273.15}
+    for col, f in maps.items():
+        np.testing.assert_allclose(sig[col][1:], f(x[:-1]), rtol=1e-13, atol=0, err_msg=col)
+        np.testing.assert_allclose(sig[col][0], f(x[0]), rtol=1e-13)
+
+
+def test_parameter_mapping_with_transformations_and_parameter_units(ssp_fmus, ssp_kit,
+                                                                     tmp_path):
+    """An .ssm (OMSimulator's LinearTransformation3: k = 4 v + 5) on the root's binding, an
+    inline mapping on a component's, a Boolean mapping, and a parameter in degC for a K
+    variable (converted)."""
+    k = ssp_kit
+    ssm = ('<?xml version="1.0" encoding="UTF-8"?>\n<ssm:ParameterMapping '
+           f'{k.NS} version="1.0">'
+           '<ssm:MappingEntry source="mapped_k" target="a.k">'
+           '<ssc:LinearTransformation factor="4" offset="5"/></ssm:MappingEntry>'
+           '<ssm:MappingEntry source="t0" target="a.x0"/>'
+           '<ssm:MappingEntry source="t0" target="b.x0" suppressUnitConversion="true"/>'
+           "</ssm:ParameterMapping>")
+    inline_map = ("<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+                  + k.values(("gain", 3.0)) + "</ssd:ParameterValues><ssd:ParameterMapping>"
+                  "<ssm:ParameterMapping version=\"1.0\"><ssm:MappingEntry source=\"gain\" "
+                  'target="k"><ssc:LinearTransformation offset="0.5"/></ssm:MappingEntry>'
+                  "</ssm:ParameterMapping></ssd:ParameterMapping></ssd:ParameterBinding>"
+                  "</ssd:ParameterBindings>")
+    ssd = k.ssd(k.system(
+        "root", k.component("a", "lag_k", k.connectors(("x", "output"), ("k_out", "output")))
+        + k.component("b", "lag_k", k.connectors(("x", "output")))
+        + k.component("c", "lag", k.connectors(("k_out", "output")) + inline_map),
+        body=k.binding("resources/p.ssv", "resources/p.ssm"), annotations=k.oms_step(0.1)),
+        k.experiment(0, 0.5))
+    units = '<ssv:Units><ssc:Unit name="degC"><ssc:BaseUnit K="1" offset="273.15"/>' \
+            "</ssc:Unit></ssv:Units>"
+    ssp = k.zip_ssp(tmp_path / "m.ssp", ssd, {"lag_k": ssp_fmus["lag_k"], "lag": ssp_fmus["lag"]},
+                    {"resources/p.ssv": k.ssv_file(("mapped_k", 2.0), ("t0", 20.0, "degC"),
+                                                   ("a.k", 99.0), units=units),
+                     "resources/p.ssm": ssm})
+    diagram = tmp_path / "m.yaml"
+    assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
+    b = yaml.safe_load(diagram.read_text())["blocks"]
+    assert b["a"]["start"] == {"k": 13.0, "x0": pytest.approx(293.15, rel=1e-15)}
+    assert b["b"]["start"] == {"x0": 20.0}
+    assert b["c"]["start"] == {"k": 3.5}
+    sig = run(diagram, tmp_path / "run")
+    assert sig["a.k_out"][0] == 13.0 and sig["c.k_out"][0] == 3.5
+    assert sig["a.x"][0] == pytest.approx(293.15, rel=1e-15) and sig["b.x"][0] == 20.0
+
+
+def test_osp_annotations_base_step_and_step_hints(ssp_fmus, ssp_kit, tmp_path, capsys):
+    """libcosim's demo layout: no component type, osp:FixedStepAlgorithm baseStepSize 1e-4
+    (the FMUs' default step is 1e-3) and a stop time of 2e-4 (not a whole number of 1e-3
+    steps); osp:StepSizeHint 3.1e-4 becomes a step of 3 base steps, with a note. Equal to
+    fmpy at the base step (its components all step at it) for the components without a
+    hint."""
+    k = ssp_kit
+    hint = ('<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
+            '<osp:StepSizeHint value="3.1e-4"/></ssc:Annotation></ssd:Annotations>')
+    ssd = k.ssd(k.system(
+        "demo", k.component("src", "lag", k.connectors(("x", "output"))
+                            + k.inline(("u", 1.0), ("tau", 1e-3)), style="osp")
+        + k.component("dst", "lag", k.connectors(("u", "input"), ("x", "output")), style="osp")
+        + k.component("slow", "lag", k.connectors(("u", "input"), ("x", "output")) + hint,
+                      style="osp"),
+        k.connection("src.x", "dst.u") + k.connection("src.x", "slow.u")),
+        k.experiment(0.0, 2e-3, k.osp_step(1e-4)))
+    ssp = k.zip_ssp(tmp_path / "demo.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    diagram = tmp_path / "demo.yaml"
+    rc, err = do_import(ssp, diagram, capsys=capsys)
+    assert rc == 0
+    assert err == ("fmuloop: note: component 'slow': its step 0.00031 s is not a whole number "
+                   "of communication steps of 0.0001 s; it steps every 3 of them (0.0003 s), "
+                   "as libcosim does\n")
+    d = yaml.safe_load(diagram.read_text())
+    assert d["simulation"]["step"] == 1e-4 and d["simulation"]["stop_time"] == 2e-3
+    assert d["blocks"]["slow"]["step"] == pytest.approx(3e-4, rel=1e-15)
+    assert "step" not in d["blocks"]["dst"]
+    text = diagram.read_text()
+    assert "# - the communication step: the file's osp:FixedStepAlgorithm baseStepSize " \
+           "(demo.ssp: SystemStructure.ssd line 2) (0.0001 s)" in text
+    assert "# - the stop time: the file's DefaultExperiment stopTime" in text
+    sig = run(diagram, tmp_path / "run")
+    assert len(sig["t"]) == 21
+    # slow steps every 3 base steps: x changes only at t = 0.6, 0.9, ... ms (its first step,
+    # from 0 to 0.3 ms, has the input src.x(0) = 0)
+    steps = np.flatnonzero(np.diff(sig["slow.x"])) + 1
+    assert list(steps) == [6, 9, 12, 15, 18]
+    ref = fmpy_run(ssp, 2e-3, 1e-4, {"src.u": 1.0, "src.tau": 1e-3})
+    assert_equals_fmpy(ref, sig, {"src.x": "src.x", "dst.x": "dst.x"})
+
+
+def test_one_component_system_logs_its_unconnected_outputs(ssp_fmus, ssp_kit, tmp_path):
+    k = ssp_kit
+    ssd = k.ssd(k.system("one", k.component(
+        "only", "lag", k.connectors(("u", "input"), ("x", "output"), ("y", "output"))
+        + k.inline(("u", 2.0))), annotations=k.oms_step(0.05)), k.experiment(0, 1))
+    ssp = k.zip_ssp(tmp_path / "one.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    diagram = tmp_path / "one.yaml"
+    assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
+    d = yaml.safe_load(diagram.read_text())
+    assert d["log"] == ["only.x", "only.y"] and d["connections"] == []
+    sig = run(diagram, tmp_path / "run")
+    assert sig["only.x"][-1] == pytest.approx(2 * (1 - np.exp(-2)), rel=1e-6)   # rk4, 0.05 s
+    # fmpy sets every declared input connector from its (unconnected: 0.0) value at each
+    # step, so it reads this system differently (u = 0, not the bound 2): the run is
+    # compared with the closed form instead
+
+
+ROBOT = ('<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
+         'source="resources/two_link_robot.fmu"><ssd:Connectors>'
+         '<ssd:Connector name="tau1" kind="input"><ssc:Real unit="N.m"/></ssd:Connector>'
+         '<ssd:Connector name="q1" kind="output"><ssc:Real/></ssd:Connector>'
+         "</ssd:Connectors></ssd:Component>")
+
+
+def test_bundled_robot_loop_equals_fmpy_and_needs_suppressed_units(built_fmus, ssp_kit, tmp_path,
+                                                                    capsys):
+    """Two robots, each one's angle q1 (rad) driving the other's torque tau1 (N.m): the units
+    measure different quantities, so the import refuses the connections unless they say
+    suppressUnitConversion (as fmpy and libcosim pass them, ignoring units)."""
+    k = ssp_kit
+    comps = ROBOT.format(name="robot_a") + ROBOT.format(name="robot_b")
+    params = '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/p.ssv"/>' \
+             "</ssd:ParameterBindings>"
+
+    def make(attrs):
+        ssd = k.ssd(k.system("loop", comps, k.connection("robot_a.q1", "robot_b.tau1",
+                                                         attrs=attrs)
+                             + k.connection("robot_b.q1", "robot_a.tau1", attrs=attrs),
+                             body=params), k.experiment(0, 2))
+        return k.zip_ssp(tmp_path / "robots.ssp", ssd, {"two_link_robot":
+                                                        built_fmus["two_link_robot"]},
+                         {"resources/p.ssv": k.ssv_file(("robot_a.dq1_0", 2.0))})
+    diagram = tmp_path / "imported" / "robots.yaml"
+    rc, err = do_import(make(""), diagram, "--step", "1e-3", capsys=capsys)
+    assert rc == 1 and not (tmp_path / "imported").exists()
+    assert err == ("fmuloop: error: robots.ssp: SystemStructure.ssd line 2 <Connection>: the "
+                   "units 'rad' (rad^1) and 'N.m' (kg^1 m^2 s^-2) measure different quantities; "
+                   "no conversion is linear between them; suppressUnitConversion=\"true\" on "
+                   "the connection passes the value unchanged (as fmpy and libcosim, which "
+                   "ignore units, do)\n")
+    ssp = make(' suppressUnitConversion="true"')
+    assert do_import(ssp, diagram, "--step", "1e-3", capsys=capsys) == (0, "")
+    d = yaml.safe_load(diagram.read_text())
+    assert d["blocks"]["robot_a"] == {"type": "fmu", "path": "two_link_robot.fmu", "kind": "cs",
+                                      "inputs": {"tau1": "tau1"}, "outputs": {"q1": "q1"},
+                                      "start": {"dq1_0": 2.0},
+                                      "params": {"direct_feedthrough": False}}
+    sig = run(diagram, tmp_path / "run")
+    assert sig["robot_a.q1"][-1] > 0.5 and abs(sig["robot_b.q1"][-1]) > 1e-3
+    ref = fmpy_run(ssp, 2.0, 1e-3, {"robot_a.dq1_0": 2.0})
+    assert_equals_fmpy(ref, sig, {"robot_a.q1": "robot_a.q1", "robot_b.q1": "robot_b.q1"})
