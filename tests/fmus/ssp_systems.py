@@ -4,7 +4,9 @@ small FMUs they use (built from C in the test session, see ``typed_fmus.py``):
 * ``lag``: x' = (k u - x) / tau, outputs x, y = k u + bias (feedthrough), k_out = k;
 * ``lag_degc`` / ``lag_k``: the same with u, x, y in degC / K (UnitDefinitions), for unit
   conversions; ``lag_mm``: in mm;
-* ``add2``: y = k1 u1 + k2 u2, k1_out, k2_out (OMSimulator's ``addP``).
+* ``add2``: y = k1 u1 + k2 u2, k1_out, k2_out (OMSimulator's ``addP``);
+* ``names``: variables named ``p_Crane.e[1]``, ``a: b``, ``it's "q"``, ``x y #c``, ``u[1]``,
+  ``gain.k`` (see ``csrc/names.c``).
 
 ``ssd(...)`` writes an SSD as OMSimulator does (``type`` on components, connectors with
 ``ssc:Real`` and geometry, ``oms:`` annotations) or, with ``style="osp"``, as libcosim's demo
@@ -15,6 +17,12 @@ from __future__ import annotations
 
 import zipfile
 from pathlib import Path
+from xml.sax.saxutils import escape
+
+
+def esc(text) -> str:
+    """``text`` for a double-quoted XML attribute."""
+    return escape(str(text), {'"': "&quot;", "\n": "&#10;"})
 
 NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
       'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
@@ -54,13 +62,22 @@ ADD2 = {"name": "add2", "source": "add2.c", "variables": [
     _io("k2_out", "output", "discrete", depends=[]),
 ]}
 
+#: names that need quoting in YAML and care in XML (names.c)
+ODD = ("p_Crane.e[1]", "a: b", "it's \"q\"", "x y #c")
+NAMES = {"name": "names", "source": "names.c", "variables": [
+    _io("gain.k", "parameter", "fixed", start=1.0),
+    _io("u[1]", "input", "continuous", start=0.0),
+    *[_io(n, "output", "continuous" if i < 3 else "discrete",
+          depends=["u[1]"] if i < 3 else []) for i, n in enumerate(ODD)],
+]}
+
 UNITS = {"degC": {"K": 1, "offset": 273.15}, "K": {"K": 1}, "mm": {"m": 1, "factor": 0.001}}
 
 
 def build_ssp_fmus(out: Path, build_test_fmu) -> dict[str, Path]:
     specs = [lag_spec(), lag_spec("lag_degc", "degC", {"degC": UNITS["degC"]}),
              lag_spec("lag_k", "K", {"K": UNITS["K"]}),
-             lag_spec("lag_mm", "mm", {"mm": UNITS["mm"]}), ADD2]
+             lag_spec("lag_mm", "mm", {"mm": UNITS["mm"]}), ADD2, NAMES]
     return {s["name"]: build_test_fmu(s, "2.0", out) for s in specs}
 
 
@@ -69,7 +86,7 @@ def connector(name: str, kind: str, unit: str | None = None, typ: str = "Real",
               geometry: bool = True) -> str:
     u = f' unit="{unit}"' if unit else ""
     g = f'<ssd:ConnectorGeometry x="0" y="0.5"/>' if geometry else ""
-    return f'<ssd:Connector name="{name}" kind="{kind}"><ssc:{typ}{u}/>{g}</ssd:Connector>'
+    return f'<ssd:Connector name="{esc(name)}" kind="{kind}"><ssc:{typ}{u}/>{g}</ssd:Connector>'
 
 
 def connectors(*items) -> str:
@@ -86,7 +103,7 @@ ADD2_CONNECTORS = connectors(("u1", "input"), ("u2", "input"), ("y", "output"),
 def component(name: str, fmu: str, body: str = "", style: str = "oms",
               extra: str = "") -> str:
     typ = ' type="application/x-fmu-sharedlibrary"' if style == "oms" else ""
-    return (f'<ssd:Component name="{name}"{typ} source="resources/{fmu}.fmu"{extra}>'
+    return (f'<ssd:Component name="{esc(name)}"{typ} source="resources/{fmu}.fmu"{extra}>'
             f"{body}</ssd:Component>")
 
 
@@ -97,7 +114,7 @@ def values(*params, name: str = "parameters", units: str = "") -> str:
         pname, value = p[0], p[1]
         unit = f' unit="{p[2]}"' if len(p) > 2 and p[2] else ""
         typ = p[3] if len(p) > 3 else "Real"
-        out.append(f'<ssv:Parameter name="{pname}"><ssv:{typ} value="{value}"{unit}/>'
+        out.append(f'<ssv:Parameter name="{esc(pname)}"><ssv:{typ} value="{esc(value)}"{unit}/>'
                    "</ssv:Parameter>")
     return (f'<ssv:ParameterSet version="1.0" name="{name}"><ssv:Parameters>'
             + "".join(out) + f"</ssv:Parameters>{units}</ssv:ParameterSet>")
@@ -123,10 +140,13 @@ def binding(source: str, mapping: str | None = None, prefix: str | None = None) 
 
 
 def connection(a: str, b: str, extra: str = "", attrs: str = "") -> str:
-    """``a`` and ``b`` as "element.connector" or "connector" (of the system)."""
+    """``a`` and ``b`` as "element.connector" (split at the first dot) or "=connector" / a
+    dotless "connector" (of the system)."""
     def end(which, text):
-        elem, _, conn = text.rpartition(".")
-        return (f'{which}Element="{elem}" ' if elem else "") + f'{which}Connector="{conn}"'
+        elem, _, conn = text.partition(".") if "." in text and not text.startswith("=") \
+            else ("", "", text.lstrip("="))
+        return (f'{which}Element="{esc(elem)}" ' if elem else "") + \
+            f'{which}Connector="{esc(conn)}"'
     if extra:
         return f"<ssd:Connection {end('start', a)} {end('end', b)}{attrs}>{extra}" \
                "</ssd:Connection>"
@@ -161,7 +181,7 @@ def osp_step(step: float) -> str:
 def ssd(root_system: str, experiment: str | None = '<ssd:DefaultExperiment startTime="0" '
         'stopTime="1"/>', units: str = "", name: str = "system", version: str = "1.0") -> str:
     return (f'<?xml version="1.0" encoding="UTF-8"?>\n<ssd:SystemStructureDescription {NS} '
-            f'version="{version}" name="{name}">{root_system}{units}{experiment or ""}'
+            f'version="{version}" name="{esc(name)}">{root_system}{units}{experiment or ""}'
             "</ssd:SystemStructureDescription>\n")
 
 

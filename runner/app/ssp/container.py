@@ -34,10 +34,10 @@ def regular_file(path: Path, what: str) -> os.stat_result:
     except OSError as err:
         raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
     if stat.S_ISDIR(st.st_mode):
-        raise SSPError(f"{path}: is a folder, expected the {what} file")
+        raise SSPError(f"{path}: is a folder, expected the {what}")
     if not stat.S_ISREG(st.st_mode):
         raise SSPError(f"{path}: is not a regular file (a device, FIFO or socket), expected "
-                       f"the {what} file")
+                       f"the {what}")
     return st
 
 
@@ -51,7 +51,7 @@ def _open_regular(path: Path, what: str):
         raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
     if not stat.S_ISREG(os.fstat(fd).st_mode):
         os.close(fd)
-        raise SSPError(f"{path}: is not a regular file, expected the {what} file")
+        raise SSPError(f"{path}: is not a regular file, expected the {what}")
     return os.fdopen(fd, "rb")
 
 

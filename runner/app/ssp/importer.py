@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fmuloop.errors import FMUError
 from fmuloop.fmus.description import read_description
 
 from . import from_ssd, osp
@@ -107,7 +108,11 @@ def import_system(source: str | Path, diagram: str | Path, step: float | None = 
             for c in comps:
                 if c.file not in staged:
                     container.copy(c.source, st.path(c.file), cap, "FMU")
-                    staged[c.file] = read_description(st.path(c.file), c.name)
+                    try:
+                        staged[c.file] = read_description(st.path(c.file), c.name)
+                    except FMUError as err:
+                        raise SSPError(f"{c.where}: component {c.label!r} (source "
+                                       f"{c.source!r}): {err}") from None
                 c.md = staged[c.file]
             complete = from_ssd.complete if kind == "ssd" else osp.complete
             flat = complete(desc, container, comps, step, stop_time)
