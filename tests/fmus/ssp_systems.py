@@ -85,7 +85,7 @@ def build_ssp_fmus(out: Path, build_test_fmu) -> dict[str, Path]:
 def connector(name: str, kind: str, unit: str | None = None, typ: str = "Real",
               geometry: bool = True) -> str:
     u = f' unit="{unit}"' if unit else ""
-    g = f'<ssd:ConnectorGeometry x="0" y="0.5"/>' if geometry else ""
+    g = '<ssd:ConnectorGeometry x="0" y="0.5"/>' if geometry else ""
     return f'<ssd:Connector name="{esc(name)}" kind="{kind}"><ssc:{typ}{u}/>{g}</ssd:Connector>'
 
 
@@ -208,3 +208,42 @@ def zip_ssp(path: Path, ssd_text: str, fmus: dict[str, Path], files: dict | None
         for name, text in (files or {}).items():
             zf.writestr(name, text)
     return path
+
+
+# ------------------------------------------------------------------ OSP system structure
+OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+
+
+def osp_structure(simulators: str, functions: str, connections: str, base=1e-4, end=2e-3,
+                  start=0.0) -> str:
+    """An OspSystemStructure.xml (libcosim's schema 0.1)."""
+    return (f'<?xml version="1.0" encoding="utf-8"?>\n<OspSystemStructure xmlns="{OSP_NS}" '
+            f'version="0.1">\n<StartTime>{start}</StartTime>\n<EndTime>{end}</EndTime>\n'
+            f"<BaseStepSize>{base}</BaseStepSize>\n<Algorithm>fixedStep</Algorithm>\n"
+            f"<Simulators>\n{simulators}</Simulators>\n<Functions>\n{functions}</Functions>\n"
+            f"<Connections>\n{connections}</Connections>\n</OspSystemStructure>\n")
+
+
+def simulator(name: str, fmu: str, step=None, **initial) -> str:
+    s = f' stepSize="{step}"' if step is not None else ""
+    ivs = "".join(f'<InitialValue variable="{esc(k)}"><Real value="{v}"/></InitialValue>'
+                  for k, v in initial.items())
+    body = f"<InitialValues>{ivs}</InitialValues>" if ivs else ""
+    return f'<Simulator name="{name}" source="{fmu}.fmu"{s}>{body}</Simulator>\n'
+
+
+def var(sim: str, name: str) -> str:
+    return f'<Variable simulator="{sim}" name="{esc(name)}"/>'
+
+
+def signal(fn: str, name: str) -> str:
+    return f'<Signal function="{fn}" name="{name}"/>'
+
+
+def osp_model_description(groups: dict) -> str:
+    """``<modelName>_OspModelDescription.xml`` with Generic groups {name: [variables]}."""
+    body = "".join(f'<Generic name="{g}">' + "".join(f'<Variable ref="{esc(v)}"/>' for v in vs)
+                   + "</Generic>" for g, vs in groups.items())
+    return ('<?xml version="1.0" encoding="utf-8"?>\n<OspModelDescription xmlns="https://'
+            'open-simulation-platform.com/OspModelDescription/1.0.0" version="1.0">'
+            f"<VariableGroups>{body}</VariableGroups></OspModelDescription>\n")

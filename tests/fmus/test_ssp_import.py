@@ -310,3 +310,113 @@ def test_bundled_robot_loop_equals_fmpy_and_needs_suppressed_units(built_fmus, s
     assert sig["robot_a.q1"][-1] > 0.5 and abs(sig["robot_b.q1"][-1]) > 1e-3
     ref = fmpy_run(ssp, 2.0, 1e-3, {"robot_a.dq1_0": 2.0})
     assert_equals_fmpy(ref, sig, {"robot_a.q1": "robot_a.q1", "robot_b.q1": "robot_b.q1"})
+
+
+def test_root_inputs_are_constants_and_system_parameters_reach_fmu_parameters(
+        ssp_fmus, ssp_kit, tmp_path, capsys):
+    """OMSimulator's toplevelparameter and import_hierarchical_ssv_sources layouts: a root
+    input bound to -20 by the root's .ssv drives a.u (a constant block); an unbound one
+    drives b.u at 0.0 (with a note); a system parameter connector bound in the subsystem's
+    own binding reaches an FMU parameter through a connection (its start value)."""
+    k = ssp_kit
+    sub = k.system("sub", k.component("c", "lag", k.connectors(("k", "parameter"),
+                                                               ("k_out", "output"))),
+                   k.connection("p", "c.k"), body=k.connectors(("p", "parameter"))
+                   + k.inline(("p", 7.5)))
+    lagc = k.connectors(("u", "input"), ("y", "output"))
+    ssd = k.ssd(k.system("root", k.component("a", "lag", lagc) + k.component("b", "lag", lagc)
+                         + sub, k.connection("u_bound", "a.u") + k.connection("u_free", "b.u"),
+                         body=k.connectors(("u_bound", "input"), ("u_free", "input"))
+                         + k.inline(("u_bound", -20)), annotations=k.oms_step(0.25)))
+    ssp = k.zip_ssp(tmp_path / "top.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    diagram = tmp_path / "top.yaml"
+    rc, err = do_import(ssp, diagram, capsys=capsys)
+    assert rc == 0
+    assert err == ("fmuloop: note: system input 'u_free' (top.ssp: SystemStructure.ssd line 2) "
+                   "is driven by nothing and no parameter binding gives it a value: held at "
+                   "0.0, as fmpy and OMSimulator hold it\n")
+    d = yaml.safe_load(diagram.read_text())
+    assert d["blocks"]["u_bound"] == {"type": "constant", "params": {"value": -20.0}}
+    assert d["blocks"]["u_free"] == {"type": "constant", "params": {"value": 0.0}}
+    assert d["blocks"]["sub__c"]["start"] == {"k": 7.5}
+    assert {"u_bound.y -> a.u", "u_free.y -> b.u"} <= set(d["connections"])
+    sig = run(diagram, tmp_path / "run")
+    assert np.all(sig["a.y"] == -20.0) and np.all(sig["b.y"] == 0.0)
+    assert np.all(sig["sub__c.k_out"] == 7.5)
+
+
+@pytest.mark.parametrize("experiment,args,step,stop,why_step,why_stop", [
+    ('<ssd:DefaultExperiment startTime="0.5"/>', [], 1e-3, 1.5,
+     "the default step of the components' FMUs (0.001 s)",
+     "start + 1 s, as the file's DefaultExperiment gives no stopTime (--stop-time changes "
+     "it)"),
+    ("", ["--stop-time", "0.2"], 1e-3, 0.2, "the default step of the components' FMUs "
+     "(0.001 s)", "--stop-time"),
+    ("", ["--step", "0.05"], 0.05, 1.0, "--step (0.05 s)",
+     "start + 1 s, as the file has no DefaultExperiment (--stop-time changes it)"),
+])
+def test_default_experiment_variants_and_a_header_that_tells_the_truth(
+        ssp_fmus, ssp_kit, tmp_path, experiment, args, step, stop, why_step, why_stop):
+    k = ssp_kit
+    ssd = k.ssd(k.system("root", k.component("a", "lag", k.connectors(("x", "output")))),
+                experiment)
+    ssp = k.zip_ssp(tmp_path / "e.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    diagram = tmp_path / "e.yaml"
+    assert main(["ssp", "import", str(ssp), "-o", str(diagram), *args]) == 0
+    text = diagram.read_text()
+    sim = yaml.safe_load(text)["simulation"]
+    assert (sim["step"], sim["stop_time"]) == (step, stop)
+    assert f"# - the communication step: {why_step}\n" in text
+    assert f"# - the stop time: {why_stop}\n" in text
+    assert "do not agree" not in text
+
+
+def test_no_step_anywhere_or_steps_that_disagree_ask_for_step(ssp_fmus, ssp_kit, tmp_path,
+                                                              capsys):
+    import zipfile
+    k = ssp_kit
+    lag = ssp_fmus["lag"]
+
+    def with_step(name, step):
+        """A copy of lag.fmu whose DefaultExperiment has another stepSize (or none)."""
+        path = tmp_path / f"{name}.fmu"
+        with zipfile.ZipFile(lag) as src, zipfile.ZipFile(path, "w") as dst:
+            for info in src.infolist():
+                data = src.read(info)
+                if info.filename == "modelDescription.xml":
+                    data = data.replace(b'stepSize="0.001"', f'stepSize="{step}"'.encode()
+                                        if step else b"")
+                dst.writestr(info, data)
+        return path
+    c = k.connectors(("x", "output"))
+    ssd = k.ssd(k.system("root", k.component("a", "lag", c) + k.component("b", "lag2", c)))
+    ssp = k.zip_ssp(tmp_path / "s.ssp", ssd, {"lag": with_step("l1", 0.01),
+                                               "lag2": with_step("l2", 0.02)})
+    assert main(["ssp", "import", str(ssp), "-o", str(tmp_path / "o" / "d.yaml")]) == 1
+    assert capsys.readouterr().err == (
+        "fmuloop: error: s.ssp: SystemStructure.ssd: give --step: SSP does not fix the "
+        "communication step and the components' FMUs have different default steps (a: 0.01 "
+        "s, b: 0.02 s)\n")
+    ssp = k.zip_ssp(tmp_path / "t.ssp", ssd, {"lag": with_step("l3", None),
+                                               "lag2": with_step("l4", None)})
+    assert main(["ssp", "import", str(ssp), "-o", str(tmp_path / "o" / "d.yaml")]) == 1
+    assert capsys.readouterr().err == (
+        "fmuloop: error: t.ssp: SystemStructure.ssd: give --step: SSP does not fix the "
+        "communication step, the file has no step annotation (osp:FixedStepAlgorithm, "
+        "oms:FixedStepMaster) and no component's FMU has a default step\n")
+    assert not (tmp_path / "o").exists()
+
+
+def test_model_exchange_implementation_is_an_me_block(ssp_fmus, ssp_kit, tmp_path):
+    k = ssp_kit
+    ssd = k.ssd(k.system("root", k.component(
+        "a", "lag", k.connectors(("x", "output")) + k.inline(("u", 1.0)),
+        extra=' implementation="ModelExchange"'), annotations=k.oms_step(0.01)))
+    ssp = k.zip_ssp(tmp_path / "me.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    diagram = tmp_path / "me.yaml"
+    assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
+    b = yaml.safe_load(diagram.read_text())["blocks"]["a"]
+    assert b["kind"] == "me" and "params" not in b
+    sig = run(diagram, tmp_path / "run")
+    # x' = (u - x) / 0.5 integrated by the diagram's RK4 at 0.01 s: the closed form to 1e-9
+    np.testing.assert_allclose(sig["a.x"], 1 - np.exp(-sig["t"] / 0.5), atol=1e-9)

@@ -23,24 +23,24 @@ def _g(x: float) -> str:
 
 
 def settings(flat: FlatSystem, label: str, start: float | None, stop: float | None,
-             has_experiment: bool, file_step: tuple[float, str] | None,
-             step: float | None, stop_time: float | None) -> None:
-    """Fill ``flat``'s times and step (and their reasons) from the file's values and the
-    command line's; ``label`` names the file in messages."""
+             file_step: tuple[float, str] | None, step: float | None,
+             stop_time: float | None, stop_from: str, no_stop: str) -> None:
+    """Fill ``flat``'s times and step (and their reasons, for the header) from the file's
+    values and the command line's. ``file_step`` is the file's step and where it comes from;
+    ``stop_from`` says where a stop time of the file comes from, ``no_stop`` why there is
+    none; ``label`` names the file in messages."""
     flat.start_time = float(start) if start is not None else 0.0
     if stop_time is not None:
         flat.stop_time, flat.why_stop = float(stop_time), "--stop-time"
     elif stop is not None:
-        flat.stop_time, flat.why_stop = float(stop), "the file's DefaultExperiment stopTime"
+        flat.stop_time, flat.why_stop = float(stop), stop_from
     else:
         flat.stop_time = flat.start_time + 1.0
-        flat.why_stop = ("start + 1 s, as the file's DefaultExperiment gives no stopTime"
-                         if has_experiment else "start + 1 s, as the file has no "
-                         "DefaultExperiment") + " (--stop-time changes it)"
+        flat.why_stop = f"start + 1 s, as {no_stop} (--stop-time changes it)"
     if step is not None:
         flat.step, flat.why_step = float(step), "--step"
     elif file_step is not None:
-        flat.step, flat.why_step = float(file_step[0]), f"the file's {file_step[1]}"
+        flat.step, flat.why_step = float(file_step[0]), file_step[1]
     else:
         flat.step, flat.why_step = _fmu_step(flat, label)
     if not (math.isfinite(flat.step) and flat.step > 0):

@@ -59,9 +59,11 @@ def complete(sd: SystemDescription, container: Container, planned: list[FMUCompo
     feeds, log = flatten(sd, comps, won, notes)
     name = sd.name or sd.root.name
     flat = FlatSystem(f"SSP system {name!r} of {container.label}", planned, feeds, log, notes)
-    file_step = (sd.step.value, sd.step.where) if sd.step is not None else None
-    settings(flat, sd.doc.file, sd.start_time, sd.stop_time, sd.has_experiment, file_step,
-             step, stop_time)
+    file_step = (sd.step.value, f"the file's {sd.step.where}") if sd.step is not None else None
+    settings(flat, sd.doc.file, sd.start_time, sd.stop_time, file_step, step, stop_time,
+             "the file's DefaultExperiment stopTime",
+             "the file's DefaultExperiment gives no stopTime" if sd.has_experiment else
+             "the file has no DefaultExperiment")
     component_steps(flat, {comps[p].name: e.step_hint for p, e in elements.items()
                            if e.step_hint is not None})
     return flat

@@ -259,15 +259,14 @@ def complete(osp: OspFile, container: Container, comps: list[FMUComponent],
     feeds += _functions(osp, r, signals)
     flat = FlatSystem(f"OSP system structure {osp.member or container.label!r} of "
                       f"{container.label}", comps, feeds, [], [])
-    used = {t.src for f in feeds for t in f.terms}
-    flat.log = [p for p in dict.fromkeys(t.src for f in feeds for t in f.terms)]
-    for c in comps:
-        c.log_all = not any(p.block == c.name for p in used)
+    for c in comps:                 # OSP declares no connectors: log every output (as
+        c.log_all = True            # libcosim's file observer records every variable)
     base = _text_number(doc, doc.root, "BaseStepSize")
-    file_step = (base, f"BaseStepSize") if base is not None else (0.1, "no BaseStepSize: "
-                                                                        "libcosim's default")
+    file_step = (base, "the file's BaseStepSize") if base is not None else \
+        (0.1, "libcosim's default base step, as the file has no BaseStepSize")
     settings(flat, doc.file, _text_number(doc, doc.root, "StartTime"),
-             _text_number(doc, doc.root, "EndTime"), True, file_step, step, stop_time)
+             _text_number(doc, doc.root, "EndTime"), file_step, step, stop_time,
+             "the file's EndTime", "the file gives no EndTime")
     hints = {}
     for s, comp in osp.simulators:
         h = doc.number(s, "stepSize")
