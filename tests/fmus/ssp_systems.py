@@ -247,3 +247,210 @@ def osp_model_description(groups: dict) -> str:
     return ('<?xml version="1.0" encoding="utf-8"?>\n<OspModelDescription xmlns="https://'
             'open-simulation-platform.com/OspModelDescription/1.0.0" version="1.0">'
             f"<VariableGroups>{body}</VariableGroups></OspModelDescription>\n")
+
+
+# ------------------------------------------------------------------ the cases
+#: every case below: an SSD, the FMUs it packs ({name in resources/: key of the FMU fixture})
+#: and its other files; the tests and studies/ssp_cases.py use the same ones
+def _nested_ssd(root_params: str, comp_params: str = "") -> str:
+    sub = system(
+        "sub",
+        component("filt", "lag", connectors(("u", "input"), ("x", "output")))
+        + component("add", "add2", connectors(("u1", "input"), ("u2", "input"),
+                                               ("y", "output"), ("k1_out", "output"))
+                    + comp_params),
+        connection("uin", "filt.u") + connection("filt.x", "add.u1")
+        + connection("uin", "add.u2") + connection("add.y", "yout"),
+        body=connectors(("uin", "input"), ("yout", "output")))
+    return ssd(system(
+        "root", component("src", "lag", connectors(("x", "output"))
+                          + binding("resources/src.ssv")) + sub,
+        connection("src.x", "sub.uin") + connection("sub.yout", "y"),
+        body=connectors(("y", "output")) + root_params, annotations=oms_step(0.01)))
+
+
+def case_nested() -> tuple[str, dict, dict]:
+    """root { src (lag), sub { filt (lag), add (add2) } }: src.x -> sub.uin -> filt.u and
+    add.u2, filt.x -> add.u1, add.y -> sub.yout -> the root's output y; the root's .ssv sets
+    add's k1 = -200, the component's own inline binding 10 (the root wins)."""
+    return (_nested_ssd(binding("resources/root.ssv"), inline(("k1", 10), ("k2", 20))),
+            {"lag": "lag", "add2": "add2"},
+            {"resources/src.ssv": ssv_file(("u", 1.0), ("k", 2.0)),
+             "resources/root.ssv": ssv_file(("sub.add.k1", -200))})
+
+
+def case_precedence() -> tuple[str, dict, dict]:
+    """Two bindings on the root (a prefix on the first), the later one winning; a parameter
+    that names nothing."""
+    root = ("<ssd:ParameterBindings>"
+            '<ssd:ParameterBinding source="resources/a.ssv" prefix="sub.add."/>'
+            '<ssd:ParameterBinding source="resources/b.ssv"/></ssd:ParameterBindings>')
+    return (_nested_ssd(root), {"lag": "lag", "add2": "add2"},
+            {"resources/src.ssv": ssv_file(("u", 1.0)),
+             "resources/a.ssv": ssv_file(("k1", 3), ("k2", 4)),
+             "resources/b.ssv": ssv_file(("sub.add.k2", 5), ("nothing.here", 1))})
+
+
+#: the maps case_transforms puts between src.x and each destination's u (y = u)
+TRANSFORMS = {"d1.y": (1.0, 273.15), "d2.y": (2.0, 1.0), "d3.y": (1.0, 0.0),
+              "d4.y": (2.0, 2 * 273.15 + 1), "sub__d5.y": (1.0, 273.15)}
+
+
+def case_transforms() -> tuple[str, dict, dict]:
+    """src.x (degC) drives: a K input (+273.15), a unitless input through factor 2 offset 1,
+    a K input with suppressUnitConversion (unchanged), a K input through both (the
+    conversion first), and, through a subsystem connector declared in degF, a K input
+    (degC -> degF -> K)."""
+    lagc = connectors(("u", "input"), ("y", "output"))
+    sub = system("sub", component("d5", "lag_k", lagc), connection("tin", "d5.u"),
+                 body=connectors(("tin", "input", "degF")))
+    text = ssd(system(
+        "root",
+        component("src", "lag_degc", connectors(("x", "output"))
+                  + inline(("u", 50.0), ("tau", 0.2)))
+        + component("d1", "lag_k", lagc) + component("d2", "lag", lagc)
+        + component("d3", "lag_k", lagc) + component("d4", "lag_k", lagc) + sub,
+        connection("src.x", "d1.u") + connection("src.x", "d2.u", lt(2, 1))
+        + connection("src.x", "d3.u", attrs=' suppressUnitConversion="true"')
+        + connection("src.x", "d4.u", lt(factor=2, offset=1))
+        + connection("src.x", "sub.tin"), annotations=oms_step(0.01)),
+        units=unit_defs(degF={"K": 1, "factor": 5 / 9, "offset": 459.67 * 5 / 9}))
+    return text, {"lag_degc": "lag_degc", "lag_k": "lag_k", "lag": "lag"}, {}
+
+
+def case_mapping() -> tuple[str, dict, dict]:
+    """An .ssm on the root's binding (OMSimulator's LinearTransformation3: k = 4 v + 5, and
+    a parameter in degC mapped to a K variable, once converted, once with
+    suppressUnitConversion), and an inline mapping on a component's binding."""
+    ssm = ('<?xml version="1.0" encoding="UTF-8"?>\n<ssm:ParameterMapping '
+           f'{NS} version="1.0">'
+           '<ssm:MappingEntry source="mapped_k" target="a.k">'
+           '<ssc:LinearTransformation factor="4" offset="5"/></ssm:MappingEntry>'
+           '<ssm:MappingEntry source="t0" target="a.x0"/>'
+           '<ssm:MappingEntry source="t0" target="b.x0" suppressUnitConversion="true"/>'
+           "</ssm:ParameterMapping>")
+    inline_map = ("<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+                  + values(("gain", 3.0)) + "</ssd:ParameterValues><ssd:ParameterMapping>"
+                  "<ssm:ParameterMapping version=\"1.0\"><ssm:MappingEntry source=\"gain\" "
+                  'target="k"><ssc:LinearTransformation offset="0.5"/></ssm:MappingEntry>'
+                  "</ssm:ParameterMapping></ssd:ParameterMapping></ssd:ParameterBinding>"
+                  "</ssd:ParameterBindings>")
+    text = ssd(system(
+        "root", component("a", "lag_k", connectors(("x", "output"), ("k_out", "output")))
+        + component("b", "lag_k", connectors(("x", "output")))
+        + component("c", "lag", connectors(("k_out", "output")) + inline_map),
+        body=binding("resources/p.ssv", "resources/p.ssm"), annotations=oms_step(0.1)),
+        experiment(0, 0.5))
+    units = '<ssv:Units><ssc:Unit name="degC"><ssc:BaseUnit K="1" offset="273.15"/>' \
+            "</ssc:Unit></ssv:Units>"
+    return text, {"lag_k": "lag_k", "lag": "lag"}, {
+        "resources/p.ssv": ssv_file(("mapped_k", 2.0), ("t0", 20.0, "degC"), ("a.k", 99.0),
+                                    units=units),
+        "resources/p.ssm": ssm}
+
+
+def case_osp_demo(lt_on: bool = False) -> tuple[str, dict, dict]:
+    """libcosim's demo layout: no component type, osp:FixedStepAlgorithm baseStepSize 1e-4
+    (the FMUs' default step is 1e-3), a stop time of 2e-3, osp:StepSizeHint 3.1e-4 on
+    'slow' (3 base steps); ``lt_on``: factor 2 offset 1 on src.x -> dst.u."""
+    hint = ('<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
+            '<osp:StepSizeHint value="3.1e-4"/></ssc:Annotation></ssd:Annotations>')
+    text = ssd(system(
+        "demo", component("src", "lag", connectors(("x", "output"))
+                          + inline(("u", 1.0), ("tau", 1e-3)), style="osp")
+        + component("dst", "lag", connectors(("u", "input"), ("x", "output"), ("y", "output")),
+                    style="osp")
+        + component("slow", "lag", connectors(("u", "input"), ("x", "output")) + hint,
+                    style="osp"),
+        connection("src.x", "dst.u", lt(2, 1) if lt_on else "")
+        + connection("src.x", "slow.u")),
+        experiment(0.0, 2e-3, osp_step(1e-4)))
+    return text, {"lag": "lag"}, {}
+
+
+def case_one_component() -> tuple[str, dict, dict]:
+    """One component, its outputs connected to nothing (logged), its input bound to 2."""
+    text = ssd(system("one", component(
+        "only", "lag", connectors(("u", "input"), ("x", "output"), ("y", "output"))
+        + inline(("u", 2.0))), annotations=oms_step(0.05)), experiment(0, 1))
+    return text, {"lag": "lag"}, {}
+
+
+def case_root_inputs() -> tuple[str, dict, dict]:
+    """OMSimulator's toplevelparameter / import_hierarchical_ssv_sources layouts: a root input
+    bound to -20 drives a.u, an unbound one b.u, and a subsystem's parameter connector (bound
+    in its own binding to 7.5) an FMU parameter through a connection."""
+    sub = system("sub", component("c", "lag", connectors(("k", "parameter"),
+                                                         ("k_out", "output"))),
+                 connection("p", "c.k"), body=connectors(("p", "parameter"))
+                 + inline(("p", 7.5)))
+    lagc = connectors(("u", "input"), ("y", "output"))
+    text = ssd(system("root", component("a", "lag", lagc) + component("b", "lag", lagc) + sub,
+                      connection("u_bound", "a.u") + connection("u_free", "b.u"),
+                      body=connectors(("u_bound", "input"), ("u_free", "input"))
+                      + inline(("u_bound", -20)), annotations=oms_step(0.25)))
+    return text, {"lag": "lag"}, {}
+
+
+ROBOT = ('<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
+         'source="resources/two_link_robot.fmu"><ssd:Connectors>'
+         '<ssd:Connector name="tau1" kind="input"><ssc:Real unit="N.m"/></ssd:Connector>'
+         '<ssd:Connector name="q1" kind="output"><ssc:Real/></ssd:Connector>'
+         "</ssd:Connectors></ssd:Component>")
+
+
+def case_robots(suppress: bool = True) -> tuple[str, dict, dict]:
+    """Two bundled robots, each one's angle q1 (rad) driving the other's torque tau1 (N.m),
+    robot_a started with dq1_0 = 2 by the root's .ssv; units that measure different
+    quantities need ``suppressUnitConversion``."""
+    attrs = ' suppressUnitConversion="true"' if suppress else ""
+    comps = ROBOT.format(name="robot_a") + ROBOT.format(name="robot_b")
+    text = ssd(system("loop", comps, connection("robot_a.q1", "robot_b.tau1", attrs=attrs)
+                      + connection("robot_b.q1", "robot_a.tau1", attrs=attrs),
+                      body=binding("resources/p.ssv")), experiment(0, 2))
+    return text, {"two_link_robot": "two_link_robot"}, \
+        {"resources/p.ssv": ssv_file(("robot_a.dq1_0", 2.0))}
+
+
+def pack(path: Path, case: tuple[str, dict, dict], fmus: dict) -> Path:
+    """Zip a case as an .ssp, its FMUs taken from ``fmus`` (a fixture's {key: Path})."""
+    text, names, files = case
+    return zip_ssp(path, text, {n: fmus[key] for n, key in names.items()}, files)
+
+
+def osp_folder(folder: Path, fmus: dict, connections: str | None = None,
+               functions: str | None = None) -> Path:
+    """An OSP system structure with its FMUs (lag, add2) and lag's OspModelDescription:
+    src -> lt (factor 2, offset 1) -> a.u; s = a.x + src.x -> add.u1; b.x -> add.u2
+    (a VariableConnection); src's group 'state' -> b's 'input' (a VariableGroupConnection);
+    vs = src.state + a.state -> c.input (VectorSum); d connected to nothing; b steps every
+    2e-4 s, the base step is 1e-4 s."""
+    import shutil
+    folder.mkdir()
+    for name in ("lag", "add2"):
+        shutil.copy(fmus[name], folder / f"{name}.fmu")
+    (folder / "lag_OspModelDescription.xml").write_text(
+        osp_model_description({"state": ["x"], "input": ["u"], "pair": ["x", "y"]}))
+    sims = (simulator("src", "lag", u=1.0, tau=1e-3) + simulator("a", "lag")
+            + simulator("b", "lag", step=2e-4) + simulator("add", "add2")
+            + simulator("c", "lag") + simulator("d", "lag", step=1e-4))
+    fns = functions if functions is not None else (
+        '<LinearTransformation name="lt" factor="2" offset="1"/>\n'
+        '<Sum name="s" inputCount="2"/>\n<VectorSum name="vs" inputCount="2" dimension="1"/>\n')
+    cons = connections if connections is not None else (
+        f"<SignalConnection>{var('src', 'x')}{signal('lt', 'in')}</SignalConnection>\n"
+        f"<SignalConnection>{signal('lt', 'out')}{var('a', 'u')}</SignalConnection>\n"
+        f"<SignalConnection>{var('a', 'x')}{signal('s', 'in[0]')}</SignalConnection>\n"
+        f"<SignalConnection>{var('src', 'x')}{signal('s', 'in[1]')}</SignalConnection>\n"
+        f"<SignalConnection>{signal('s', 'out')}{var('add', 'u1')}</SignalConnection>\n"
+        f"<VariableConnection>{var('add', 'u2')}{var('b', 'x')}</VariableConnection>\n"
+        '<VariableGroupConnection><VariableGroup simulator="src" name="state"/>'
+        '<VariableGroup simulator="b" name="input"/></VariableGroupConnection>\n'
+        '<SignalGroupConnection><VariableGroup simulator="src" name="state"/>'
+        '<SignalGroup function="vs" name="in[0]"/></SignalGroupConnection>\n'
+        '<SignalGroupConnection><VariableGroup simulator="a" name="state"/>'
+        '<SignalGroup function="vs" name="in[1]"/></SignalGroupConnection>\n'
+        '<SignalGroupConnection><SignalGroup function="vs" name="out"/>'
+        '<VariableGroup simulator="c" name="input"/></SignalGroupConnection>\n')
+    (folder / "OspSystemStructure.xml").write_text(osp_structure(sims, fns, cons))
+    return folder

@@ -7,8 +7,6 @@ does not read this format; the logged signals obey the exact relations the conne
 ``bench/bench_ssp_libcosim.py`` compares the runs with libcosim itself."""
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
 import yaml
@@ -17,35 +15,7 @@ from fmuloop.runner.app.cli import main
 
 
 def osp_folder(tmp_path, k, fmus, connections=None, functions=None):
-    folder = tmp_path / "osp"
-    folder.mkdir()
-    for name in ("lag", "add2"):
-        shutil.copy(fmus[name], folder / f"{name}.fmu")
-    (folder / "lag_OspModelDescription.xml").write_text(
-        k.osp_model_description({"state": ["x"], "input": ["u"], "pair": ["x", "y"]}))
-    sims = (k.simulator("src", "lag", u=1.0, tau=1e-3) + k.simulator("a", "lag")
-            + k.simulator("b", "lag", step=2e-4) + k.simulator("add", "add2")
-            + k.simulator("c", "lag") + k.simulator("d", "lag", step=1e-4))
-    fns = functions if functions is not None else (
-        '<LinearTransformation name="lt" factor="2" offset="1"/>\n'
-        '<Sum name="s" inputCount="2"/>\n<VectorSum name="vs" inputCount="2" dimension="1"/>\n')
-    cons = connections if connections is not None else (
-        f"<SignalConnection>{k.var('src', 'x')}{k.signal('lt', 'in')}</SignalConnection>\n"
-        f"<SignalConnection>{k.signal('lt', 'out')}{k.var('a', 'u')}</SignalConnection>\n"
-        f"<SignalConnection>{k.var('a', 'x')}{k.signal('s', 'in[0]')}</SignalConnection>\n"
-        f"<SignalConnection>{k.var('src', 'x')}{k.signal('s', 'in[1]')}</SignalConnection>\n"
-        f"<SignalConnection>{k.signal('s', 'out')}{k.var('add', 'u1')}</SignalConnection>\n"
-        f"<VariableConnection>{k.var('add', 'u2')}{k.var('b', 'x')}</VariableConnection>\n"
-        '<VariableGroupConnection><VariableGroup simulator="src" name="state"/>'
-        '<VariableGroup simulator="b" name="input"/></VariableGroupConnection>\n'
-        '<SignalGroupConnection><VariableGroup simulator="src" name="state"/>'
-        '<SignalGroup function="vs" name="in[0]"/></SignalGroupConnection>\n'
-        '<SignalGroupConnection><VariableGroup simulator="a" name="state"/>'
-        '<SignalGroup function="vs" name="in[1]"/></SignalGroupConnection>\n'
-        '<SignalGroupConnection><SignalGroup function="vs" name="out"/>'
-        '<VariableGroup simulator="c" name="input"/></SignalGroupConnection>\n')
-    (folder / "OspSystemStructure.xml").write_text(k.osp_structure(sims, fns, cons))
-    return folder
+    return k.osp_folder(tmp_path / "osp", fmus, connections, functions)
 
 
 def test_osp_system_structure_imports_and_runs(ssp_fmus, ssp_kit, tmp_path, capsys):

@@ -53,36 +53,11 @@ def assert_equals_fmpy(ref, sig, pairs: dict, tol=1e-12) -> float:
     return worst
 
 
-def nested_ssd(k, root_params: str, comp_params: str = "") -> str:
-    """root { src (lag), sub { filt (lag), add (add2) } }: src.x -> sub.uin -> filt.u and
-    add.u2, filt.x -> add.u1, add.y -> sub.yout -> the root's output y."""
-    sub = k.system(
-        "sub",
-        k.component("filt", "lag", k.connectors(("u", "input"), ("x", "output")))
-        + k.component("add", "add2", k.connectors(("u1", "input"), ("u2", "input"),
-                                                  ("y", "output"), ("k1_out", "output"))
-                      + comp_params),
-        k.connection("uin", "filt.u") + k.connection("filt.x", "add.u1")
-        + k.connection("uin", "add.u2") + k.connection("add.y", "yout"),
-        body=k.connectors(("uin", "input"), ("yout", "output")))
-    return k.ssd(k.system(
-        "root", k.component("src", "lag", k.connectors(("x", "output"))
-                            + k.binding("resources/src.ssv")) + sub,
-        k.connection("src.x", "sub.uin") + k.connection("sub.yout", "y"),
-        body=k.connectors(("y", "output")) + root_params, annotations=k.oms_step(0.01)))
-
-
 def test_nested_system_with_parameters_at_both_levels_equals_fmpy(ssp_fmus, ssp_kit, tmp_path,
                                                                    capsys):
     """Flattened with the path in the block names; the root's .ssv (addP.k1 = -200, as in
     OMSimulator's toplevelparameter test) wins over the component's own inline 10."""
-    k = ssp_kit
-    ssp = k.zip_ssp(tmp_path / "nested.ssp",
-                    nested_ssd(k, k.binding("resources/root.ssv"),
-                               k.inline(("k1", 10), ("k2", 20))),
-                    {"lag": ssp_fmus["lag"], "add2": ssp_fmus["add2"]},
-                    {"resources/src.ssv": k.ssv_file(("u", 1.0), ("k", 2.0)),
-                     "resources/root.ssv": k.ssv_file(("sub.add.k1", -200))})
+    ssp = ssp_kit.pack(tmp_path / "nested.ssp", ssp_kit.case_nested(), ssp_fmus)
     diagram = tmp_path / "imp" / "nested.yaml"
     assert do_import(ssp, diagram, capsys=capsys) == (0, "")
     d = yaml.safe_load(diagram.read_text())
@@ -102,15 +77,7 @@ def test_nested_system_with_parameters_at_both_levels_equals_fmpy(ssp_fmus, ssp_
 
 
 def test_one_level_precedence_later_binding_wins_and_prefix(ssp_fmus, ssp_kit, tmp_path):
-    k = ssp_kit
-    root = ("<ssd:ParameterBindings>"
-            '<ssd:ParameterBinding source="resources/a.ssv" prefix="sub.add."/>'
-            '<ssd:ParameterBinding source="resources/b.ssv"/></ssd:ParameterBindings>')
-    ssp = k.zip_ssp(tmp_path / "p.ssp", nested_ssd(k, root),
-                    {"lag": ssp_fmus["lag"], "add2": ssp_fmus["add2"]},
-                    {"resources/src.ssv": k.ssv_file(("u", 1.0)),
-                     "resources/a.ssv": k.ssv_file(("k1", 3), ("k2", 4)),
-                     "resources/b.ssv": k.ssv_file(("sub.add.k2", 5), ("nothing.here", 1))})
+    ssp = ssp_kit.pack(tmp_path / "p.ssp", ssp_kit.case_precedence(), ssp_fmus)
     diagram = tmp_path / "p.yaml"
     assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
     d = yaml.safe_load(diagram.read_text())
@@ -122,28 +89,9 @@ def test_one_level_precedence_later_binding_wins_and_prefix(ssp_fmus, ssp_kit, t
 
 def test_linear_transformations_and_unit_conversions_are_gain_and_offset(ssp_fmus, ssp_kit,
                                                                         tmp_path):
-    """src.x (degC) drives: a K input (+273.15), a unitless input through factor 2 offset 1,
-    a K input with suppressUnitConversion (unchanged), a K input through both (the conversion
-    first), and, through a subsystem connector declared in degF, a K input (degC -> degF ->
-    K). Each y = u (k = 1, bias = 0) read one step later equals the map of src.x exactly."""
-    k = ssp_kit
-    lagc = k.connectors(("u", "input"), ("y", "output"))
-    sub = k.system("sub", k.component("d5", "lag_k", lagc), k.connection("tin", "d5.u"),
-                   body=k.connectors(("tin", "input", "degF")))
-    ssd = k.ssd(k.system(
-        "root",
-        k.component("src", "lag_degc", k.connectors(("x", "output"))
-                    + k.inline(("u", 50.0), ("tau", 0.2)))
-        + k.component("d1", "lag_k", lagc) + k.component("d2", "lag", lagc)
-        + k.component("d3", "lag_k", lagc) + k.component("d4", "lag_k", lagc) + sub,
-        k.connection("src.x", "d1.u") + k.connection("src.x", "d2.u", k.lt(2, 1))
-        + k.connection("src.x", "d3.u", attrs=' suppressUnitConversion="true"')
-        + k.connection("src.x", "d4.u", k.lt(factor=2, offset=1))
-        + k.connection("src.x", "sub.tin"), annotations=k.oms_step(0.01)),
-        units=k.unit_defs(degF={"K": 1, "factor": 5 / 9, "offset": 459.67 * 5 / 9}))
-    ssp = k.zip_ssp(tmp_path / "lt.ssp", ssd, {"lag_degc": ssp_fmus["lag_degc"],
-                                                "lag_k": ssp_fmus["lag_k"],
-                                                "lag": ssp_fmus["lag"]})
+    """The maps of ``case_transforms``: each y = u (k = 1, bias = 0) read one step later
+    equals the map of src.x exactly."""
+    ssp = ssp_kit.pack(tmp_path / "lt.ssp", ssp_kit.case_transforms(), ssp_fmus)
     diagram = tmp_path / "lt.yaml"
     assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
     d = yaml.safe_load(diagram.read_text())
@@ -158,44 +106,15 @@ def test_linear_transformations_and_unit_conversions_are_gain_and_offset(ssp_fmu
     sig = run(diagram, tmp_path / "run")
     x = sig["src.x"]
     assert x[-1] > 40
-    maps = {"d1.y": lambda v: v + 273.15, "d2.y": lambda v: 2 * v + 1, "d3.y": lambda v: v,
-            "d4.y": lambda v: 2 * (v + 273.15) + 1, "sub__d5.y": lambda v: v + 273.15}
-    for col, f in maps.items():
-        np.testing.assert_allclose(sig[col][1:], f(x[:-1]), rtol=1e-13, atol=0, err_msg=col)
-        np.testing.assert_allclose(sig[col][0], f(x[0]), rtol=1e-13)
+    for col, (f, o) in ssp_kit.TRANSFORMS.items():
+        np.testing.assert_allclose(sig[col][1:], f * x[:-1] + o, rtol=1e-13, atol=0,
+                                   err_msg=col)
+        np.testing.assert_allclose(sig[col][0], f * x[0] + o, rtol=1e-13)
 
 
 def test_parameter_mapping_with_transformations_and_parameter_units(ssp_fmus, ssp_kit,
                                                                      tmp_path):
-    """An .ssm (OMSimulator's LinearTransformation3: k = 4 v + 5) on the root's binding, an
-    inline mapping on a component's, a Boolean mapping, and a parameter in degC for a K
-    variable (converted)."""
-    k = ssp_kit
-    ssm = ('<?xml version="1.0" encoding="UTF-8"?>\n<ssm:ParameterMapping '
-           f'{k.NS} version="1.0">'
-           '<ssm:MappingEntry source="mapped_k" target="a.k">'
-           '<ssc:LinearTransformation factor="4" offset="5"/></ssm:MappingEntry>'
-           '<ssm:MappingEntry source="t0" target="a.x0"/>'
-           '<ssm:MappingEntry source="t0" target="b.x0" suppressUnitConversion="true"/>'
-           "</ssm:ParameterMapping>")
-    inline_map = ("<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
-                  + k.values(("gain", 3.0)) + "</ssd:ParameterValues><ssd:ParameterMapping>"
-                  "<ssm:ParameterMapping version=\"1.0\"><ssm:MappingEntry source=\"gain\" "
-                  'target="k"><ssc:LinearTransformation offset="0.5"/></ssm:MappingEntry>'
-                  "</ssm:ParameterMapping></ssd:ParameterMapping></ssd:ParameterBinding>"
-                  "</ssd:ParameterBindings>")
-    ssd = k.ssd(k.system(
-        "root", k.component("a", "lag_k", k.connectors(("x", "output"), ("k_out", "output")))
-        + k.component("b", "lag_k", k.connectors(("x", "output")))
-        + k.component("c", "lag", k.connectors(("k_out", "output")) + inline_map),
-        body=k.binding("resources/p.ssv", "resources/p.ssm"), annotations=k.oms_step(0.1)),
-        k.experiment(0, 0.5))
-    units = '<ssv:Units><ssc:Unit name="degC"><ssc:BaseUnit K="1" offset="273.15"/>' \
-            "</ssc:Unit></ssv:Units>"
-    ssp = k.zip_ssp(tmp_path / "m.ssp", ssd, {"lag_k": ssp_fmus["lag_k"], "lag": ssp_fmus["lag"]},
-                    {"resources/p.ssv": k.ssv_file(("mapped_k", 2.0), ("t0", 20.0, "degC"),
-                                                   ("a.k", 99.0), units=units),
-                     "resources/p.ssm": ssm})
+    ssp = ssp_kit.pack(tmp_path / "m.ssp", ssp_kit.case_mapping(), ssp_fmus)
     diagram = tmp_path / "m.yaml"
     assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
     b = yaml.safe_load(diagram.read_text())["blocks"]
@@ -213,18 +132,7 @@ def test_osp_annotations_base_step_and_step_hints(ssp_fmus, ssp_kit, tmp_path, c
     steps); osp:StepSizeHint 3.1e-4 becomes a step of 3 base steps, with a note. Equal to
     fmpy at the base step (its components all step at it) for the components without a
     hint."""
-    k = ssp_kit
-    hint = ('<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
-            '<osp:StepSizeHint value="3.1e-4"/></ssc:Annotation></ssd:Annotations>')
-    ssd = k.ssd(k.system(
-        "demo", k.component("src", "lag", k.connectors(("x", "output"))
-                            + k.inline(("u", 1.0), ("tau", 1e-3)), style="osp")
-        + k.component("dst", "lag", k.connectors(("u", "input"), ("x", "output")), style="osp")
-        + k.component("slow", "lag", k.connectors(("u", "input"), ("x", "output")) + hint,
-                      style="osp"),
-        k.connection("src.x", "dst.u") + k.connection("src.x", "slow.u")),
-        k.experiment(0.0, 2e-3, k.osp_step(1e-4)))
-    ssp = k.zip_ssp(tmp_path / "demo.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    ssp = ssp_kit.pack(tmp_path / "demo.ssp", ssp_kit.case_osp_demo(), ssp_fmus)
     diagram = tmp_path / "demo.yaml"
     rc, err = do_import(ssp, diagram, capsys=capsys)
     assert rc == 0
@@ -250,11 +158,7 @@ def test_osp_annotations_base_step_and_step_hints(ssp_fmus, ssp_kit, tmp_path, c
 
 
 def test_one_component_system_logs_its_unconnected_outputs(ssp_fmus, ssp_kit, tmp_path):
-    k = ssp_kit
-    ssd = k.ssd(k.system("one", k.component(
-        "only", "lag", k.connectors(("u", "input"), ("x", "output"), ("y", "output"))
-        + k.inline(("u", 2.0))), annotations=k.oms_step(0.05)), k.experiment(0, 1))
-    ssp = k.zip_ssp(tmp_path / "one.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    ssp = ssp_kit.pack(tmp_path / "one.ssp", ssp_kit.case_one_component(), ssp_fmus)
     diagram = tmp_path / "one.yaml"
     assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
     d = yaml.safe_load(diagram.read_text())
@@ -266,40 +170,22 @@ def test_one_component_system_logs_its_unconnected_outputs(ssp_fmus, ssp_kit, tm
     # compared with the closed form instead
 
 
-ROBOT = ('<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-         'source="resources/two_link_robot.fmu"><ssd:Connectors>'
-         '<ssd:Connector name="tau1" kind="input"><ssc:Real unit="N.m"/></ssd:Connector>'
-         '<ssd:Connector name="q1" kind="output"><ssc:Real/></ssd:Connector>'
-         "</ssd:Connectors></ssd:Component>")
-
-
 def test_bundled_robot_loop_equals_fmpy_and_needs_suppressed_units(built_fmus, ssp_kit, tmp_path,
                                                                     capsys):
     """Two robots, each one's angle q1 (rad) driving the other's torque tau1 (N.m): the units
     measure different quantities, so the import refuses the connections unless they say
     suppressUnitConversion (as fmpy and libcosim pass them, ignoring units)."""
-    k = ssp_kit
-    comps = ROBOT.format(name="robot_a") + ROBOT.format(name="robot_b")
-    params = '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/p.ssv"/>' \
-             "</ssd:ParameterBindings>"
-
-    def make(attrs):
-        ssd = k.ssd(k.system("loop", comps, k.connection("robot_a.q1", "robot_b.tau1",
-                                                         attrs=attrs)
-                             + k.connection("robot_b.q1", "robot_a.tau1", attrs=attrs),
-                             body=params), k.experiment(0, 2))
-        return k.zip_ssp(tmp_path / "robots.ssp", ssd, {"two_link_robot":
-                                                        built_fmus["two_link_robot"]},
-                         {"resources/p.ssv": k.ssv_file(("robot_a.dq1_0", 2.0))})
+    def make(suppress):
+        return ssp_kit.pack(tmp_path / "robots.ssp", ssp_kit.case_robots(suppress), built_fmus)
     diagram = tmp_path / "imported" / "robots.yaml"
-    rc, err = do_import(make(""), diagram, "--step", "1e-3", capsys=capsys)
+    rc, err = do_import(make(False), diagram, "--step", "1e-3", capsys=capsys)
     assert rc == 1 and not (tmp_path / "imported").exists()
     assert err == ("fmuloop: error: robots.ssp: SystemStructure.ssd line 2 <Connection>: the "
                    "units 'rad' (rad^1) and 'N.m' (kg^1 m^2 s^-2) measure different quantities; "
                    "no conversion is linear between them; suppressUnitConversion=\"true\" on "
                    "the connection passes the value unchanged (as fmpy and libcosim, which "
                    "ignore units, do)\n")
-    ssp = make(' suppressUnitConversion="true"')
+    ssp = make(True)
     assert do_import(ssp, diagram, "--step", "1e-3", capsys=capsys) == (0, "")
     d = yaml.safe_load(diagram.read_text())
     assert d["blocks"]["robot_a"] == {"type": "fmu", "path": "two_link_robot.fmu", "kind": "cs",
@@ -318,17 +204,7 @@ def test_root_inputs_are_constants_and_system_parameters_reach_fmu_parameters(
     input bound to -20 by the root's .ssv drives a.u (a constant block); an unbound one
     drives b.u at 0.0 (with a note); a system parameter connector bound in the subsystem's
     own binding reaches an FMU parameter through a connection (its start value)."""
-    k = ssp_kit
-    sub = k.system("sub", k.component("c", "lag", k.connectors(("k", "parameter"),
-                                                               ("k_out", "output"))),
-                   k.connection("p", "c.k"), body=k.connectors(("p", "parameter"))
-                   + k.inline(("p", 7.5)))
-    lagc = k.connectors(("u", "input"), ("y", "output"))
-    ssd = k.ssd(k.system("root", k.component("a", "lag", lagc) + k.component("b", "lag", lagc)
-                         + sub, k.connection("u_bound", "a.u") + k.connection("u_free", "b.u"),
-                         body=k.connectors(("u_bound", "input"), ("u_free", "input"))
-                         + k.inline(("u_bound", -20)), annotations=k.oms_step(0.25)))
-    ssp = k.zip_ssp(tmp_path / "top.ssp", ssd, {"lag": ssp_fmus["lag"]})
+    ssp = ssp_kit.pack(tmp_path / "top.ssp", ssp_kit.case_root_inputs(), ssp_fmus)
     diagram = tmp_path / "top.yaml"
     rc, err = do_import(ssp, diagram, capsys=capsys)
     assert rc == 0
