@@ -378,15 +378,17 @@ def case_one_component() -> tuple[str, dict, dict]:
 
 def case_root_inputs() -> tuple[str, dict, dict]:
     """OMSimulator's toplevelparameter / import_hierarchical_ssv_sources layouts: a root input
-    bound to -20 drives a.u, an unbound one b.u, and a subsystem's parameter connector (bound
+    bound to -20 drives a.u and e.u, an unbound one b.u, and a subsystem's parameter connector (bound
     in its own binding to 7.5) an FMU parameter through a connection."""
     sub = system("sub", component("c", "lag", connectors(("k", "parameter"),
                                                          ("k_out", "output"))),
                  connection("p", "c.k"), body=connectors(("p", "parameter"))
                  + inline(("p", 7.5)))
     lagc = connectors(("u", "input"), ("y", "output"))
-    text = ssd(system("root", component("a", "lag", lagc) + component("b", "lag", lagc) + sub,
-                      connection("u_bound", "a.u") + connection("u_free", "b.u"),
+    text = ssd(system("root", component("a", "lag", lagc) + component("b", "lag", lagc)
+                      + component("e", "lag", lagc) + sub,
+                      connection("u_bound", "a.u") + connection("u_free", "b.u")
+                      + connection("u_bound", "e.u"),
                       body=connectors(("u_bound", "input"), ("u_free", "input"))
                       + inline(("u_bound", -20)), annotations=oms_step(0.25)))
     return text, {"lag": "lag"}, {}

@@ -215,9 +215,12 @@ def test_root_inputs_are_constants_and_system_parameters_reach_fmu_parameters(
     assert d["blocks"]["u_bound"] == {"type": "constant", "params": {"value": -20.0}}
     assert d["blocks"]["u_free"] == {"type": "constant", "params": {"value": 0.0}}
     assert d["blocks"]["sub__c"]["start"] == {"k": 7.5}
-    assert {"u_bound.y -> a.u", "u_free.y -> b.u"} <= set(d["connections"])
+    assert {"u_bound.y -> a.u", "u_free.y -> b.u", "u_bound.y -> e.u"} <= set(d["connections"])
+    assert [n for n, b in d["blocks"].items() if b["type"] == "constant"] == ["u_bound",
+                                                                             "u_free"]
     sig = run(diagram, tmp_path / "run")
     assert np.all(sig["a.y"] == -20.0) and np.all(sig["b.y"] == 0.0)
+    assert np.all(sig["e.y"] == -20.0)
     assert np.all(sig["sub__c.k_out"] == 7.5)
 
 

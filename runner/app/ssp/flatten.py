@@ -237,7 +237,11 @@ def flatten(sd: SystemDescription, comps: dict[tuple, FMUComponent], won: dict,
         comp.log_all = not declared
         for cname, c in declared.items():
             var = g.vars[path].get(cname)
-            if var is not None and var.causality == "output" and c.kind in ("output", "local"):
+            if var is None:
+                notes.append(f"connector {cname!r} of component {comp.label!r} "
+                             f"({g.doc.at(c.el)}) is not a variable of {comp.file}; it is "
+                             "connected to nothing and ignored")
+            elif var.causality == "output" and c.kind in ("output", "local"):
                 log.append(Port(comp.name, cname))
     for src in g.sources:
         if src[0] == "c" and Port(comps[src[1]].name, src[2]) not in log:

@@ -31,6 +31,7 @@ class _Diagram:
         self.origin: dict[str, str] = {}
         self.connections: list[str] = []
         self.log: list[str] = []
+        self.consts: dict[tuple, str] = {}      # one block per constant and value
         for c in flat.components:
             b = {"type": "fmu", "path": c.file, "kind": c.kind}
             if c.step is not None:
@@ -72,7 +73,11 @@ class _Diagram:
         return f"{p.block}.{name}"
 
     def constant(self, c: Const, value: float, origin: str) -> str:
-        return self.add(c.name, {"type": "constant", "params": {"value": value}}, origin) + ".y"
+        key = (c.name, value)
+        if key not in self.consts:
+            self.consts[key] = self.add(c.name, {"type": "constant", "params": {"value": value}},
+                                        origin) + ".y"
+        return self.consts[key]
 
     def feed(self, f: Feed) -> str:
         """The reference of the signal equal to ``f``'s sum of terms (blocks added)."""
