@@ -71,7 +71,7 @@ class _Graph:
             raise self.doc.error(declared.el, f"of component {elem!r} is in {declared.unit!r}, "
                                               f"its FMU variable in {vu!r}; a component's "
                                               "connector has the unit of its variable")
-        role = "src" if var.causality in _SOURCE_CAUSALITY or var.variability == "constant" \
+        role = "src" if var.causality in _SOURCE_CAUSALITY or var.variability in ("constant",) \
             else "dst" if var.causality in _DEST_CAUSALITY else None
         if role is None:
             raise self.doc.error(conn.el, f"connects {elem}.{cname}, of causality "
