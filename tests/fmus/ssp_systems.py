@@ -5,8 +5,8 @@ small FMUs they use (built from C in the test session, see ``typed_fmus.py``):
 * ``lag_degc`` / ``lag_k``: the same with u, x, y in degC / K (UnitDefinitions), for unit
   conversions; ``lag_mm``: in mm;
 * ``add2``: y = k1 u1 + k2 u2, k1_out, k2_out (OMSimulator's ``addP``);
-* ``names``: variables named ``p_Crane.e[1]``, ``a: b``, ``it's "q"``, ``x y #c``, ``u[1]``,
-  ``gain.k`` (see ``csrc/names.c``).
+* ``odd_names``: variables named ``p_Crane.e[1]``, ``a: b``, ``it's "q"``, ``x y #c``, ``u[1]``,
+  ``gain.k`` (see ``csrc/odd_names.c``).
 
 ``ssd(...)`` writes an SSD as OMSimulator does (``type`` on components, connectors with
 ``ssc:Real`` and geometry, ``oms:`` annotations) or, with ``style="osp"``, as libcosim's demo
@@ -62,9 +62,9 @@ ADD2 = {"name": "add2", "source": "add2.c", "variables": [
     _io("k2_out", "output", "discrete", depends=[]),
 ]}
 
-#: names that need quoting in YAML and care in XML (names.c)
+#: names that need quoting in YAML and care in XML (odd_names.c)
 ODD = ("p_Crane.e[1]", "a: b", "it's \"q\"", "x y #c")
-NAMES = {"name": "names", "source": "names.c", "variables": [
+NAMES = {"name": "odd_names", "source": "odd_names.c", "variables": [
     _io("gain.k", "parameter", "fixed", start=1.0),
     _io("u[1]", "input", "continuous", start=0.0),
     *[_io(n, "output", "continuous" if i < 3 else "discrete",

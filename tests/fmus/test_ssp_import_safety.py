@@ -201,17 +201,17 @@ def test_names_yaml_or_the_header_could_read_as_structure_are_quoted(ssp_fmus, s
                                                                       tmp_path, capsys):
     """Variables ``p_Crane.e[1]``, ``a: b``, ``it's "q"``, ``x y #c``, a component ``robot: 1``
     and a system name holding a line break and a YAML key: the diagram reads back as meant,
-    every header line is a comment, and the run computes what names.c says."""
+    every header line is a comment, and the run computes what odd_names.c says."""
     k = ssp_kit
     odd = k.ODD
     ports = k.connectors(("u[1]", "input"), *[(n, "output") for n in odd])
     ssd = k.ssd(k.system(
         "root",
-        k.component("robot: 1", "names", ports + k.inline(("gain.k", 3.0), ("u[1]", 2.0)))
-        + k.component("b #2", "names", ports),
+        k.component("robot: 1", "odd_names", ports + k.inline(("gain.k", 3.0), ("u[1]", 2.0)))
+        + k.component("b #2", "odd_names", ports),
         k.connection(f"robot: 1.{odd[0]}", "b #2.u[1]"), annotations=k.oms_step(0.5)),
         name="evil\nblocks: {x: 1}")
-    ssp = k.zip_ssp(tmp_path / "n.ssp", ssd, {"names": ssp_fmus["names"]})
+    ssp = k.zip_ssp(tmp_path / "n.ssp", ssd, {"odd_names": ssp_fmus["odd_names"]})
     diagram = tmp_path / "n.yaml"
     assert main(["ssp", "import", str(ssp), "-o", str(diagram)]) == 0
     capsys.readouterr()
