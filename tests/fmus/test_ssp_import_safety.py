@@ -232,3 +232,12 @@ def test_names_yaml_or_the_header_could_read_as_structure_are_quoted(ssp_fmus, s
     with np.load(out / "signals.npz") as z:
         assert z["robot__1.p_Crane_e_1_"][-1, 0] == 6.0 and z["robot__1.a__b"][-1, 0] == 3.0
         assert z["robot__1.it_s__q_"][-1, 0] == -2.0 and z["b__2.p_Crane_e_1_"][-1, 0] == 6.0
+
+
+def test_an_output_folder_that_is_a_file_is_one_line(ssp_fmus, ssp_kit, tmp_path, capsys,
+                                                     victim):
+    lag = {"resources/lag.fmu": ssp_fmus["lag"].read_bytes()}
+    ssp = archive(tmp_path / "s.ssp", lag_system(ssp_kit, "resources/lag.fmu"), lag)
+    afile = victim[1] / "keep.txt"
+    assert refused(tmp_path, capsys, [ssp, "-o", afile / "sub" / "d.yaml"], victim) == (
+        f"{afile / 'sub' / 'd.yaml'}: cannot write the diagram: {afile} is not a folder")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import stat
 import zipfile
+import zlib
 from pathlib import Path, PurePosixPath
 
 from .xmlsafe import MAX_XML_BYTES, SSPError
@@ -23,6 +24,9 @@ MAX_MEMBERS = 10_000
 #: default cap on one file copied out (an FMU), in MB; ``ssp import --max-mb`` changes it
 MAX_COPY_MB = 2048
 _CHUNK = 1 << 20
+#: what reading a damaged, encrypted or oddly compressed member raises
+_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, ValueError,
+               NotImplementedError, RuntimeError, OSError)
 
 
 def regular_file(path: Path, what: str) -> os.stat_result:
@@ -150,8 +154,11 @@ class Archive(Container):
         where = f"{self.label}: {name}"
         if info.file_size > cap:
             raise _too_big(where, info.file_size, cap, what)
-        with self.zf.open(info) as f:
-            data = f.read(cap + 1)
+        try:
+            with self.zf.open(info) as f:
+                data = f.read(cap + 1)
+        except _ZIP_ERRORS as err:
+            raise SSPError(f"{where}: cannot read the {what} from the archive: {err}") from None
         if len(data) > cap:
             raise _too_big(where, len(data), cap, what)
         return data
@@ -169,7 +176,7 @@ class Archive(Container):
                     if n > cap:
                         raise _too_big(where, n, cap, what)
                     out.write(chunk)
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError) as err:
+        except _ZIP_ERRORS as err:
             raise SSPError(f"{where}: cannot extract the {what}: {err}") from None
         return n
 
@@ -192,8 +199,11 @@ class Folder(Container):
 
     def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
         path = self.root / name
-        with _open_regular(path, what) as f:
-            data = f.read(cap + 1)
+        try:
+            with _open_regular(path, what) as f:
+                data = f.read(cap + 1)
+        except OSError as err:
+            raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
         if len(data) > cap:
             raise _too_big(str(path), len(data), cap, what)
         return data
@@ -201,10 +211,13 @@ class Folder(Container):
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:
         path = self.root / name
         n = 0
-        with _open_regular(path, what) as src, open(dest, "xb") as out:
-            while chunk := src.read(_CHUNK):
-                n += len(chunk)
-                if n > cap:
-                    raise _too_big(str(path), n, cap, what)
-                out.write(chunk)
+        try:
+            with _open_regular(path, what) as src, open(dest, "xb") as out:
+                while chunk := src.read(_CHUNK):
+                    n += len(chunk)
+                    if n > cap:
+                        raise _too_big(str(path), n, cap, what)
+                    out.write(chunk)
+        except OSError as err:
+            raise SSPError(f"{path}: cannot copy the {what}: {err.strerror or err}") from None
         return n

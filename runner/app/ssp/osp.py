@@ -151,7 +151,11 @@ class _Resolver:
                     continue
                 gname = g.get("name")
                 variables = [v.get("ref") or v.get("name") for v in _kids(g, "Variable")]
+                if None in variables:
+                    raise d.error(g, "has a Variable without a ref (or name) attribute")
                 nested = [n.get("name") for n in _kids(g) if local(n) != "Variable"]
+                if None in nested:
+                    raise d.error(g, "holds a variable group without a name")
                 if gname is not None:
                     out[gname] = (variables, nested, g, d)
                 walk(g)
@@ -235,10 +239,10 @@ def complete(osp: OspFile, container: Container, comps: list[FMUComponent],
     for c in _kids(box) if box is not None else ():
         kind = local(c)
         if kind == "VariableConnection":
-            a, b = _kids(c, "Variable")[:2]
+            a, b = _two(doc, c, "Variable")
             connect(c, r.var(a), r.var(b))
         elif kind == "VariableGroupConnection":
-            a, b = _kids(c, "VariableGroup")[:2]
+            a, b = _two(doc, c, "VariableGroup")
             for (sa, na), (sb, nb) in r.pairs(c, r.group(a), r.group(b)):
                 connect(c, (sa, r.named(c, sa, na)), (sb, r.named(c, sb, nb)))
         elif kind in ("SignalConnection", "SignalGroupConnection"):
@@ -278,6 +282,21 @@ def complete(osp: OspFile, container: Container, comps: list[FMUComponent],
     return flat
 
 
+def _two(doc: Doc, el, name: str) -> list:
+    found = _kids(el, name)
+    if len(found) != 2:
+        raise doc.error(el, f"needs two {name} elements, it has {len(found)}")
+    return found
+
+
+def _count(doc: Doc, el, name: str) -> int:
+    """A positive whole-number attribute (xs:positiveInteger), at most 10000."""
+    value = doc.number(el, name, required=True)
+    if not (value.is_integer() and 1 <= value <= 10_000):
+        raise doc.error(el, f"{name}={el.get(name)!r} must be a whole number from 1 to 10000")
+    return int(value)
+
+
 def _functions(osp: OspFile, r: _Resolver, signals: dict) -> list[Feed]:
     doc, feeds = osp.doc, []
 
@@ -298,8 +317,7 @@ def _functions(osp: OspFile, r: _Resolver, signals: dict) -> list[Feed]:
     for fname, f in osp.functions.items():
         kind = local(f)
         if kind in ("LinearTransformation", "Sum"):
-            n = 1 if kind == "LinearTransformation" else int(doc.number(f, "inputCount",
-                                                                        required=True))
+            n = 1 if kind == "LinearTransformation" else _count(doc, f, "inputCount")
             ins = ["in"] if kind == "LinearTransformation" else [f"in[{i}]" for i in range(n)]
             terms = []
             for sig in ins:
@@ -313,8 +331,7 @@ def _functions(osp: OspFile, r: _Resolver, signals: dict) -> list[Feed]:
             sim, v = output_dst(fname, need(fname, "out"))
             feeds.append(Feed(r.port(sim, v), terms, block_name(fname), f"function {fname!r}"))
         else:
-            n = int(doc.number(f, "inputCount", required=True))
-            dim = int(doc.number(f, "dimension", required=True))
+            n, dim = _count(doc, f, "inputCount"), _count(doc, f, "dimension")
             ins = [r.group(need(fname, f"in[{i}]", True)[1]) for i in range(n)]
             out_el = need(fname, "out", True)
             osim, og = r.group(out_el[1])
