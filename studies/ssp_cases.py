@@ -197,6 +197,15 @@ def cases(work: Path, fm: dict):
     yield ("OspSystemStructure", "BaseStepSize 1e-4, a simulator at 2e-4, InitialValues, "
            "LinearTransformation, Sum, VectorSum, variable groups", "libcosim",
            vs_libcosim(folder / "OspSystemStructure.xml", sig, 2e-3, pairs, osp=True))
+    w = fresh()
+    folder = k.osp_multirate(w / "osp", fm)
+    sig = fmuloop_run(folder / "OspSystemStructure.xml", w)
+    xml = folder / "OspSystemStructure.xml"
+    yield ("multi-rate", "src -> b (2 base steps) -> c (3 base steps)", "libcosim, src and b",
+           vs_libcosim(xml, sig, 2e-3, {("src", "x"): "src.x", ("b", "x"): "b.x"}, osp=True))
+    yield ("multi-rate", "c reads b at its own hits (libcosim: at common multiples, 6 base "
+           "steps, only)", "libcosim, c", vs_libcosim(xml, sig, 2e-3, {("c", "x"): "c.x"},
+                                                      osp=True))
 
 
 def main(argv=None) -> int:

@@ -456,3 +456,17 @@ def osp_folder(folder: Path, fmus: dict, connections: str | None = None,
         '<VariableGroup simulator="c" name="input"/></SignalGroupConnection>\n')
     (folder / "OspSystemStructure.xml").write_text(osp_structure(sims, fns, cons))
     return folder
+
+
+def osp_multirate(folder: Path, fmus: dict) -> Path:
+    """src -> b (stepping every 2 base steps) -> c (every 3): steps that are not multiples of
+    one another."""
+    import shutil
+    folder.mkdir()
+    shutil.copy(fmus["lag"], folder / "lag.fmu")
+    sims = (simulator("src", "lag", u=1.0, tau=1e-3) + simulator("b", "lag", step=2e-4)
+            + simulator("c", "lag", step=3e-4))
+    cons = (f"<VariableConnection>{var('src', 'x')}{var('b', 'u')}</VariableConnection>\n"
+            f"<VariableConnection>{var('b', 'x')}{var('c', 'u')}</VariableConnection>\n")
+    (folder / "OspSystemStructure.xml").write_text(osp_structure(sims, "", cons))
+    return folder
