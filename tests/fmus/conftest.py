@@ -40,7 +40,8 @@ def test_fmus(tmp_path_factory) -> dict:
 @pytest.fixture(scope="session")
 def ssp_fmus(tmp_path_factory) -> dict:
     """The FMUs of the SSP/OSP import tests (``ssp_systems.py``: lag, lag_degc, lag_k,
-    lag_mm, add2, odd_names; FMI 2.0, ME + CS), built once per session from C: {name: Path}."""
+    lag_mm, add2, odd_names, crash_init; FMI 2.0, ME + CS), built once per session from C:
+    {name: Path}."""
     systems = helper_module("ssp_systems.py")
     return systems.build_ssp_fmus(tmp_path_factory.mktemp("ssp_fmus"),
                                   typed_fmus_module().build_test_fmu)

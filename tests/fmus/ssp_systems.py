@@ -5,6 +5,7 @@ small FMUs they use (built from C in the test session, see ``typed_fmus.py``):
 * ``lag_degc`` / ``lag_k``: the same with u, x, y in degC / K (UnitDefinitions), for unit
   conversions; ``lag_mm``: in mm;
 * ``add2``: y = k1 u1 + k2 u2, k1_out, k2_out (OMSimulator's ``addP``);
+* ``crash_init``: raises SIGSEGV when it leaves initialization mode (``crash`` = 1);
 * ``odd_names``: variables named ``p_Crane.e[1]``, ``a: b``, ``it's "q"``, ``x y #c``, ``u[1]``,
   ``gain.k`` (see ``csrc/odd_names.c``).
 
@@ -71,13 +72,18 @@ NAMES = {"name": "odd_names", "source": "odd_names.c", "variables": [
           depends=["u[1]"] if i < 3 else []) for i, n in enumerate(ODD)],
 ]}
 
+CRASH = {"name": "crash_init", "source": "crash_init.c", "variables": [
+    _io("crash", "parameter", "fixed", start=1.0),
+    _io("y", "output", "discrete", depends=[]),
+]}
+
 UNITS = {"degC": {"K": 1, "offset": 273.15}, "K": {"K": 1}, "mm": {"m": 1, "factor": 0.001}}
 
 
 def build_ssp_fmus(out: Path, build_test_fmu) -> dict[str, Path]:
     specs = [lag_spec(), lag_spec("lag_degc", "degC", {"degC": UNITS["degC"]}),
              lag_spec("lag_k", "K", {"K": UNITS["K"]}),
-             lag_spec("lag_mm", "mm", {"mm": UNITS["mm"]}), ADD2, NAMES]
+             lag_spec("lag_mm", "mm", {"mm": UNITS["mm"]}), ADD2, NAMES, CRASH]
     return {s["name"]: build_test_fmu(s, "2.0", out) for s in specs}
 
 
@@ -378,8 +384,8 @@ def case_one_component() -> tuple[str, dict, dict]:
 
 def case_root_inputs() -> tuple[str, dict, dict]:
     """OMSimulator's toplevelparameter / import_hierarchical_ssv_sources layouts: a root input
-    bound to -20 drives a.u and e.u, an unbound one b.u, and a subsystem's parameter connector (bound
-    in its own binding to 7.5) an FMU parameter through a connection."""
+    bound to -20 drives a.u and e.u, an unbound one b.u, and a subsystem's parameter connector
+    (bound in its own binding to 7.5) an FMU parameter through a connection."""
     sub = system("sub", component("c", "lag", connectors(("k", "parameter"),
                                                          ("k_out", "output"))),
                  connection("p", "c.k"), body=connectors(("p", "parameter"))

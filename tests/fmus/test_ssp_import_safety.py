@@ -241,3 +241,18 @@ def test_an_output_folder_that_is_a_file_is_one_line(ssp_fmus, ssp_kit, tmp_path
     afile = victim[1] / "keep.txt"
     assert refused(tmp_path, capsys, [ssp, "-o", afile / "sub" / "d.yaml"], victim) == (
         f"{afile / 'sub' / 'd.yaml'}: cannot write the diagram: {afile} is not a folder")
+
+
+def test_an_fmu_that_crashes_while_checked_leaves_nothing(ssp_fmus, ssp_kit, tmp_path, capsys,
+                                                          victim):
+    """The compile check runs in a forked child: an FMU whose native code crashes at
+    initialization takes only that child with it."""
+    k = ssp_kit
+    ssd = k.ssd(k.system("root", k.component("c", "crash_init", k.connectors(("y", "output"))),
+                         annotations=k.oms_step(0.1)))
+    ssp = k.zip_ssp(tmp_path / "c.ssp", ssd, {"crash_init": ssp_fmus["crash_init"]})
+    d = victim[1] / "new" / "d.yaml"
+    assert refused(tmp_path, capsys, [ssp, "-o", d], victim) == (
+        f"{d}: checking the diagram, an FMU's native code ended the process (signal 11) while "
+        "its blocks were built and started (fmuloop run would refuse the diagram this import "
+        "writes; nothing was written)")

@@ -303,9 +303,9 @@ def _functions(osp: OspFile, r: _Resolver, signals: dict) -> list[Feed]:
     def need(fname, sig, group=False):
         found = signals.get((fname, sig))
         if found is None or found[2] != group:
-            raise doc.error(osp.functions[fname], f"has no {'SignalGroupConnection' if group else 'SignalConnection'} "
-                                                  f"to its signal {sig!r} (libcosim: 'Missing "
-                                                  "expected connection')")
+            kind = "SignalGroupConnection" if group else "SignalConnection"
+            raise doc.error(osp.functions[fname], f"has no {kind} to its signal {sig!r} "
+                                                  "(libcosim: 'Missing expected connection')")
         return found
 
     def output_dst(fname, found):

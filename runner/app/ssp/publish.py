@@ -80,19 +80,16 @@ class Staging:
                 raise SSPError(f"{target} is a folder; the import would write a file there")
 
     def check(self, display: str) -> None:
-        """The compile step on the staged diagram (its blocks started and stopped). Its
-        errors are run's, with ``display`` (the diagram's name as the user gave it) for the
-        staged path."""
-        from fmuloop.runner.app.compile import check_diagram
-        from fmuloop.runner.frontend.diagram import load_diagram
-
+        """The compile step on the staged diagram (its blocks started and stopped), in a
+        forked child where the system has one (the FMUs' native code runs there: one that
+        crashes takes only the child with it). Its errors are run's, with ``display`` (the
+        diagram's name as the user gave it) for the staged path."""
         staged = str(self.path(self.diagram.name))
-        try:
-            check_diagram(load_diagram(staged), plots=False)
-        except FmuloopError as err:
-            msg = str(err).replace(staged, display).replace(str(self.tmp), str(self.out))
+        failure = _checked_in_child(staged) if hasattr(os, "fork") else _checked(staged)
+        if failure is not None:
+            msg = failure.replace(staged, display).replace(str(self.tmp), str(self.out))
             raise SSPError(f"{msg} (fmuloop run would refuse the diagram this import writes; "
-                           "nothing was written)") from None
+                           "nothing was written)")
 
     def publish(self, names: list[str]) -> None:
         """Move the staged ``names`` to the output folder, in order (the diagram last)."""
@@ -137,3 +134,60 @@ class Staging:
                 folder.rmdir()
             except OSError:
                 pass
+
+
+def _checked(staged: str) -> str | None:
+    """What the compile step refuses in the diagram ``staged`` (its message), or None."""
+    from fmuloop.runner.app.compile import check_diagram
+    from fmuloop.runner.frontend.diagram import load_diagram
+
+    try:
+        check_diagram(load_diagram(staged), plots=False)
+    except FmuloopError as err:
+        return str(err)
+    return None
+
+
+def _checked_in_child(staged: str) -> str | None:
+    """``_checked`` in a forked child; a child that dies says how (a crash in an FMU's code
+    while it was instantiated or initialized)."""
+    import traceback
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:                                        # pragma: no cover - the child
+        os.close(r)
+        try:
+            text = "ok" if (m := _checked(staged)) is None else "refused:" + m
+        except BaseException:                           # noqa: BLE001 - a defect: say it all
+            text = "bug:" + traceback.format_exc()
+        with os.fdopen(w, "wb") as f:
+            f.write(text.encode("utf-8", "backslashreplace"))
+        os._exit(0)
+    os.close(w)
+    try:
+        with os.fdopen(r, "rb") as f:
+            text = f.read().decode("utf-8")
+        _, status = os.waitpid(pid, 0)
+    except BaseException:
+        _kill_and_reap(pid)
+        raise
+    if text == "ok":
+        return None
+    if text.startswith("refused:"):
+        return text[len("refused:"):]
+    if text.startswith("bug:"):
+        raise RuntimeError(f"checking the imported diagram failed:\n{text[4:]}")
+    how = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else \
+        f"exit code {os.WEXITSTATUS(status)}"
+    return (f"{staged}: checking the diagram, an FMU's native code ended the process "
+            f"({how}) while its blocks were built and started")
+
+
+def _kill_and_reap(pid: int) -> None:
+    import signal
+    try:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+    except OSError:
+        pass
