@@ -299,3 +299,21 @@ def test_model_exchange_implementation_is_an_me_block(ssp_fmus, ssp_kit, tmp_pat
     sig = run(diagram, tmp_path / "run")
     # x' = (u - x) / 0.5 integrated by the diagram's RK4 at 0.01 s: the closed form to 1e-9
     np.testing.assert_allclose(sig["a.x"], 1 - np.exp(-sig["t"] / 0.5), atol=1e-9)
+
+
+def test_an_unpacked_ssp_imports_from_its_ssd_or_its_folder(ssp_fmus, ssp_kit, tmp_path):
+    import zipfile
+    ssp = ssp_kit.pack(tmp_path / "nested.ssp", ssp_kit.case_nested(), ssp_fmus)
+    folder = tmp_path / "unpacked"
+    with zipfile.ZipFile(ssp) as zf:
+        zf.extractall(folder)
+    bodies = []
+    for i, source in enumerate((ssp, folder / "SystemStructure.ssd", folder)):
+        diagram = tmp_path / f"o{i}" / "d.yaml"
+        assert main(["ssp", "import", str(source), "-o", str(diagram)]) == 0
+        d = yaml.safe_load(diagram.read_text())
+        del d["description"]
+        bodies.append(d)
+    assert bodies[0] == bodies[1] == bodies[2]
+    assert sorted(p.name for p in (tmp_path / "o2").iterdir()) == ["add2.fmu", "d.yaml",
+                                                                   "lag.fmu"]
