@@ -171,6 +171,7 @@ def test_sources_that_are_not_regular_files_are_refused_at_once(tmp_path, make, 
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads VmHWM (Linux)")
 def test_a_huge_member_stays_bounded_in_memory_and_time(tmp_path):
     """A 200 MB FMU member (deflated to 200 KB) against a 10 MB cap, in a subprocess."""
     ssp = tmp_path / "bomb.ssp"
@@ -183,10 +184,13 @@ def test_a_huge_member_stays_bounded_in_memory_and_time(tmp_path):
         with zf.open("big.fmu", "w") as f:
             for _ in range(200):
                 f.write(bytes(1 << 20))
-    code = ("import resource, sys; from fmuloop.runner.app.cli import main; "
+    # VmHWM, the peak resident size of this process's own memory (ru_maxrss would include the
+    # memory of the process that forked it, pytest's)
+    code = ("import sys; from fmuloop.runner.app.cli import main; "
             f"rc = main(['ssp', 'import', {str(ssp)!r}, '-o', {str(tmp_path / 'o' / 'd.yaml')!r},"
             " '--max-mb', '10']); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)")
+            "print(next(l.split()[1] for l in open('/proc/self/status') if "
+            "l.startswith('VmHWM'))); sys.exit(rc)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 1, proc.stderr

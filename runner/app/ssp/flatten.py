@@ -39,7 +39,9 @@ class _Graph:
         self.sd, self.comps, self.won, self.notes = sd, comps, won, notes
         self.doc = sd.doc
         self.vars = {p: {v.name: v for v in c.md.modelVariables} for p, c in comps.items()}
-        self.units = {p: fmu_units(c.md) for p, c in comps.items()}
+        # a component's units: its FMU's definitions over the SSD's (a connector's declared
+        # unit is one of the SSD's)
+        self.units = {p: {**sd.units, **fmu_units(c.md)} for p, c in comps.items()}
         self.inbound: dict[tuple, tuple] = {}
         self.sources: set[tuple] = set()
         self.systems = {s.path: s for s in systems(sd.root)}

@@ -52,8 +52,8 @@ def complete(sd: SystemDescription, container: Container, planned: list[FMUCompo
     for path, comp in comps.items():
         comp.kind = _kind(sd, comp, elements[path])
     won = assignments(sd, container, variables, notes)
-    starts = start_values(won, variables, {p: fmu_units(c.md) for p, c in comps.items()},
-                          notes)
+    starts = start_values(won, variables, {p: {**sd.units, **fmu_units(c.md)}
+                                           for p, c in comps.items()}, notes)
     for path, values in starts.items():
         comps[path].start.update(values)
     feeds, log = flatten(sd, comps, won, notes)

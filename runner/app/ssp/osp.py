@@ -16,6 +16,7 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
@@ -96,10 +97,14 @@ def _text_number(doc: Doc, root, name: str) -> float | None:
     el = _one(root, name)
     if el is None:
         return None
+    text = (el.text or "").strip()
     try:
-        return float((el.text or "").strip())
+        value = float(text)
     except ValueError:
-        raise doc.error(el, f"{(el.text or '').strip()!r} is not a number") from None
+        raise doc.error(el, f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise doc.error(el, f"{text!r} is not a finite number")
+    return value
 
 
 class _Resolver:
