@@ -98,7 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     si.add_argument("ssp", metavar="SOURCE", help="an .ssp archive, an .ssd file, an "
                     "OspSystemStructure.xml (FMUs where its sources say), or a folder holding "
                     "SystemStructure.ssd or OspSystemStructure.xml")
-    si.add_argument("-o", "--output", required=True, help="diagram YAML file to write")
+    si.add_argument("-o", "--output", required=True, help="diagram file to write (.yaml or "
+                    ".yml; the FMUs go next to it)")
     si.add_argument("--step", type=float, help="communication step in s (default: the file's "
                     "step annotation or BaseStepSize, else the components' default step)")
     si.add_argument("--stop-time", type=float, help="stop time in s (default: the file's "

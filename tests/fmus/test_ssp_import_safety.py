@@ -108,9 +108,9 @@ def test_names_that_collide_are_refused(ssp_fmus, ssp_kit, tmp_path, capsys, vic
         "block names collide after sanitising: component 'robot_a' (s.ssp: SystemStructure.ssd "
         "line 2) and 'robot a' (s.ssp: SystemStructure.ssd line 2) both become 'robot_a'")
     ssp = archive(tmp_path / "t.ssp", lag_system(ssp_kit, "resources/lag.fmu"), lag)
-    assert refused(tmp_path, capsys, [ssp, "-o", victim[1] / "lag.fmu"], victim) == (
-        "t.ssp: SystemStructure.ssd line 2: the FMU 'resources/lag.fmu' has the name of the "
-        "diagram lag.fmu; choose another -o")
+    assert refused(tmp_path, capsys, [ssp, "-o", victim[1] / "lag.fmu"], victim) == (   # an
+        f"-o {victim[1] / 'lag.fmu'}: the diagram to write is a file ending in .yaml or .yml "
+        "(its FMUs go next to it)")                                     # FMU's name, never
     with zipfile.ZipFile(tmp_path / "dup.ssp", "w") as zf:
         zf.writestr("SystemStructure.ssd", lag_system(ssp_kit, "resources/lag.fmu"))
         zf.writestr("resources/lag.fmu", lag["resources/lag.fmu"])
@@ -260,3 +260,13 @@ def test_an_fmu_that_crashes_while_checked_leaves_nothing(ssp_fmus, ssp_kit, tmp
         f"{d}: checking the diagram, an FMU's native code ended the process (signal 11) while "
         "its blocks were built and started (fmuloop run would refuse the diagram this import "
         "writes; nothing was written)")
+
+
+@pytest.mark.parametrize("target", ["out/", "out/d.txt", "out"])
+def test_the_diagram_is_a_yaml_file(ssp_fmus, ssp_kit, tmp_path, capsys, victim, target):
+    lag = {"resources/lag.fmu": ssp_fmus["lag"].read_bytes()}
+    ssp = archive(tmp_path / "s.ssp", lag_system(ssp_kit, "resources/lag.fmu"), lag)
+    target = f"{tmp_path}/{target}"
+    assert refused(tmp_path, capsys, [ssp, "-o", target], victim) == (
+        f"-o {target}: the diagram to write is a file ending in .yaml or .yml (its FMUs go "
+        "next to it)")

@@ -8,7 +8,7 @@ to FMU-to-FMU feeds), ``osp`` (OspSystemStructure.xml), ``from_ssd``, ``experime
 and steps), ``flat`` (the shared result), ``writer`` (the diagram), ``publish`` (staging,
 checking, publishing).
 """
-from .importer import ImportResult, import_ssp, import_system
+from .importer import ImportResult, import_system
 from .xmlsafe import SSPError
 
-__all__ = ["ImportResult", "SSPError", "import_ssp", "import_system"]
+__all__ = ["ImportResult", "SSPError", "import_system"]

@@ -5,8 +5,8 @@ SOURCE is an .ssp archive, an .ssd file, a folder holding ``SystemStructure.ssd`
 ``OspSystemStructure.xml``, or an OSP system structure file with its FMUs where its sources
 say. The import checks before it writes: it reads the whole system description and resolves
 every component's source (inside the archive), refuses names that collide (two FMUs of one
-file name, two components whose block names meet after sanitising, an FMU named like the
-diagram) and taken output names, then stages the FMUs (streamed, under a size cap) and the
+file name, two components whose block names meet after sanitising; the diagram ends in
+.yaml, an FMU in .fmu) and taken output names, then stages the FMUs (streamed, under a size cap) and the
 diagram in a fresh folder, runs the compile step on it, and only then publishes them
 (``publish.py``). The diagram is written by a YAML emitter (``writer.py``).
 """
@@ -62,8 +62,9 @@ def open_source(source: Path) -> tuple[Container, str, str]:
     return folder, "ssd", source.name
 
 
-def _check_names(comps: list[FMUComponent], diagram: Path) -> None:
-    """Refuse colliding block names and FMU file names before anything is written."""
+def _check_names(comps: list[FMUComponent]) -> None:
+    """Refuse colliding block names and FMU file names before anything is written (an FMU
+    cannot take the diagram's name: one ends in .fmu, the other in .yaml)."""
     blocks: dict[str, FMUComponent] = {}
     files: dict[str, FMUComponent] = {}
     for c in comps:
@@ -80,9 +81,6 @@ def _check_names(comps: list[FMUComponent], diagram: Path) -> None:
             raise SSPError(f"two FMUs of one file name: {c.source!r} ({c.where}) and "
                            f"{other.source!r} ({other.where}) would both be {c.file}")
         files[c.file] = c
-        if c.file == diagram.name:
-            raise SSPError(f"{c.where}: the FMU {c.source!r} has the name of the diagram "
-                           f"{diagram.name}; choose another -o")
 
 
 def import_system(source: str | Path, diagram: str | Path, step: float | None = None,
@@ -91,6 +89,9 @@ def import_system(source: str | Path, diagram: str | Path, step: float | None = 
     """Import SOURCE into the diagram file ``diagram`` (its FMUs beside it); see the module
     docstring. Raises ``SSPError`` (or the compile step's error) and then writes nothing."""
     source, display = Path(source), str(diagram)
+    if display.endswith(("/", "\\")) or Path(diagram).suffix.lower() not in (".yaml", ".yml"):
+        raise SSPError(f"-o {display}: the diagram to write is a file ending in .yaml or .yml "
+                       "(its FMUs go next to it)")
     diagram = Path(diagram)
     cap = int(max_mb * 1024 * 1024)
     container, kind, member = open_source(source)
@@ -100,7 +101,7 @@ def import_system(source: str | Path, diagram: str | Path, step: float | None = 
             comps = from_ssd.plan(desc)
         else:
             desc, comps = osp.plan(container, member)
-        _check_names(comps, diagram)
+        _check_names(comps)
         files = list(dict.fromkeys(c.file for c in comps))
         with Staging(diagram, overwrite) as st:
             st.check_targets(files + [diagram.name])
@@ -120,9 +121,3 @@ def import_system(source: str | Path, diagram: str | Path, step: float | None = 
             st.check(display)
             st.publish(files + [diagram.name])
     return ImportResult(diagram, [diagram.parent / f for f in files], flat.notes)
-
-
-def import_ssp(ssp, diagram, step=None, stop_time=None):
-    """The earlier name of :func:`import_system`: returns (diagram, FMUs written)."""
-    r = import_system(ssp, diagram, step, stop_time)
-    return r.diagram, r.fmus
