@@ -275,8 +275,8 @@ def _ssp(a) -> int:
     from fmuloop.runner.app.ssp.container import MAX_COPY_MB
 
     max_mb = MAX_COPY_MB if a.max_mb is None else a.max_mb
-    if not max_mb > 0:
-        raise FmuloopError(f"--max-mb must be a positive number of MB, got {a.max_mb}")
+    if not (0 < max_mb < 1e9):
+        raise FmuloopError(f"--max-mb must be a positive number of MB below 1e9, got {a.max_mb}")
     r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
                       overwrite=a.overwrite, max_mb=max_mb)
     for note in r.notes:

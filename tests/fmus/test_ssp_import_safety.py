@@ -270,3 +270,11 @@ def test_the_diagram_is_a_yaml_file(ssp_fmus, ssp_kit, tmp_path, capsys, victim,
     assert refused(tmp_path, capsys, [ssp, "-o", target], victim) == (
         f"-o {target}: the diagram to write is a file ending in .yaml or .yml (its FMUs go "
         "next to it)")
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "0", "-1", "1e12"])
+def test_a_bad_cap_is_one_line(tmp_path, capsys, value):
+    assert main(["ssp", "import", str(tmp_path / "x.ssp"), "-o", str(tmp_path / "d.yaml"),
+                 "--max-mb", value]) == 1
+    assert capsys.readouterr().err == (f"fmuloop: error: --max-mb must be a positive number of "
+                                       f"MB below 1e9, got {float(value)}\n")
