@@ -38,30 +38,36 @@ def test_fmus(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="session")
+def exporter_fmus(tmp_path_factory) -> dict:
+    """The FMUs of ``exporter_fmus.py`` (behaviours of other tools' exports), built once per
+    session from C: {stem: path}."""
+    mod = _load("fmuloop_tests_exporter_fmus", "exporter_fmus.py")
+    return mod.build_exporter_fmus(tmp_path_factory.mktemp("exporter_fmus"),
+                                   typed_fmus_module())
+
+
+@pytest.fixture(scope="session")
 def ssp_fmus(tmp_path_factory) -> dict:
     """The FMUs of the SSP/OSP import tests (``ssp_systems.py``: lag, lag_degc, lag_k,
     lag_mm, add2, odd_names, crash_init; FMI 2.0, ME + CS), built once per session from C:
     {name: Path}."""
-    systems = helper_module("ssp_systems.py")
-    return systems.build_ssp_fmus(tmp_path_factory.mktemp("ssp_fmus"),
-                                  typed_fmus_module().build_test_fmu)
+    return ssp_systems().build_ssp_fmus(tmp_path_factory.mktemp("ssp_fmus"),
+                                        typed_fmus_module().build_test_fmu)
 
 
 @pytest.fixture(scope="session")
 def ssp_kit():
     """``ssp_systems.py`` as a module: the SSD/OSP text builders of the import tests."""
-    return helper_module("ssp_systems.py")
+    return ssp_systems()
 
 
-def helper_module(file: str):
-    """A helper module of tests/fmus/ by file name (the tests run with --import-mode=importlib)."""
+def _load(name: str, filename: str):
     import importlib.util
     import sys
     from pathlib import Path
 
-    name = "fmuloop_tests_" + file.removesuffix(".py")
     if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(file))
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(filename))
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod
         spec.loader.exec_module(mod)
@@ -69,5 +75,10 @@ def helper_module(file: str):
 
 
 def typed_fmus_module():
-    """tests/fmus/typed_fmus.py as a module."""
-    return helper_module("typed_fmus.py")
+    """tests/fmus/typed_fmus.py as a module (the tests run with --import-mode=importlib)."""
+    return _load("fmuloop_tests_typed_fmus", "typed_fmus.py")
+
+
+def ssp_systems():
+    """tests/fmus/ssp_systems.py as a module."""
+    return _load("fmuloop_tests_ssp_systems", "ssp_systems.py")
