@@ -14,7 +14,7 @@
     fmuloop fmu build NAME|DIR [-o OUT] [--fmi 2|3|all]
     fmuloop linearize DIAGRAM --inputs REF... --outputs REF... [--at T] [--dt DT] [-o FILE]
     fmuloop ssp import SYSTEM.ssp|.ssd|OspSystemStructure.xml|FOLDER -o DIAGRAM.yaml [--step S]
-                [--stop-time T] [--overwrite] [--max-mb N]
+                [--stop-time T] [--overwrite] [--max-mb N] [--no-validate]
     fmuloop export DIAGRAM --outputs BLOCK.PORT ... [--inputs BLOCK.PORT ...]
                    [--params BLOCK.PARAM ...] -o NAME.fmu
     fmuloop report RESULTS_DIR
@@ -122,6 +122,9 @@ def _parser() -> argparse.ArgumentParser:
                     "if they exist (never through a symbolic link)")
     si.add_argument("--max-mb", type=float, default=None, metavar="N",
                     help="largest FMU copied out of the source, in MB (default 2048)")
+    si.add_argument("--no-validate", dest="validate", action="store_false",
+                    help="import FMUs whose modelDescription.xml breaks a rule fmpy checks "
+                         "(a note lists the problems; their blocks get `validate: false`)")
     e = diagram_cmd("export", "export a diagram (or the part computing --outputs) as an FMI 2.0 "
                               "co-simulation FMU built with PythonFMU")
     e.add_argument("--outputs", nargs="+", required=True, metavar="BLOCK.PORT",
@@ -281,7 +284,7 @@ def _ssp(a) -> int:
     if not (0 < max_mb < 1e9):
         raise FmuloopError(f"--max-mb must be a positive number of MB below 1e9, got {a.max_mb}")
     r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
-                      overwrite=a.overwrite, max_mb=max_mb)
+                      overwrite=a.overwrite, max_mb=max_mb, validate=a.validate)
     for note in r.notes:
         print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)
     for f in r.fmus:

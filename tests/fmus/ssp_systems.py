@@ -5,7 +5,7 @@ small FMUs they use (built from C in the test session, see ``typed_fmus.py``):
 * ``lag_degc`` / ``lag_k``: the same with u, x, y in degC / K (UnitDefinitions), for unit
   conversions; ``lag_mm``: in mm;
 * ``add2``: y = k1 u1 + k2 u2, k1_out, k2_out (OMSimulator's ``addP``);
-* ``crash_init``: raises SIGSEGV when it leaves initialization mode (``crash`` = 1);
+* ``crash_init``: raises SIGSEGV when it is instantiated (``crash`` = 1);
 * ``odd_names``: variables named ``p_Crane.e[1]``, ``a: b``, ``it's "q"``, ``x y #c``, ``u[1]``,
   ``gain.k`` (see ``csrc/odd_names.c``).
 

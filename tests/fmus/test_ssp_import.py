@@ -317,3 +317,31 @@ def test_an_unpacked_ssp_imports_from_its_ssd_or_its_folder(ssp_fmus, ssp_kit, t
     assert bodies[0] == bodies[1] == bodies[2]
     assert sorted(p.name for p in (tmp_path / "o2").iterdir()) == ["add2.fmu", "d.yaml",
                                                                    "lag.fmu"]
+
+
+def test_no_validate_imports_an_fmu_that_breaks_fmpys_rules(exporter_fmus, ssp_kit, tmp_path,
+                                                            capsys):
+    """Simulink FMI Kit's continuous Enumeration input and Hopsan's undefined unit (the FMU
+    branch's ``fmikit_enum``): refused with the override named, then imported with
+    ``--no-validate``, its block ``validate: false``, and run."""
+    k = ssp_kit
+    ssd = k.ssd(k.system("root", k.component(
+        "kit", "fmikit_enum", k.connectors(("y", "output")) + k.inline(("u", 2.0))),
+        annotations=k.oms_step(0.1)))
+    ssp = k.zip_ssp(tmp_path / "kit.ssp", ssd, {"fmikit_enum": exporter_fmus["fmikit_enum"]})
+    diagram = tmp_path / "kit.yaml"
+    rc, err = do_import(ssp, diagram, capsys=capsys)
+    assert rc == 1 and err.count("\n") == 1 and not diagram.exists()
+    assert err.startswith("fmuloop: error: kit.ssp: SystemStructure.ssd line 2: component "
+                          "'kit' (source 'resources/fmikit_enum.fmu'): FMU 'kit': "
+                          "fmikit_enum.fmu: modelDescription.xml breaks ")
+    assert err.endswith("`fmuloop ssp import --no-validate`) to use it anyway\n")
+    rc, err = do_import(ssp, diagram, "--no-validate", capsys=capsys)
+    assert rc == 0
+    assert err.startswith("fmuloop: note: fmikit_enum.fmu: modelDescription.xml breaks ") \
+        and "its blocks get validate: false (--no-validate): " in err
+    b = yaml.safe_load(diagram.read_text())["blocks"]["kit"]
+    assert b["validate"] is False
+    sig = run(diagram, tmp_path / "run")
+    capsys.readouterr()
+    assert np.all(sig["kit.y"] == 6.0)                  # y = gain u = 3 * 2 (fmikit_enum.c)

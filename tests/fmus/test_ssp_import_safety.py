@@ -249,8 +249,8 @@ def test_an_output_folder_that_is_a_file_is_one_line(ssp_fmus, ssp_kit, tmp_path
 
 def test_an_fmu_that_crashes_while_checked_leaves_nothing(ssp_fmus, ssp_kit, tmp_path, capsys,
                                                           victim):
-    """The compile check runs in a forked child: an FMU whose native code crashes at
-    initialization takes only that child with it."""
+    """The compile check runs in a forked child: an FMU whose native code crashes when it is
+    instantiated takes only that child with it."""
     k = ssp_kit
     ssd = k.ssd(k.system("root", k.component("c", "crash_init", k.connectors(("y", "output"))),
                          annotations=k.oms_step(0.1)))

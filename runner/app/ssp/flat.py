@@ -34,6 +34,7 @@ class FMUComponent:
     start: dict = field(default_factory=dict)
     step: float | None = None
     log_all: bool = False      # the file lists no connectors: log every output
+    validate: bool = True      # False: its modelDescription breaks fmpy's rules, run anyway
 
 
 @dataclass(frozen=True)

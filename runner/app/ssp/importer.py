@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmuloop.errors import FMUError
-from fmuloop.fmus.description import read_description
+from fmuloop.fmus.description import description_problems, read_description
 
 from . import from_ssd, osp
 from .container import MAX_COPY_MB, Archive, Container, Folder, regular_file
@@ -83,11 +83,26 @@ def _check_names(comps: list[FMUComponent]) -> None:
         files[c.file] = c
 
 
+def _stage(container: Container, c: FMUComponent, path: Path, cap: int,
+            validate: bool) -> tuple[object, list[str]]:
+    """Copy ``c``'s FMU to ``path``; its model description and, with ``validate=False``, the
+    rules it breaks (``[]`` if none)."""
+    container.copy(c.source, path, cap, "FMU")
+    try:
+        md = read_description(path, c.name, validate=validate)
+        return md, [] if validate else description_problems(path, c.name)
+    except FMUError as err:
+        raise SSPError(f"{c.where}: component {c.label!r} (source {c.source!r}): {err}") \
+            from None
+
+
 def import_system(source: str | Path, diagram: str | Path, step: float | None = None,
                   stop_time: float | None = None, overwrite: bool = False,
-                  max_mb: float = MAX_COPY_MB) -> ImportResult:
+                  max_mb: float = MAX_COPY_MB, validate: bool = True) -> ImportResult:
     """Import SOURCE into the diagram file ``diagram`` (its FMUs beside it); see the module
-    docstring. Raises ``SSPError`` (or the compile step's error) and then writes nothing."""
+    docstring. ``validate=False`` imports FMUs whose modelDescription breaks a rule fmpy
+    checks, their blocks with ``validate: false`` (a note lists the problems). Raises
+    ``SSPError`` (or the compile step's error) and then writes nothing."""
     source, display = Path(source), str(diagram)
     if display.endswith(("/", "\\")) or Path(diagram).suffix.lower() not in (".yaml", ".yml"):
         raise SSPError(f"-o {display}: the diagram to write is a file ending in .yaml or .yml "
@@ -105,18 +120,17 @@ def import_system(source: str | Path, diagram: str | Path, step: float | None = 
         files = list(dict.fromkeys(c.file for c in comps))
         with Staging(diagram, overwrite) as st:
             st.check_targets(files + [diagram.name])
-            staged: dict[str, object] = {}
+            staged: dict[str, tuple] = {}
             for c in comps:
                 if c.file not in staged:
-                    container.copy(c.source, st.path(c.file), cap, "FMU")
-                    try:
-                        staged[c.file] = read_description(st.path(c.file), c.name)
-                    except FMUError as err:
-                        raise SSPError(f"{c.where}: component {c.label!r} (source "
-                                       f"{c.source!r}): {err}") from None
-                c.md = staged[c.file]
+                    staged[c.file] = _stage(container, c, st.path(c.file), cap, validate)
+                c.md, problems = staged[c.file]
+                c.validate = not problems
             complete = from_ssd.complete if kind == "ssd" else osp.complete
             flat = complete(desc, container, comps, step, stop_time)
+            flat.notes += [f"{f}: modelDescription.xml breaks {len(p)} rule(s) that fmpy "
+                           "checks; its blocks get validate: false (--no-validate): "
+                           + "; ".join(p) for f, (_, p) in staged.items() if p]
             st.path(diagram.name).write_text(diagram_text(flat), encoding="utf-8")
             st.check(display)
             st.publish(files + [diagram.name])

@@ -36,6 +36,8 @@ class _Diagram:
             b = {"type": "fmu", "path": c.file, "kind": c.kind}
             if c.step is not None:
                 b["step"] = c.step
+            if not c.validate:
+                b["validate"] = False
             b.update({"inputs": {}, "outputs": {}})
             if c.start:
                 b["start"] = dict(c.start)
