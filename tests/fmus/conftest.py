@@ -46,6 +46,21 @@ def exporter_fmus(tmp_path_factory) -> dict:
                                    typed_fmus_module())
 
 
+@pytest.fixture(scope="session")
+def ssp_fmus(tmp_path_factory) -> dict:
+    """The FMUs of the SSP/OSP import tests (``ssp_systems.py``: lag, lag_degc, lag_k,
+    lag_mm, add2, odd_names, crash_init; FMI 2.0, ME + CS), built once per session from C:
+    {name: Path}."""
+    return ssp_systems().build_ssp_fmus(tmp_path_factory.mktemp("ssp_fmus"),
+                                        typed_fmus_module().build_test_fmu)
+
+
+@pytest.fixture(scope="session")
+def ssp_kit():
+    """``ssp_systems.py`` as a module: the SSD/OSP text builders of the import tests."""
+    return ssp_systems()
+
+
 def _load(name: str, filename: str):
     import importlib.util
     import sys
@@ -62,3 +77,8 @@ def _load(name: str, filename: str):
 def typed_fmus_module():
     """tests/fmus/typed_fmus.py as a module (the tests run with --import-mode=importlib)."""
     return _load("fmuloop_tests_typed_fmus", "typed_fmus.py")
+
+
+def ssp_systems():
+    """tests/fmus/ssp_systems.py as a module."""
+    return _load("fmuloop_tests_ssp_systems", "ssp_systems.py")

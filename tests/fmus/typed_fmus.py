@@ -8,8 +8,9 @@ A spec: ``name``, ``source`` (the model .c in csrc/), ``variables`` (dicts with 
 ``variability``, optional ``start``, ``shape`` (FMI 3 arrays), ``depends`` (names),
 ``derivative`` (of which state), ``declaredType``), optional ``enums`` {type: [(item, value)]},
 ``resources`` {file: text} and ``extra_binaries`` (fake binaries of other platforms), and the
-behaviours of other exporters: ``unit`` of a variable (no UnitDefinitions are written, so a
-unit breaks fmpy's validation, as Hopsan's do), ``naming`` (default ``structured``),
+behaviours of other exporters: ``unit`` of a variable (no UnitDefinitions are written unless
+``units`` {name: BaseUnit attributes} gives them, so a unit alone breaks fmpy's validation, as
+Hopsan's do), ``naming`` (default ``structured``),
 ``experiment`` (the DefaultExperiment attributes, default startTime 0, stopTime 1, stepSize
 1e-3), ``interfaces`` (default ``("me", "cs")``; ``"se"``: FMI 3 scheduled execution only,
 with no binary), ``variable_step`` (canHandleVariableCommunicationStepSize, default true),
@@ -132,6 +133,11 @@ def _model_description(spec: dict, V: list[dict], version: str, token: str) -> b
             sf = ET.SubElement(el, "SourceFiles")
             for f in files:
                 ET.SubElement(sf, "File", name=f)
+    if spec.get("units"):
+        ud = ET.SubElement(root, "UnitDefinitions")
+        for uname, base in spec["units"].items():
+            ET.SubElement(ET.SubElement(ud, "Unit", name=uname), "BaseUnit",
+                          {k: str(x) for k, x in base.items()})
     if spec.get("enums"):
         td = ET.SubElement(root, "TypeDefinitions")
         for tname, items in spec["enums"].items():
