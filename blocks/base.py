@@ -38,7 +38,10 @@ declaration order) and fill them in place:
   discrete-time linearisation can perturb them (``()`` for a block without memory).
 
 Blocks with events (model-exchange FMUs) set ``n_event_indicators`` and implement
-``event_indicators``, ``handle_event``, ``next_event_time`` and ``step_completed``.
+``event_indicators``, ``handle_event``, ``next_event_time`` and ``step_completed``. In compiled
+code ``event_indicators`` and ``step_completed`` may be kernels; ``handle_event`` always runs
+in Python, and ``next_event_time`` is read in Python (at the start and after every event or
+Python call), so it may change only in ``start``, ``initialize`` and ``handle_event``.
 
 Blocks know nothing of YAML or of other blocks: the runner builds them from the diagram. A
 parameter annotated ``TimeFunction`` (:mod:`fmuloop.timefunc`) receives a compiled time
@@ -113,7 +116,7 @@ import numpy as np
 
 from .kernels import (KERNEL_METHODS, Kernels, has_method, kernel_functions,  # noqa: F401
                       method_calls, overrides, own_kernels, set_base_methods)
-from fmuloop.errors import ParameterError, ParameterWarning
+from fmuloop.errors import ParameterError, ParameterWarning, SolverError
 
 REGISTRY: dict[str, type["Block"]] = {}
 
@@ -301,6 +304,17 @@ class Block:
     def stop(self) -> None:
         """Release resources; called once at the end of every run, also after a failure."""
 
+    def kernel_status(self, method: str, status: int, t, *views):
+        """Compiled code only: a kernel of ``method`` returned ``status`` (not 0) on these
+        views. Do what the Python method would have done: raise the block's error, or do the
+        work in Python and return (the loop goes on after the call). Default: run the Python
+        method, which raises its error; for ``accept`` it does the work (grows a history)."""
+        getattr(self, method)(t, *views)
+        if method != "accept":
+            raise SolverError(f"block {self.name!r}: its compiled {method} kernel reported "
+                              f"status {status} at t = {t:.6g} s that its Python method does "
+                              "not")
+
     def linear_model(self):
         """Optional: ``(A, B, C, D)`` if the block is linear (exact Jacobians for
         ``linearize``); None (default): it is differentiated numerically."""
@@ -313,7 +327,9 @@ class Block:
 
     # events (model-exchange FMUs)
     def event_indicators(self, t, x, u, z) -> None:
-        """Fill ``z`` with the event indicators (a sign change is a state event)."""
+        """Fill ``z`` with the event indicators (a sign change is a state event; default: the
+        ``event_indicators`` kernels)."""
+        self._run_kernels("event_indicators", t, x, u, z)
 
     def handle_event(self, t, x, u) -> None:
         """Handle an event at ``t``; may reset the continuous state views ``x`` in place."""
@@ -323,8 +339,11 @@ class Block:
         return float("inf")
 
     def step_completed(self, t, x, u) -> bool:
-        """Called after each accepted step; True requests an event at ``t``."""
-        return False
+        """Called after each accepted step; True requests an event at ``t`` (default: the
+        ``step_completed`` kernels, any of which returns 1)."""
+        p, w = self.kernel_args()
+        return any(k(t, x, u, p, w) == 1 for k in kernel_functions(self, "step_completed",
+                                                                    own=False))
 
     # --------------------------------------------------------------- helpers
     @classmethod

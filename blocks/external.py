@@ -3,7 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Block, Port, as_count
+from .base import Block, Kernels, Port, as_count
+from .kernelops import copy_into
+
+
+def external_input_output(t, x, u, y, p, w):
+    (out,), (value,) = y, w
+    copy_into(out, value)
 
 
 class ExternalInput(Block):
@@ -29,12 +35,14 @@ class ExternalInput(Block):
     Choices
     -------
     The block holds what was written last (zero-order hold between writes); writes go to the
-    ``value`` array in place (``blk.value[...] = u``). ``fmuloop export`` puts one on every
+    ``value`` array in place (``blk.value[...] = u``), which the output kernel reads (also
+    in compiled code: it is the kernel's work array). ``fmuloop export`` puts one on every
     input of the exported part, and the exported FMU writes its inputs there at each
     communication point.
     """
 
     type_name = "external_input"
+    kernels = Kernels(output=external_input_output)
 
     def __init__(self, *, shape=1, value=0.0):
         dims = [shape] if np.ndim(shape) == 0 else list(shape)
@@ -50,6 +58,4 @@ class ExternalInput(Block):
                                             "a scalar)") from err
         if not np.all(np.isfinite(self.value)):
             raise self.param_error("value", "must be finite")
-
-    def output(self, t, x, u, y):
-        y[0][...] = self.value
+        self.kernel_work = (self.value,)      # written in place by the caller

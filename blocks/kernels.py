@@ -15,13 +15,19 @@ class Kernels(NamedTuple):
     derivative: Any = None
     update: Any = None
     accept: Any = None
+    #: blocks with events (model-exchange FMUs): ``event_indicators(t, x, u, z, p, w)`` fills
+    #: the indicators ``z``; ``step_completed(t, x, u, p, w)`` returns 1 to ask for an event
+    #: after a step, 0 not to (any other value is a status, as for every kernel)
+    event_indicators: Any = None
+    step_completed: Any = None
 
 
 #: the runtime methods that may have kernels
 KERNEL_METHODS = Kernels._fields
 #: the views (slot attributes) a kernel of each runtime method gets after ``t``
 KERNEL_VIEWS = {"output": ("x", "u", "y"), "derivative": ("x", "u", "dx"),
-                "update": ("x", "u"), "accept": ("x", "u")}
+                "update": ("x", "u"), "accept": ("x", "u"), "event_indicators": ("x", "u", "z"),
+                "step_completed": ("x", "u")}
 
 
 def kernel_functions(blk, method: str, own: bool = True) -> tuple[Kernel, ...]:
@@ -44,8 +50,7 @@ _BASE_METHODS: dict[str, Any] = {}
 def set_base_methods(base: type) -> None:
     """Note the runtime methods of the block base class, against which ``overrides`` tells a
     block's own methods (base.py calls it once, so this module need not import base.py)."""
-    _BASE_METHODS.update({m: getattr(base, m) for m in (*KERNEL_METHODS, "next_event_time",
-                                                         "step_completed")})
+    _BASE_METHODS.update({m: getattr(base, m) for m in (*KERNEL_METHODS, "next_event_time")})
 
 
 def overrides(blk, method: str) -> bool:

@@ -1,7 +1,8 @@
 """Which master a run gets: the interpreted ``Master``, the ``CompiledMaster`` when
 ``simulation.backend: compiled`` asks for it and the plan can compile, or the
 ``ProfiledMaster`` for ``--profile`` (which times the interpreted loop). A compiled request
-that cannot be honoured runs interpreted, with a note saying why."""
+that cannot be honoured runs interpreted, with a note saying why; a compiled run with blocks
+that run in Python from the compiled loop (no kernels) has a note naming them."""
 from __future__ import annotations
 
 import numpy as np
@@ -26,11 +27,12 @@ def make_master(plan: Plan, sim, views: list[np.ndarray], profile: bool = False
         return ProfiledMaster(plan, **kw), notes
     if sim.backend != "compiled":
         return Master(plan, **kw), []
-    from fmuloop.runner.engine.compiled.support import plan_obstacle
+    from fmuloop.runner.engine.compiled.support import plan_obstacle, python_note
     why = plan_obstacle(plan, sim.solver, views)
     if why is None:
         from fmuloop.runner.engine.compiled.loop import CompiledMaster
-        return CompiledMaster(plan, **kw), []
+        note = python_note(plan)
+        return CompiledMaster(plan, **kw), [f"backend compiled: {note}"] if note else []
     master = Master(plan, **kw)
     master.info = {"backend": "interpreted", "reason": why}
     return master, [f"backend compiled: {why}; running interpreted"]
@@ -43,6 +45,8 @@ def backend_line(plan: Plan, sim) -> str:
 
     why = plan_obstacle(plan, sim.solver)
     if sim.backend == "compiled":
-        return describe("compiled", why)
+        from fmuloop.runner.engine.compiled.support import python_note
+        note = python_note(plan) if why is None else None
+        return describe("compiled", why) + (f" ({note})" if note else "")
     return "interpreted (" + ("--backend compiled would compile it" if why is None
                               else f"compiled is not possible: {why}") + ")"

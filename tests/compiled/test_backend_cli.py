@@ -1,5 +1,6 @@
 """Choosing the backend from the command line: ``--backend`` on run, validate and sweep; a
-diagram that cannot compile runs interpreted with one line naming the block or setting."""
+diagram that cannot compile runs interpreted with one line naming the setting (blocks without
+kernels run in Python from the compiled loop: tests/compiled/test_python_blocks.py)."""
 from __future__ import annotations
 
 import csv
@@ -14,9 +15,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 CMD = [sys.executable, "-m", "fmuloop.runner"]
 PD = str(ROOT / "diagrams" / "pd_robot.yaml")
-#: pd_robot with a block that has no kernels (the input of an exported FMU; here constant)
+#: pd_robot with the input block of an exported FMU (here constant)
 EXT = f"extends: {PD}\nblocks:\n  ext: {{type: external_input, params: {{shape: 2}}}}\n"
-WHY = "block 'ext' (external_input) has no compiled kernel"
 
 
 @pytest.fixture
@@ -44,7 +44,7 @@ def test_validate_says_which_backend_a_diagram_gets(ext):
     assert lines == {
         "pd": "backend: interpreted (--backend compiled would compile it)",
         "pd compiled": "backend: compiled",
-        "ext compiled": f"backend: interpreted ({WHY})",
+        "ext compiled": "backend: compiled",
         "rk45": "backend: interpreted (simulation.solver 'RK45' is a variable-step scipy "
                 "solver (compiled: euler, rk4))"}
 
@@ -63,15 +63,13 @@ def test_without_numba_a_diagram_runs_interpreted_and_validate_says_so(monkeypat
         "backend: interpreted (numba is not installed (pip install numba))"
 
 
-def test_a_block_without_kernels_runs_interpreted_with_one_note(tmp_path, ext):
+def test_an_external_input_runs_compiled(tmp_path, ext):
     p = cli("run", ext, "--backend", "compiled", "--no-plots", "--out", str(tmp_path / "o"),
             "--set", "simulation.stop_time=0.02")
     assert p.returncode == 0, p.stderr
-    why = WHY
-    notes = [ln for ln in p.stderr.splitlines() if ln.startswith("fmuloop: note: backend")]
-    assert notes == [f"fmuloop: note: backend compiled: {why}; running interpreted"]
+    assert not [ln for ln in p.stderr.splitlines() if ln.startswith("fmuloop: note: backend")]
     info = json.loads((tmp_path / "o" / "run.json").read_text())["backend"]
-    assert info == {"backend": "interpreted", "reason": why}
+    assert info["backend"] == "compiled" and "python" not in info
 
 
 def test_a_scipy_solver_runs_interpreted_with_one_note(tmp_path):

@@ -1,6 +1,6 @@
 """The cache of compiled loops, as a user meets it through ``fmuloop run --backend compiled``:
-a parameter change (or another fixed-step solver) reuses the compiled code, a structural change
-compiles anew, a corrupted or stale entry is rebuilt (never used), two processes compiling the
+a parameter change, another fixed-step solver or another wiring of the same blocks reuses the
+compiled code (the schedule is data), a new kind of block compiles anew, a corrupted or stale entry is rebuilt (never used), two processes compiling the
 same diagram at once both succeed with one compile."""
 from __future__ import annotations
 
@@ -85,10 +85,10 @@ def test_parameter_and_solver_changes_reuse_the_compiled_code(base, cache_dir):
     assert y3 != y and y3 == pytest.approx(y, abs=1e-4)
 
 
-def test_a_different_wire_compiles_anew(base, cache_dir):
+def test_a_different_wire_reuses_the_compiled_code(base, cache_dir):
     tmp, info, y = base
     i2, y2 = run(tmp, cache_dir, "wire", "connections=[c2.y -> sys.u]")
-    assert i2["cache"] == "built" and i2["key"] != info["key"]
+    assert i2["cache"] == "loaded" and i2["key"] == info["key"]
     assert y2 == pytest.approx(2.0 - 1.5 * np.exp(-0.05), abs=1e-9)
 
 

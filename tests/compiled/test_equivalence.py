@@ -122,8 +122,8 @@ def test_a_first_inf_is_caught_as_nan_is(blocks, what):
 
 def test_chunks_skip_the_dispatcher_with_the_same_results(monkeypatch):
     """The loop calls its machine code's entry point for the argument types (no typing of the
-    block tuples per chunk; looked up again after a Python accept, where the delay line grows):
-    the same rows and metrics bit for bit as every chunk through the dispatcher."""
+    arguments per chunk; a Python accept, where the delay line grows, runs inside a chunk): the
+    same rows and metrics bit for bit as every chunk through the dispatcher."""
     from fmuloop.runner.engine.compiled import loop
 
     def run():
@@ -141,7 +141,7 @@ def test_chunks_skip_the_dispatcher_with_the_same_results(monkeypatch):
     monkeypatch.setattr(loop.CompiledMaster, "_call", call)
     direct = run()
     assert len(calls) > 5 and not any(calls)
-    monkeypatch.setattr(loop.CompiledMaster, "_entry", lambda self, blocks: self._chunk)
+    monkeypatch.setattr(loop.CompiledMaster, "_entry", lambda self: self._chunk)
     calls.clear()
     typed = run()
     assert len(calls) > 5 and all(calls)

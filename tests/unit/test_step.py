@@ -9,7 +9,7 @@ import pytest
 
 from fmuloop.runner.app.api import compile_diagram, load_text
 from fmuloop.runner.engine import master, step
-from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled import codegen, program
 
 SAMPLED_AND_ACCEPTING = """\
 simulation: {stop_time: 0.01, step: 1.0e-3, solver: rk4}
@@ -32,7 +32,8 @@ def _order_in_master() -> list[str]:
 
 def _accept_before_update_in_codegen() -> bool:
     with compile_diagram(load_text(SAMPLED_AND_ACCEPTING), plots=False) as c:
-        text = codegen.generate(c.plan).text
+        c.start()
+        text = codegen.generate(program.build(c.plan), c.plan).text
     alias = dict(re.findall(r"import (\w+) as (f\d+)", text))
     lines = text.splitlines()
     at = {name: next(i for i, ln in enumerate(lines) if f"{alias[name]}(t," in ln)

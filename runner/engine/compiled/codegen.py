@@ -1,84 +1,68 @@
-"""Generate the source of one diagram's compiled step loop (numba) from its plan.
+"""Generate the source of a diagram's compiled step loop (numba) from its program.
 
 The generated ``chunk`` function runs grid steps ``n .. n_end`` exactly as the interpreted
 master does, both following the one description of a step (``runner/engine/step.py``): at
-``t_n`` the outputs in visit order (a sampled block only when
-``n % period == 0``, else held), one finiteness check of ``values`` = [signals, states], one
-row of logged values into ``buf``, the ``accept`` kernels, the sampled ``update`` kernels at
-their hits, then one step of the explicit Runge-Kutta tableau (stage 0 reuses the outputs at
-``t_n``; each later stage evaluates the continuous outputs in visit order, then the
-derivatives).
+``t_n`` the outputs in visit order (a sampled block only when ``n % period == 0``, else held),
+one finiteness check of ``values`` = [signals, states], one row of logged values into ``buf``,
+the ``accept`` kernels, the sampled ``update`` kernels at their hits, then one step of the
+explicit Runge-Kutta tableau (stage 0 reuses the outputs at ``t_n``; each later stage
+evaluates the continuous outputs in visit order, then the derivatives).
 
-The loop is one function, ``chunk``: every kernel is called from it directly, so numba builds,
-optimises and emits the loop's machine code once (a call function per block, or a wrapper
-around the loop, is one more library that numba optimises and emits again with everything it
-calls, which doubled the compile of a large diagram). The view tuples of each (block, method) are carved out of the buffers
-(``values``, ``DX``, and ``zeros`` for unconnected inputs) once, before the loop (views never
-move); a block's ``(p, w)`` is taken from ``data`` at the call, where numba keeps it in
-registers (a variable that lives across the loop's blocks is a stack slot that LLVM's SROA
-pass must split, seconds on a diagram this size).
+Each phase is a loop over its *runs* (program.py): for each run the group's one call site,
+over the rows of the run's visits (layout.py rebuilds each argument from a row), so the code
+has one call site per group and phase, whatever the number of blocks: compile time and
+machine code grow with the number of distinct groups, the rows with the number of blocks.
+What the source contains is the program's *structure* (which kernels, on arguments of which
+structure, in which phases); parameters, addresses, wiring, the schedule, ``t0``, ``h``, the
+tableau ``A, B, C`` and the logged indices are data. The code is generated from the plan's own
+objects (kernel functions, their import names and, for generated time functions, their
+checked source), never from user text.
 
-What the source contains is the diagram's *structure*: which kernels are called on which views
-in which order. Everything else is data passed in: the blocks' parameter and work tuples,
-``t0``, ``h``, the sample periods in steps, the tableau ``A, B, C`` (so euler and rk4 share one
-compiled loop), the logged indices. The code is generated from the plan's own objects (kernel
-functions, their import names and, for generated time functions, their checked source), never
-from user text.
+A call that needs Python (a status a kernel returned, a method a block has no kernel for, an
+event) calls the service callback ``svc`` (service.py) in place, with the call's site and the
+status; the callback returns 0 to go on, 1 when it failed (the loop returns FAILED; the master
+raises what the callback kept), 2 when ``step_completed`` asks for an event. Blocks with events
+(model-exchange FMUs): before a step, a time event due within it (``TE``, the blocks'
+next event times) hands the whole step to Python (the interpreted master's event step); after
+a step without one, the indicators at its end (into ``ZN``) are compared with those at its
+start (``Z``): a sign change restores the states and hands the step to Python; otherwise
+``step_completed`` may ask for a step event, which Python handles.
 
-``chunk`` returns ``(n, rows, status, which, t)``: DONE (the last grid point was recorded),
-MORE (``n_end`` reached), NONFINITE (at grid point ``n``, nothing of it recorded), SERVICE
-(accepting block ``which`` returned a status at ``n``: Python runs its method, then resumes
-with ``resume = which + 1``), FAILED (call site ``which`` returned a status at time ``t``).
+``chunk`` returns ``(n, rows, status, -1, t)``: DONE (the last grid point was recorded), MORE
+(``n_end`` reached), NONFINITE (at grid point ``n``, nothing of it recorded), FAILED (the
+service callback failed at time ``t``, during grid step ``n``).
 """
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmuloop.blocks.kernels import KERNEL_VIEWS, kernel_functions
 from fmuloop.runner.engine import step
+from fmuloop.runner.engine.compiled import program as P
+from fmuloop.runner.engine.compiled.layout import PERIOD, SLOT, import_name  # noqa: F401
 from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
 
-DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
+DONE, NONFINITE, MORE, FAILED = 0, 1, 2, 4
+#: sites of the service callback that are no block's: a step handed to Python (an event in
+#: it), a step event after a step; and the code of a Python call (a method without a kernel)
+EVENT_STEP, STEP_EVENT, PYTHON = -1, -2, -1
 
 #: the generated loop function's name (numba names its library after it,
 #: numba_internals.light_passes)
 FUNCTION = "chunk"
-_SIG = "n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, C"
-
-
-@dataclass
-class Site:
-    """One call of the generated loop: block ``slot`` (index into ``plan.slots``), ``method``,
-    at the grid time (``stage`` None) or in a solver stage (0: the first, 1: a later one)."""
-
-    slot: int
-    method: str
-    stage: int | None = None
+_SIG = ("n, n_end, t0, h, N, values, X, x0, K, DX, Z, ZN, TE, idx, buf, A, B, C, I, F, VIS, "
+        "RUN, PH, ext, svc")
+#: the data arguments of ``chunk`` after ``N``, in order (loop.py passes them)
+ARGUMENTS = tuple(_SIG.split(", ")[5:])
 
 
 @dataclass
 class LoopSource:
-    """The generated module: ``text``, the call ``sites`` (for FAILED), the accepting slots
-    (for SERVICE), the kernel functions it calls (for the cache key) and the size of the zeros
-    buffer it reads unconnected inputs from."""
+    """The generated module: ``text`` and the kernel functions it calls (for the cache key)."""
 
     text: str
-    sites: list[Site] = field(default_factory=list)
-    accepting: list[int] = field(default_factory=list)
     kernels: list = field(default_factory=list)
-    nzeros: int = 0
-
-
-def import_name(fn) -> tuple[str, str] | None:
-    """(module, name) under which ``fn`` can be imported, or None."""
-    mod, name = getattr(fn, "__module__", None), getattr(fn, "__qualname__", "")
-    if not mod or "." in name or "<" in name:
-        return None
-    m = sys.modules.get(mod)
-    return (mod, name) if m is not None and getattr(m, name, None) is fn else None
 
 
 def value_offset(base: np.ndarray, v: np.ndarray) -> int | None:
@@ -96,30 +80,32 @@ def value_offset(base: np.ndarray, v: np.ndarray) -> int | None:
 class _Source:
     """The generated module, written line by line."""
 
-    def __init__(self, plan):
-        self.plan = plan
+    def __init__(self, prog: P.Program):
+        self.prog = prog
         self.out = LoopSource("")
-        self.names: dict[int, str] = {}
-        self.head = ['"""Generated by fmuloop: the compiled step loop of one diagram '
+        self.names: dict = {}
+        self.head = ['"""Generated by fmuloop: the compiled step loop of one program '
                      'structure."""', "import math", "", "import numpy as np",
                      "from numba import njit", "",
-                     "from fmuloop.runner.engine.compiled.jit import failed, jitable", ""]
+                     "from fmuloop.runner.engine.compiled.jit import (f64m, f64v, failed, "
+                     "i64m, i64v, jitable, service, status_of)", ""]
+        for cls, name in prog.classes.items():
+            mod, qual = import_name(cls)
+            self.head.append(f"from {mod} import {qual} as {name}")
         self.defs: list[str] = []
         self.lines: list[str] = []
         self.depth = 0
-        self.view_names: dict[str, str] = {}            # "values[a:b], ..." -> its name
-        self.arguments: dict[tuple[int, str], str] = {}  # (slot, method) -> kernel arguments
-        self.prologue: list[str] = []                     # name = (views, ...) before the loop
+        self.calls = 0
 
     def __call__(self, line: str) -> None:
         self.lines.append("    " * self.depth + line)
 
-    # ------------------------------------------------------------------ kernels and views
     def kernel(self, fn) -> str:
         """The module's name for kernel ``fn`` (imported, or pasted from its source)."""
-        if id(fn) in self.names:
-            return self.names[id(fn)]
         src = getattr(fn, "__fmuloop_source__", None)
+        ident = ("src", src) if src is not None else id(fn)
+        if ident in self.names:
+            return self.names[ident]
         if src is not None:
             nm = f"g{len(self.names)}"
             first, rest = src.split("\n", 1)
@@ -130,124 +116,115 @@ class _Source:
             nm = f"f{len(self.names)}"
             self.head.append(f"from {mod} import {qual} as {nm}")
             self.defs.append(f"jitable({nm})")
-        self.names[id(fn)] = nm
+        self.names[ident] = nm
         self.out.kernels.append(fn)
         return nm
 
-    def view(self, v: np.ndarray, is_input: bool) -> str:
-        """The expression of view ``v`` carved out of values, DX or (inputs) zeros."""
-        plan = self.plan
-        for base, name in ((plan.values, "values"), (plan.DX, "DX")):
-            off = value_offset(base, v)
-            if off is not None:
-                break
-        else:
-            if not (is_input and not np.any(v)):
-                raise ValueError(f"a view of shape {v.shape} is not in the plan's buffers")
-            name, off = "zeros", 0
-            self.out.nzeros = max(self.out.nzeros, v.size)
-        e = f"{name}[{off}:{off + v.size}]"
-        return e if v.ndim == 1 else f"{e}.reshape({tuple(v.shape)})"
-
-    def args(self, i: int, method: str) -> str:
-        """The arguments after ``t`` of slot i's ``method`` kernels: its view tuples (named,
-        carved out in the prologue) and its ``(p, w)``."""
-        key = (i, method)
-        if key not in self.arguments:
-            s = self.plan.slots[i]
-            names = []
-            for a in KERNEL_VIEWS[method]:
-                views = "".join(self.view(v, a == "u") + ", " for v in getattr(s, a))
-                if views not in self.view_names:
-                    self.view_names[views] = f"v{len(self.view_names)}"
-                    self.prologue.append(f"{self.view_names[views]} = ({views})")
-                names.append(self.view_names[views])
-            self.arguments[key] = ", ".join([*names, f"data[{i}][0]", f"data[{i}][1]"])
-        return self.arguments[key]
-
-    def call(self, i: int, method: str, t: str, stage: int | None, ret: str = "") -> None:
-        """Call slot i's method (a sampled block only at its hits); on a failing status return
-        FAILED with its site, or ``ret``."""
-        fns = kernel_functions(self.plan.slots[i].blk, method)
-        if not fns:
+    # ------------------------------------------------------------------ calls
+    def member_call(self, g: P.Group, method: int, t: str, on_step: str | None = None) -> None:
+        """The call of ``method`` for the member whose rows are ``oi``/``of``: its kernels
+        (a status goes to the service callback), or the Python call. ``on_step``: the
+        variable that ``step_completed`` sets when it asks for an event."""
+        call = g.calls[method]
+        here = f"I[oi + {SLOT}] * 8 + {method}"
+        fail = "return n, r, FAILED, -1, " + t
+        if call.python:
+            if on_step is None:
+                self(f"if service(svc, {here}, {PYTHON}, {t}) != 0:")
+                self(f"    {fail}")
+            else:
+                self(f"sv = service(svc, {here}, {PYTHON}, {t})")
+                self("if sv == 2:")
+                self(f"    {on_step} = 1")
+                self("elif sv != 0:")
+                self(f"    {fail}")
             return
-        sampled = self.plan.slots[i].sampled
-        if sampled:
-            self(f"if n % periods[{i}] == 0:")
+        args = ", ".join([g.exprs[v] for v in P.VIEWS[method]] + [g.exprs["p"], g.exprs["w"]])
+        for fn in call.fns:
+            st = f"st{self.calls}"            # a variable per call: its type is the kernel's
+            self.calls += 1
+            self(f"{st} = {self.kernel(fn)}({t}, {args})")
+            if on_step is None:
+                self(f"if failed({st}):")
+                self(f"    if service(svc, {here}, status_of({st}), {t}) != 0:")
+                self(f"        {fail}")
+            else:
+                self(f"sc = status_of({st})")
+                self("if sc == 1:")
+                self(f"    {on_step} = 1")
+                self("elif sc != 0:")
+                self(f"    sv = service(svc, {here}, sc, {t})")
+                self("    if sv == 2:")
+                self(f"        {on_step} = 1")
+                self("    elif sv != 0:")
+                self(f"        {fail}")
+
+    def phase(self, name: str, t: str, method: int | None = None, hits: bool = False,
+              on_step: str | None = None, hit_flag: str | None = None) -> None:
+        """The loop over the runs of phase ``name``: per run its group's call site over the
+        rows of its visits. ``hits``: a sampled member is called only at its hits (and sets
+        ``hit_flag`` when it is)."""
+        method = P.PHASE_METHOD[name] if method is None else method
+        k = P.PHASES.index(name)
+        groups = sorted({g for g, _, _ in self.prog.runs[name]})
+        if not groups:
+            return
+        self(f"for ri in range(PH[{k}], PH[{k + 1}]):")
+        self.depth += 1
+        self("gi = RUN[ri, 0]")
+        for j, gi in enumerate(groups):
+            g = self.prog.groups[gi]
+            self(f"{'if' if j == 0 else 'elif'} gi == {gi}:")
             self.depth += 1
-        site = len(self.out.sites)
-        self.out.sites += [Site(i, method, stage)] * len(fns)
-        args = self.args(i, method)
-        for k, fn in enumerate(fns):
-            self(f"if failed({self.kernel(fn)}({t}, {args})):")
-            self(f"    return {ret or f'n, r, FAILED, {site + k}, {t}'}")
-        if sampled:
-            self.depth -= 1
+            self("for vi in range(RUN[ri, 1], RUN[ri, 2]):")
+            self.depth += 1
+            self("oi = VIS[vi, 0]")
+            self("of = VIS[vi, 1]")
+            if hits and g.sampled:
+                self(f"if n % I[oi + {PERIOD}] != 0:")
+                self("    continue")
+                if hit_flag:
+                    self(f"{hit_flag} = 1")
+            self.member_call(g, method, t, on_step)
+            self.depth -= 2
+        self.depth -= 1
 
 
-def generate(plan) -> LoopSource:
-    """The loop of ``plan`` (see the module docstring): the phases of ``step.GRID_STEP`` in
-    order, one emitter each (``_PHASES``); the phases before ``accept`` run only when the loop
-    is not resuming after an accepting block's Python method."""
-    slots = plan.slots
-    index = {id(s): i for i, s in enumerate(slots)}
-    w = _Source(plan)
-    w.out.accepting = [index[id(s)] for s in step.accepting_slots(
-        plan, lambda blk: bool(kernel_functions(blk, "accept")))]
-    phases = {step.OUTPUTS: lambda: _outputs(w, [index[id(s)] for s in step.output_visits(plan)]),
-              step.CHECK: lambda: _check(w),
-              step.RECORD: lambda: _record(w),
-              step.ACCEPT: lambda: _accept(w),
-              step.UPDATES: lambda: _updates(w, [index[id(s)] for s in step.sampled_slots(plan)]),
-              step.SOLVE: lambda: _solve(w, [index[id(s)] for s in step.stage_visits(plan)],
-                                         [index[id(s)] for s in step.derivative_slots(plan)])}
-    resumable = step.GRID_STEP.index(step.ACCEPT)
-
+def generate(prog: P.Program, plan) -> LoopSource:
+    """The loop of ``prog`` (see the module docstring): the phases of ``step.GRID_STEP`` in
+    order, one emitter each (``_PHASES``)."""
+    w = _Source(prog)
     w("# no reference counting in the loop (see numba_internals.py): the caller owns the")
     w("# arguments")
     w(LOOP_DECORATOR)
     w(f"def {FUNCTION}({_SIG}):")
     w.depth = 1
-    w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")
+    w("nv, ni, nx, S, nz, ne = values.size, idx.size, X.size, B.size, Z.size, TE.size")
     w("bits = values.view(np.int64)")
-    at = len(w.lines)                        # the view tuples go here (known at the end)
     w("r = 0")
-    w("st = 0")
     w("t = t0")
     w("while n <= n_end:")
     w.depth = 2
     w("t = t0 + n * h")
-    w("if resume < 0:")
-    w.depth = 3
-    for phase in step.GRID_STEP[:resumable]:
-        phases[phase]()
-    w("a = 0")
-    w.depth = 2
-    w("else:                                    # resume after accepting block resume - 1")
-    w("    a = resume")
-    w("    resume = -1")
-    for phase in step.GRID_STEP[resumable:]:
-        phases[phase]()
+    for phase in step.GRID_STEP:
+        _PHASES[phase](w, plan)
     w("n += 1")
     w.depth = 1
     w("return n, r, MORE, -1, t")
     consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
-                                         ("MORE", MORE), ("SERVICE", SERVICE),
-                                         ("FAILED", FAILED),
+                                         ("MORE", MORE), ("FAILED", FAILED),
                                          ("EXPONENT", "0x7FF0000000000000"))]
-    w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
     return w.out
 
 
 # ------------------------------------------------------------------ the phases (step.py)
-def _outputs(w: _Source, visits: list[int]) -> None:
+def _outputs(w: _Source, plan) -> None:
     w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
-    for i in visits:
-        w.call(i, "output", "t", None)
+    w.phase("grid", "t", hits=True)
 
 
-def _check(w: _Source) -> None:
+def _check(w: _Source, plan) -> None:
     w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
     w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
     w("bad = 0")
@@ -257,7 +234,7 @@ def _check(w: _Source) -> None:
     w("    return n, r, NONFINITE, -1, t")
 
 
-def _record(w: _Source) -> None:
+def _record(w: _Source, plan) -> None:
     w("buf[r, 0] = t")
     w("for i in range(ni):")
     w("    buf[r, i + 1] = values[idx[i]]")
@@ -266,42 +243,100 @@ def _record(w: _Source) -> None:
     w("    return n + 1, r, DONE, -1, t")
 
 
-def _accept(w: _Source) -> None:
-    for j, i in enumerate(w.out.accepting):
-        w(f"if a <= {j}:")
+def _accept(w: _Source, plan) -> None:
+    w.phase("accept", "t")
+
+
+def _updates(w: _Source, plan) -> None:
+    if not w.prog.runs["updates"]:
+        return
+    zc = bool(w.prog.zero_cross)
+    if zc:
+        w("hit = 0")
+    w.phase("updates", "t", hits=True, hit_flag="hit" if zc else None)
+    if zc:                  # the indicators after the updates (Master's UPDATES phase)
+        w("if hit:")
         w.depth += 1
-        w.call(i, "accept", "t", None, f"n, r, SERVICE, {j}, t")
+        w.phase("stage", "t")
+        w.phase("indicators", "t", method=P.INDICATORS)
         w.depth -= 1
 
 
-def _updates(w: _Source, sampled: list[int]) -> None:
-    for i in sampled:
-        w.call(i, "update", "t", None)
+def _solve(w: _Source, plan) -> None:
+    prog = w.prog
+    if not prog.event_slots:
+        if plan.X.size:
+            _solver_step(w)
+        return
+    w("# a time event due in this step: Python takes the step (Master._advance_with_events)")
+    w("te = math.inf")
+    w("for e in range(ne):")
+    w("    if TE[e] < te:")
+    w("        te = TE[e]")
+    w("t_end = t + h")
+    w("eps = 1e-12 * max(1.0, abs(t_end))")
+    w("if te < t_end + eps:")
+    w(f"    if service(svc, {EVENT_STEP}, 0, t) != 0:")
+    w("        return n, r, FAILED, -1, t")
+    w("else:")
+    w.depth += 1
+    if plan.X.size:
+        _solver_step(w)
+    if prog.zero_cross:
+        w("# the indicators at the end of the step: a sign change hands the step to Python")
+        w.phase("stage", "t_end")
+        w.phase("indicators", "t_end", method=P.INDICATORS_NEW)
+        w("crossed = False")
+        w("for i in range(nz):")
+        w("    z0 = Z[i]")
+        w("    z1 = ZN[i]")
+        w("    if z0 * z1 < 0.0 or (z0 != 0.0 and z1 == 0.0):")
+        w("        crossed = True")
+        w("if crossed:")
+        w("    for i in range(nx):")
+        w("        X[i] = x0[i]")
+        w(f"    if service(svc, {EVENT_STEP}, 0, t) != 0:")
+        w("        return n, r, FAILED, -1, t")
+        w("else:")
+        w.depth += 1
+        w("for i in range(nz):")
+        w("    Z[i] = ZN[i]")
+        _completed(w, needs_outputs=False)
+        w.depth -= 1
+    else:
+        _completed(w, needs_outputs=True)
+    w.depth -= 1
 
 
-def _solve(w: _Source, cont: list[int], derivs: list[int]) -> None:
-    if w.plan.X.size:
-        _solver_step(w, cont, derivs)
+def _completed(w: _Source, needs_outputs: bool) -> None:
+    """``step_completed`` of the blocks with events (after the continuous outputs at the end
+    of the step, as the interpreted master has them), then a step event if one asked."""
+    if not w.prog.runs["completed"]:
+        return
+    if needs_outputs:
+        w.phase("stage", "t_end")
+    w("need = 0")
+    w.phase("completed", "t_end", on_step="need")
+    w("if need:")
+    w(f"    if service(svc, {STEP_EVENT}, 0, t_end) != 0:")
+    w("        return n, r, FAILED, -1, t_end")
 
 
-def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
+def _solver_step(w: _Source) -> None:
     """One step of the explicit RK tableau (A, B, C) in place on X, as ExplicitRK does it:
     stage 0 reuses the outputs at t, stage s evaluates the continuous outputs at
     t + C[s] h on X = x0 + h sum_j A[s, j] K[j]."""
     w("for i in range(nx):")
     w("    x0[i] = X[i]")
-    for i in derivs:
-        w.call(i, "derivative", "t", 0)
+    w.phase("derivatives", "t")
     w("for i in range(nx):")
     w("    K[0, i] = DX[i]")
     w("for s in range(1, S):")
     w.depth += 1
     w("ts = t + C[s] * h")
     _combine(w, "A[s, j] * h", "s", skip_zero=True)
-    for i in cont:
-        w.call(i, "output", "ts", 1)
-    for i in derivs:
-        w.call(i, "derivative", "ts", 1)
+    w.phase("stage", "ts")
+    w.phase("derivatives", "ts")
     w("for i in range(nx):")
     w("    K[s, i] = DX[i]")
     w.depth -= 1
@@ -324,3 +359,7 @@ def _combine(w: _Source, coef: str, stages: str, skip_zero: bool = False) -> Non
     w("        X[i] += Kj[i] * c")
     w("for i in range(nx):")
     w("    X[i] += x0[i]")
+
+
+_PHASES = {step.OUTPUTS: _outputs, step.CHECK: _check, step.RECORD: _record,
+           step.ACCEPT: _accept, step.UPDATES: _updates, step.SOLVE: _solve}

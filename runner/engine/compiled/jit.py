@@ -11,6 +11,12 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
   that returns an int (the generated loop checks every call with it);
 * ``loop_options()``: how a step loop is optimised while it compiles (numba's internals,
   like the jit options ``KERNEL_OPTIONS``, are all in ``numba_internals.py``);
+* the native calls and memory accessors of ``blocks.native`` (``call_pd``, ...,
+  ``load_number``, ``store_number``): indirect calls and loads/stores, the intrinsics of
+  ``numba_internals.py``;
+* for the generated loop: ``f64v``, ``f64m``, ``i64v``, ``i64m`` (arrays over the addresses
+  of its rows, layout.py), ``service`` (the call of the service callback, service.py) and
+  ``status_of(st)`` (a kernel's status as an int: 0 for one that returns nothing);
 * ``jitable(fn)`` makes a kernel and every package function it calls by name compilable from
   the generated loop (``numba.extending.register_jitable``); ``code_digest(fns)`` hashes their
   byte code, so a changed kernel means a new cache entry.
@@ -23,16 +29,44 @@ import types as pytypes
 from numba import types
 from numba.extending import overload, overload_method, register_jitable
 
-from fmuloop.blocks import kernelops
+from fmuloop.blocks import kernelops, native
 from fmuloop.runner.engine.compiled import codegen
 from fmuloop.runner.engine.compiled.numba_internals import (  # noqa: F401 (public here)
-    KERNEL_OPTIONS, opt_level, optimisation)
+    KERNEL_OPTIONS, array_maker, memory_op, native_caller, opt_level, optimisation)
 
 _PACKAGE = "fmuloop."
 #: package functions with a numba implementation of their own (not compiled from Python):
-#: the array operations, whose numba forms sit beside their NumPy forms in blocks/kernelops.py
-_OWN = {id(fn) for fn in kernelops.NUMBA_FORMS}
+#: the array operations, whose numba forms sit beside their NumPy forms in blocks/kernelops.py,
+#: and the native calls and memory accessors of blocks/native.py
+_OWN = {id(fn) for fn in (*kernelops.NUMBA_FORMS, *native.CALLS, *native.MEMORY)}
 _registered: set[int] = set(_OWN)
+
+f64v, f64m, i64v, i64m = (array_maker(n) for n in ("f64v", "f64m", "i64v", "i64m"))
+service = native_caller("ppd")
+
+
+def _native_forms() -> None:
+    """Register the compiled forms of blocks/native.py's calls and memory accessors."""
+    for fn, sig in native.CALLS.items():
+        names = ", ".join(["fn"] + [f"a{k}" for k in range(len(sig))])
+        env = {"call": native_caller(sig)}
+        exec(f"def form({names}):\n    return lambda {names}: call({names})\n", env)
+        overload(fn, jit_options=KERNEL_OPTIONS)(env["form"])
+    loads = tuple(memory_op("load", c) for c in range(len(native.CTYPES)))
+    stores = tuple(memory_op("store", c) for c in range(len(native.CTYPES)))
+    for fn, ops, names in ((native.load_number, loads, "addr, code, i"),
+                           (native.store_number, stores, "addr, code, i, value")):
+        args = names.split(", code, ")[0] + ", " + names.split(", code, ")[1]
+        body = "".join(f"    {'if' if c == 0 else 'elif'} code == {c}:\n"
+                       f"        return op{c}({args})\n" for c in range(len(ops)))
+        ret = "    return 0.0\n" if fn is native.load_number else "    return None\n"
+        env = {f"op{c}": op for c, op in enumerate(ops)}
+        exec(f"def impl({names}):\n{body}{ret}", env)
+        impl = env["impl"]
+        overload(fn, jit_options=KERNEL_OPTIONS)(lambda *a, _impl=impl: _impl)
+
+
+_native_forms()
 
 
 @overload_method(types.Array, "tolist", inline="always")
@@ -63,6 +97,18 @@ def _failed(status):
     if isinstance(status, types.NoneType):
         return lambda status: False
     return lambda status: status != 0
+
+
+def status_of(st) -> int:
+    """A kernel's status as an int (0 for a kernel that returns nothing)."""
+    return 0 if st is None else int(st)
+
+
+@overload(status_of, jit_options=KERNEL_OPTIONS)
+def _status_of(st):
+    if isinstance(st, types.NoneType):
+        return lambda st: 0
+    return lambda st: st
 
 
 def callees(fn) -> list:

@@ -1,13 +1,15 @@
 """``CompiledMaster``: the master whose step loop is one generated, numba-compiled function.
 
 Everything around the loop is the interpreted master's (master.py): ``start`` (blocks started,
-initial states), the ``initialize`` passes at t0, ``stop``, the names in a ``NonFiniteError``.
-The loop runs in chunks of grid steps; after each chunk the logged rows go to the recorder and
-the metric samples to the metrics (``record_rows``), so memory stays flat, a progress bar
-moves and Ctrl-C (seen between chunks) leaves complete files. A kernel that reports a status
-is re-run as the block's Python method on the same values: an ``accept`` that needs Python
-(a growing history) resumes the loop after it, any other raises the block's own error.
-If numba cannot compile the diagram, the run continues interpreted and says why.
+initial states), the ``initialize`` passes at t0, ``stop``, the names in a ``NonFiniteError``,
+and what the loop hands back to Python through the service callback (service.py): a kernel's
+status (the block's ``kernel_status``), the methods of blocks without kernels, and the steps
+with events (``_advance_with_events``, ``_handle_event``). The loop runs in chunks of grid
+steps; after each chunk the logged rows go to the recorder and the metric samples to the
+metrics (``record_rows``), so memory stays flat, a progress bar moves and Ctrl-C (seen between
+chunks) leaves complete files. An exception in Python during a chunk ends it (FAILED) and is
+raised here, after the rows up to that step were handed on. If numba cannot compile the
+diagram, the run continues interpreted and says why.
 """
 from __future__ import annotations
 
@@ -16,9 +18,9 @@ import threading
 
 import numpy as np
 
-from fmuloop.blocks.kernels import KERNEL_VIEWS
 from fmuloop.errors import SolverError
 from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled import program as P
 from fmuloop.runner.engine.compiled.numba_internals import entry_point
 from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
@@ -31,8 +33,9 @@ CHUNK = 2000
 class CompiledMaster(Master):
     """``Master`` with the step loop compiled. ``recorder``/``metrics`` (set, like
     ``on_record``, before ``run``) get the rows in chunks; ``on_record`` serves only a
-    fallback to the interpreted loop. The machine code is built or loaded at ``run`` (so
-    ``validate``, which only starts the blocks, compiles nothing)."""
+    fallback to the interpreted loop and a last row a block asked for. The machine code is
+    built or loaded at ``run`` (so ``validate``, which only starts the blocks, compiles
+    nothing)."""
 
     def __init__(self, plan, **kwargs):
         super().__init__(plan, **kwargs)
@@ -40,6 +43,18 @@ class CompiledMaster(Master):
         self._chunk = None
         self.fallback: str | None = None
         self.info: dict = {"backend": "compiled"}
+        # the event indicators of all blocks in one buffer (the slots' z are views of it),
+        # which the loop compares with the scratch ZN at the end of a step
+        nz = sum(s.z.size for s in self._zero_cross)
+        self._Z, self._ZN, self._zn = np.zeros(nz), np.zeros(nz), {}
+        off = 0
+        for s in self._zero_cross:
+            k = s.z.size
+            self._Z[off:off + k] = s.z
+            s.z = self._Z[off:off + k]
+            self._zn[id(s)] = self._ZN[off:off + k]
+            off += k
+        self._TE = np.full(len(self._events), np.inf)
 
     # ------------------------------------------------------------------ setup
     def run(self) -> None:
@@ -58,6 +73,7 @@ class CompiledMaster(Master):
     def _prepare(self) -> None:
         from fmuloop.runner.engine.compiled.cache import load_or_build, structure_key
         from fmuloop.runner.engine.compiled.jit import code_digest, loop_options
+        from fmuloop.runner.engine.compiled.service import Service
         import numba
 
         plan = self.plan
@@ -66,45 +82,47 @@ class CompiledMaster(Master):
         A = np.zeros((S, S))
         for i, row in enumerate(solver.A):
             A[i, :len(row)] = row
-        self._src = codegen.generate(plan)
+        self._prog = P.build(plan, self._zn)
+        self._src = codegen.generate(self._prog, plan)
         rec_views = list(self.recorder.views) if self.recorder is not None else []
         met_views = list(self.metrics.sample_views()) if self.metrics is not None else []
         idx = np.array([value_offset(plan.values, v) + j for v in rec_views + met_views
                         for j in range(v.size)], dtype=np.int64)
         self._nrec = sum(v.size for v in rec_views)
         nx = plan.X.size
-        periods = np.array([max(1, s.period_steps) for s in plan.slots], dtype=np.int64)
         self._buf = np.zeros((CHUNK, 1 + idx.size))
-        self._static = (plan.values, plan.DX, np.zeros(max(1, self._src.nzeros)), plan.X,
-                        np.zeros(nx), np.zeros((S, nx)), idx, self._buf, periods, A,
-                        np.array(solver.B, dtype=float), np.array(solver.C, dtype=float))
-        blocks = self._blocks()
-        sig = str(numba.typeof(blocks)) + "|" + "|".join(str(numba.typeof(a))
-                                                          for a in self._static)
+        self._service = Service(self, self._prog, self._zn)
+        data = dict(values=plan.values, X=plan.X, x0=np.zeros(nx), K=np.zeros((S, nx)),
+                    DX=plan.DX, Z=self._Z, ZN=self._ZN, TE=self._TE, idx=idx, buf=self._buf,
+                    A=A, B=np.array(solver.B, dtype=float), C=np.array(solver.C, dtype=float),
+                    ext=tuple(self._prog.ext), svc=self._service.address,
+                    **self._prog.tables)
+        self._args = tuple(data[a] for a in codegen.ARGUMENTS)
+        sig = "|".join(str(numba.typeof(a)) for a in self._args)
         key = structure_key(self._src.text, code_digest(self._src.kernels), sig)
         with loop_options():
-            loaded = load_or_build(key, self._src.text,
-                                   lambda fn: self._call(fn, 1, 0, -1, blocks))
+            loaded = load_or_build(key, self._src.text, lambda fn: self._call(fn, 1, 0))
         self._chunk = loaded.chunk
+        python = P.python_names(self._prog, plan)
         self.info = {"backend": "compiled", "cache": "built" if loaded.built else "loaded",
-                     "prepare_s": round(loaded.seconds, 3), "key": key[:16]}
+                     "prepare_s": round(loaded.seconds, 3), "key": key[:16],
+                     "groups": len(self._prog.groups), **({"python": python} if python
+                                                          else {})}
 
-    def _blocks(self) -> tuple:
-        """The per-block data of the loop: the kernels' (p, w) (the views are carved out of
-        the buffers by the generated code)."""
-        return tuple(tuple(s.blk.kernel_args()) for s in self.plan.slots)
+    def _call(self, fn, n: int, n_end: int):
+        return fn(n, n_end, self.t0, self.h, self.N, *self._args)
 
-    def _call(self, fn, n, n_end, resume, blocks):
-        return fn(n, n_end, resume, self.t0, self.h, self.N, blocks, *self._static)
+    def _entry(self):
+        """The machine code's entry point for the types of the arguments, or the dispatcher
+        if it has none: a call through numba's dispatcher types every argument again, the
+        entry point only unboxes them."""
+        return entry_point(self._chunk, (0, 0, self.t0, self.h, self.N, *self._args))
 
-    def _entry(self, blocks):
-        """The machine code's entry point for the types of these arguments, or the dispatcher
-        if it has none: a call through numba's dispatcher types every argument again (the
-        nested tuples of a large diagram, once per chunk), the entry point only unboxes
-        them."""
-        fn = self._chunk
-        args = (0, 0, -1, self.t0, self.h, self.N, blocks, *self._static)
-        return entry_point(fn, args)
+    def next_events(self) -> None:
+        """The blocks' next event times into the loop's ``TE`` (read in Python: after the
+        start and after every event or Python call)."""
+        for e, s in enumerate(self._events):
+            self._TE[e] = s.blk.next_event_time()
 
     # ------------------------------------------------------------------ run
     def _run(self) -> None:
@@ -115,15 +133,19 @@ class CompiledMaster(Master):
 
     def _run_chunks(self, ctrl_c: "_CtrlC") -> None:
         t0, h, N = self.t0, self.h, self.N
+        plan, prog = self.plan, self._prog
         self._initialize(t0)
-        blocks = self._blocks()
-        chunk = self._entry(blocks)
-        n, resume = 0, -1
+        if self._events:
+            self._eval_outputs(t0)
+            self._update_indicators(t0)
+        for i in range(len(plan.slots)):           # what initialize may have changed
+            P.refresh(prog, plan, i, self._zn)
+        self.next_events()
+        chunk = self._entry()
+        n = 0
         while True:
-            first = n if resume < 0 else n + 1
-            n, rows, status, which, t = self._call(chunk, n, min(first + CHUNK - 1, N),
-                                                   resume, blocks)
-            resume = -1
+            first = n
+            n, rows, status, _, t = self._call(chunk, n, min(first + CHUNK - 1, N))
             if rows:
                 self._emit(first, rows)
                 self.n, self.t = first + rows - 1, t0 + (first + rows - 1) * h
@@ -137,13 +159,11 @@ class CompiledMaster(Master):
             self.n, self.t = n, t0 + n * h
             if status == codegen.NONFINITE:
                 self._raise_nonfinite(self.t)
-            if status == codegen.SERVICE:              # the block's Python accept, then on
-                s = self.plan.slots[self._src.accepting[which]]
-                s.blk.accept(self.t, s.x, s.u)
-                blocks, resume = self._blocks(), which + 1
-                chunk = self._entry(blocks)
-                continue
-            self._failed(self._src.sites[which], t)
+            err, self._service.error = self._service.error, None
+            if err is None:
+                raise SolverError(f"the compiled loop stopped at t = {t:.6g} s (status "
+                                  f"{status}) without saying why")
+            raise err
 
     def _emit(self, first: int, rows: int) -> None:
         """Hand rows ``first ..`` of the chunk buffer to the recorder and the metrics."""
@@ -153,13 +173,6 @@ class CompiledMaster(Master):
             self.recorder.record_rows(first, t, buf[:, 1:1 + self._nrec])
         if self.metrics is not None:
             self.metrics.record_rows(t, buf[:, 1 + self._nrec:])
-
-    def _failed(self, site: codegen.Site, t: float) -> None:
-        """Re-run the failed call as the block's Python method (it raises its error)."""
-        s = self.plan.slots[site.slot]
-        getattr(s.blk, site.method)(t, *(getattr(s, v) for v in KERNEL_VIEWS[site.method]))
-        raise SolverError(f"block {s.name!r}: its compiled {site.method} kernel reported a "
-                          f"failure at t = {t:.6g} s that its Python method does not")
 
 
 class _CtrlC:

@@ -16,6 +16,11 @@ a test instead of running slower):
   code's entry for the types of ``args`` (a call through the dispatcher types every argument
   again; the entry point only unboxes them).
 
+* ``array_maker(name)``, ``native_caller(sig)``, ``memory_op(kind, code)``: intrinsics (LLVM
+  IR through ``numba.extending.intrinsic``, ``context.make_array``/``populate_array``) for an
+  array over an address (the loop's rows, layout.py), an indirect call of a C function
+  pointer (``blocks/native.py``) and one load or store of a C number at an address.
+
 ``problems()`` lists what no longer applies. numba is imported inside the functions: this
 module is imported by the code generator, which runs where numba is not loaded.
 """
@@ -106,6 +111,141 @@ def entry_point(dispatcher, args):
     itself if it has none for them."""
     cres = dispatcher.overloads.get(tuple(dispatcher.typeof_pyval(a) for a in args))
     return dispatcher if cres is None else cres.entry_point
+
+
+_INTRINSICS: dict = {}
+
+#: the arrays over an address: name -> (numpy dtype name, rank)
+ARRAYS = {"f64v": ("float64", 1), "f64m": ("float64", 2), "i64v": ("int64", 1),
+          "i64m": ("int64", 2)}
+
+
+def array_maker(name: str):
+    """The intrinsic ``name(addr, *dims)`` (``ARRAYS``): a C-contiguous array of that dtype
+    and rank over the memory at ``addr`` (no meminfo: the loop owns nothing, the caller keeps
+    the memory alive)."""
+    if name not in _INTRINSICS:
+        _INTRINSICS[name] = _make_array_intrinsic(*ARRAYS[name])
+    return _INTRINSICS[name]
+
+
+def _make_array_intrinsic(dtype: str, ndim: int):
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    elem = getattr(types, dtype)
+    arrty = types.Array(elem, ndim, "C")
+
+    def typer(typingctx, addr, dims):
+        def codegen(context, builder, sig, args):
+            i64 = context.get_value_type(types.intp)
+            a = context.make_array(arrty)(context, builder)
+            ptr = builder.inttoptr(context.cast(builder, args[0], sig.args[0], types.intp),
+                                   context.get_value_type(elem).as_pointer())
+            shape = [context.cast(builder, d, ty, types.intp)
+                     for d, ty in zip(args[1:], sig.args[1:])]
+            size = context.get_abi_sizeof(context.get_value_type(elem))
+            strides, step = [], i64(size)
+            for d in reversed(shape):
+                strides.insert(0, step)
+                step = builder.mul(step, d)
+            context.populate_array(a, data=ptr, shape=cgutils.pack_array(builder, shape),
+                                   strides=cgutils.pack_array(builder, strides),
+                                   itemsize=i64(size), meminfo=None)
+            return a._getvalue()
+        return arrty(addr, *dims), codegen
+
+    names = ", ".join(f"d{k}" for k in range(ndim))
+    env = {"typer": typer}
+    exec(f"def make(typingctx, addr, {names}):\n    return typer(typingctx, addr, "
+         f"({names},))\n", env)
+    return intrinsic(env["make"])
+
+
+def native_caller(sig: str):
+    """The intrinsic ``call(fn, *args)`` for ``blocks/native.py``'s signature ``sig``: an
+    indirect call of the C function at address ``fn`` (``p``: a 64-bit integer argument,
+    ``d``: a double) returning its C ``int``."""
+    key = ("call", sig)
+    if key not in _INTRINSICS:
+        _INTRINSICS[key] = _make_caller(sig)
+    return _INTRINSICS[key]
+
+
+def _make_caller(sig: str):
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    def typer(typingctx, fn, args):
+        def codegen(context, builder, signature, llargs):
+            i64, dbl = ir.IntType(64), ir.DoubleType()
+            fnty = ir.FunctionType(ir.IntType(32), [dbl if c == "d" else i64 for c in sig])
+            cast = [context.cast(builder, a, ty, types.float64 if c == "d" else types.int64)
+                    for c, a, ty in zip(sig, llargs[1:], signature.args[1:])]
+            addr = context.cast(builder, llargs[0], signature.args[0], types.int64)
+            return builder.call(builder.inttoptr(addr, fnty.as_pointer()), cast)
+        return types.int32(fn, *args), codegen
+
+    names = ", ".join(f"a{k}" for k in range(len(sig)))
+    env = {"typer": typer}
+    exec(f"def call(typingctx, fn, {names}):\n    return typer(typingctx, fn, ({names},))\n",
+         env)
+    return intrinsic(env["call"])
+
+
+#: the C types of blocks/native.py's CODES, in code order: (numba type name, kind)
+MEMORY_TYPES = (("float64", "f"), ("float32", "f"), ("int8", "s"), ("uint8", "u"),
+                ("int16", "s"), ("uint16", "u"), ("int32", "s"), ("uint32", "u"),
+                ("int64", "s"), ("uint64", "u"), ("uint8", "b"))
+
+
+def memory_op(kind: str, code: int):
+    """The intrinsic ``load(addr, i)`` (``kind`` "load": element i of the C array of type
+    ``code`` at ``addr`` as a float64) or ``store(addr, i, value)`` ("store": the float64
+    converted to that type as C converts; a bool is value != 0)."""
+    key = (kind, code)
+    if key not in _INTRINSICS:
+        _INTRINSICS[key] = _make_memory_op(kind, code)
+    return _INTRINSICS[key]
+
+
+def _make_memory_op(kind: str, code: int):
+    from numba import types
+    from numba.extending import intrinsic
+
+    tname, family = MEMORY_TYPES[code]
+    elem = getattr(types, tname)
+
+    def pointer(context, builder, sig, args):
+        ptr = builder.inttoptr(context.cast(builder, args[0], sig.args[0], types.intp),
+                               context.get_value_type(elem).as_pointer())
+        return builder.gep(ptr, [context.cast(builder, args[1], sig.args[1], types.intp)])
+
+    if kind == "load":
+        def load(typingctx, addr, i):
+            def codegen(context, builder, sig, args):
+                v = builder.load(pointer(context, builder, sig, args))
+                if family == "b":
+                    v = builder.icmp_unsigned("!=", v, v.type(0))
+                    return context.cast(builder, v, types.boolean, types.float64)
+                return context.cast(builder, v, elem, types.float64)
+            return types.float64(addr, i), codegen
+        return intrinsic(load)
+
+    def store(typingctx, addr, i, value):
+        def codegen(context, builder, sig, args):
+            v = context.cast(builder, args[2], sig.args[2], types.float64)
+            if family == "b":
+                nz = builder.fcmp_unordered("!=", v, v.type(0.0))
+                v = builder.zext(nz, context.get_value_type(elem))
+            else:
+                v = context.cast(builder, v, types.float64, elem)
+            builder.store(v, pointer(context, builder, sig, args))
+            return context.get_dummy_value()
+        return types.none(addr, i, value), codegen
+    return intrinsic(store)
 
 
 def problems() -> list[str]:

@@ -1,38 +1,42 @@
-"""Which backend a diagram gets: the compiled one needs every block to give its math as
-kernels (blocks.base) and a fixed-step solver; otherwise the run is interpreted and one line
-says which block or setting prevents compilation. Checked without importing numba."""
+"""Which backend a diagram gets: the compiled one needs a fixed-step solver, logged views in
+the signal buffer, numba, and at least one block that gives its math as kernels (blocks.base);
+otherwise the run is interpreted and one line says why. A block without kernels (or a method
+without one) runs in Python from the compiled loop (``python_blocks``: the service callback,
+service.py, at its sample hits, or in every stage for a continuous one). Checked without
+importing numba."""
 from __future__ import annotations
 
 import importlib.util
 
 import numpy as np
 
-from fmuloop.blocks.base import KERNEL_METHODS, Block, kernel_functions, overrides
-from fmuloop.runner.engine.compiled.codegen import import_name, value_offset
+from fmuloop.blocks.base import KERNEL_METHODS, Block, kernel_functions
+from fmuloop.runner.engine.compiled.codegen import value_offset
+from fmuloop.runner.engine.compiled.program import compilable, python_slots
 from fmuloop.runner.engine.solvers.registry import FIXED
 
 BACKENDS = ("interpreted", "compiled")
 
-_EVENT_METHODS = ("next_event_time", "step_completed")
+
+def has_kernels(blk: Block) -> bool:
+    """Whether any method of ``blk`` runs compiled."""
+    return any(fn for m in KERNEL_METHODS for fn in kernel_functions(blk, m) if compilable(fn))
 
 
-def block_obstacle(name: str, blk: Block) -> str | None:
-    """Why block ``name`` cannot run in compiled code, or None."""
-    what = f"block {name!r} ({blk.type_name})"
-    if blk.kernels is None:
-        return f"{what} has no compiled kernel"
-    if getattr(blk, "has_events", True) and (
-            blk.n_event_indicators > 0 or any(overrides(blk, m) for m in _EVENT_METHODS)):
-        return f"{what} handles events"
-    for m in KERNEL_METHODS:
-        fns = kernel_functions(blk, m)
-        if overrides(blk, m) and not fns:
-            return f"{what} has no compiled kernel for its {m}"
-        for fn in fns:
-            if getattr(fn, "__fmuloop_source__", None) is None and import_name(fn) is None:
-                return f"{what}: kernel {getattr(fn, '__qualname__', fn)!r} is not a " \
-                       "module-level function"
-    return None
+def python_blocks(plan) -> list[str]:
+    """``'name' (type)`` of the blocks with a method the compiled loop runs in Python."""
+    return [f"{s.name!r} ({s.blk.type_name})" for s in python_slots(plan)]
+
+
+def python_note(plan, most: int = 3) -> str | None:
+    """One line naming the blocks that run in Python from the compiled loop, or None."""
+    names = python_blocks(plan)
+    if not names:
+        return None
+    shown = ", ".join(f"block {n}" for n in names[:most])
+    more = f" and {len(names) - most} more" if len(names) > most else ""
+    verb = "runs" if len(names) == 1 else "run"
+    return f"{shown}{more} {verb} in Python from the compiled loop (no compiled kernel)"
 
 
 def plan_obstacle(plan, solver: str, views: list[np.ndarray] = ()) -> str | None:
@@ -41,10 +45,9 @@ def plan_obstacle(plan, solver: str, views: list[np.ndarray] = ()) -> str | None
     if solver not in FIXED:
         return (f"simulation.solver {solver!r} is a variable-step scipy solver (compiled: "
                 f"{', '.join(FIXED)})")
-    for s in plan.slots:
-        why = block_obstacle(s.name, s.blk)
-        if why:
-            return why
+    if plan.slots and not any(has_kernels(s.blk) for s in plan.slots):
+        names = ", ".join(f"{s.name!r} ({s.blk.type_name})" for s in plan.slots[:3])
+        return f"no block has a compiled kernel ({names}{', ...' if len(plan.slots) > 3 else ''})"
     for v in views:
         if value_offset(plan.values, v) is None:
             return "a logged signal or metric is not in the signal buffer"

@@ -1,0 +1,77 @@
+"""The compiled loop's way back into Python: one C callback, ``service(site, code, t)``.
+
+The generated loop (codegen.py) calls it in place, with the GIL taken by ctypes for the call:
+
+* a kernel returned a status (``code`` != 0): the block's ``kernel_status`` does what its
+  Python method would have done with it (blocks.base: raise the block's error, or do the work
+  in Python: a delay line growing its history, an FMU deferring a termination);
+* a method the block has no kernel for (``code`` = ``codegen.PYTHON``): the block's Python
+  method runs on its views (a block without kernels, at its sample hits or in every stage);
+* ``codegen.EVENT_STEP``: a step with an event in it, taken by the interpreted master's event
+  step (``Master._advance_with_events``: event location, the FMI event iteration);
+  ``codegen.STEP_EVENT``: a step event asked for after a step (``Master._handle_event``).
+
+It returns 0 to go on, 2 for a ``step_completed`` that asks for an event, and 1 after an
+exception, which it keeps (``error``) for the master to raise once the loop has returned:
+an exception must not unwind through machine code. After Python ran, the rows of the block
+(layout.py: a replaced array has a new address) and the next event times are written again.
+"""
+from __future__ import annotations
+
+import ctypes
+
+from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled import program as P
+
+_SERVICE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_double)
+
+
+class Service:
+    """The callback of one compiled run (``address`` is what the loop gets as ``svc``)."""
+
+    def __init__(self, master, prog: P.Program, zn: dict):
+        self.master, self.prog, self.zn = master, prog, zn
+        self.error: BaseException | None = None
+        self._fn = _SERVICE(self._call)
+        self.address = ctypes.cast(self._fn, ctypes.c_void_p).value
+        self.calls = 0
+
+    def _call(self, site: int, code: int, t: float) -> int:
+        self.calls += 1
+        try:
+            return self._serve(site, code, t)
+        except BaseException as err:  # noqa: BLE001 -- raised by the master after the loop
+            if self.error is None:
+                self.error = err
+            return 1
+
+    def _serve(self, site: int, code: int, t: float) -> int:
+        m = self.master
+        if site == codegen.EVENT_STEP:
+            m._advance_with_events(t, m.h)
+            m.next_events()
+            return 0
+        if site == codegen.STEP_EVENT:
+            m._handle_event(t, "step")
+            m.next_events()
+            return 0
+        slot, method = P.split_site(site)
+        s = m.plan.slots[slot]
+        name = P.BLOCK_METHOD[method]
+        views = self._views(s, method)
+        if code == codegen.PYTHON:
+            out = getattr(s.blk, name)(t, *views)
+        else:
+            out = s.blk.kernel_status(name, int(code), t, *views)
+        P.refresh(self.prog, m.plan, slot, self.zn)
+        m.next_events()
+        return 2 if method == P.STEP_COMPLETED and out else 0
+
+    def _views(self, s, method: int) -> tuple:
+        views = []
+        for v in P.VIEWS[method]:
+            if v == "zn":
+                views.append(self.zn[id(s)])
+            else:
+                views.append(getattr(s, v))
+        return tuple(views)
