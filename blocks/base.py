@@ -205,6 +205,8 @@ class Block:
     #: the kernels' parameter and work tuples (``kernel_args``)
     kernel_params: tuple = ()
     kernel_work: tuple = ()
+    #: True: the compiled backend hands the kernels every view flattened (1-D)
+    kernel_flat_views: bool = False
 
     def __init_subclass__(cls, abstract: bool = False, **kwargs: Any):
         super().__init_subclass__(**kwargs)

@@ -213,6 +213,72 @@ def sgn(v: float) -> float:
 #: the numba form of each operation: a function of the argument types (numba's
 #: ``overload``) that returns the implementation; the compiled backend registers them
 #: (``runner/engine/compiled/jit.py``), CPython runs the NumPy forms above
+def address0(views) -> int:
+    """The address of the first array of the tuple ``views`` (0 for an empty tuple): for a
+    kernel that hands its state or derivative view to C (``blocks.native``)."""
+    return views[0].ctypes.data if len(views) else 0
+
+
+def _address0_numba(views):
+    if len(views) == 0:
+        return lambda views: 0
+    return lambda views: views[0].ctypes.data
+
+
+def gather_ports(dst, views, offsets) -> None:
+    """dst[offsets[k]:] = views[k] (flattened) for every view k with offsets[k] >= 0."""
+    for k, v in enumerate(views):
+        o = offsets[k]
+        if o >= 0:
+            dst[o:o + v.size] = v.reshape(-1)
+
+
+def scatter_ports(views, src, offsets) -> None:
+    """views[k] (flattened) = src[offsets[k]:] for every view k with offsets[k] >= 0."""
+    for k, v in enumerate(views):
+        o = offsets[k]
+        if o >= 0:
+            v.reshape(-1)[:] = src[o:o + v.size]
+
+
+def ports_differ(views, ref, offsets) -> bool:
+    """Whether some view k with offsets[k] >= 0 differs from ref[offsets[k]:] (a NaN
+    differs from everything, as ``!=`` has it)."""
+    for k, v in enumerate(views):
+        o = offsets[k]
+        if o >= 0 and np.any(v.reshape(-1) != ref[o:o + v.size]):
+            return True
+    return False
+
+
+def _ports_numba(op: str):
+    """numba: the three port operations unrolled over the tuple (it may mix 1-D and 2-D
+    views, or be empty), each view by flat index."""
+    def form(a, b, offsets):
+        views = b if op == "gather" else a
+        n = len(views)
+        lines = []
+        for k in range(n):
+            v = f"{'b' if op == 'gather' else 'a'}[{k}]"
+            flat = f"{v}.reshape({v}.size)"
+            lines.append(f"    o = offsets[{k}]")
+            lines.append("    if o >= 0:")
+            lines.append(f"        f = {flat}")
+            lines.append("        for j in range(f.size):")
+            if op == "gather":
+                lines.append("            a[o + j] = f[j]")
+            elif op == "scatter":
+                lines.append("            f[j] = b[o + j]")
+            else:
+                lines.append("            if f[j] != b[o + j]:")
+                lines.append("                return True")
+        lines.append("    return False" if op == "differ" else "    return None")
+        env = {}
+        exec("def impl(a, b, offsets):\n" + "\n".join(lines) + "\n", env)
+        return env["impl"]
+    return form
+
+
 NUMBA_FORMS = {
     sigmoid_into: _sigmoid_into_numba,
     copy_into: _copy_into_numba,
@@ -223,4 +289,8 @@ NUMBA_FORMS = {
     outer_into: _outer_into_numba,
     outer_rows_into: _outer_rows_into_numba,
     flat_into: _flat_into_numba,
+    address0: _address0_numba,
+    gather_ports: _ports_numba("gather"),
+    scatter_ports: _ports_numba("scatter"),
+    ports_differ: _ports_numba("differ"),
 }

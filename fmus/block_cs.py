@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import math
 
+from fmuloop.blocks.base import Kernels
 from fmuloop.errors import FMUError, TerminationRequested
 
+from . import kernels as K
 from .port_map import FMUPortBlock
 
 
@@ -29,6 +31,8 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
     nx = 0
     n_event_indicators = 0
     has_events = False
+    #: the same calls from compiled code (kernels.py)
+    kernels = Kernels(output=K.fmu_cs_output, update=K.fmu_cs_update)
 
     def _setup_kind(self, step) -> None:
         self.states = {}
@@ -68,6 +72,9 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
         self._t_last = (math.inf if self.stop_time is None
                         else self.stop_time + 1e-9 * max(1.0, abs(self.stop_time)))
         return super().start(t0, rng)
+
+    def _kernel_options(self) -> dict:
+        return {"h": self._h, "t_last": self._t_last}
 
     def output(self, t, x, u, y):
         fmu = self._running()

@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmuloop.blocks.base import Kernels
 from fmuloop.errors import FMUError
 
+from . import kernels as K
 from .description import state_order
 from .port_map import FMUPortBlock
 
@@ -25,6 +27,10 @@ class ModelExchangeFMU(FMUPortBlock, abstract=True):
     """Model exchange: see ``FMUBlock`` for the documentation of the block type."""
 
     has_events = True
+    #: the same calls from compiled code (kernels.py)
+    kernels = Kernels(output=K.fmu_me_output, derivative=K.fmu_me_derivative,
+                      event_indicators=K.fmu_me_indicators,
+                      step_completed=K.fmu_me_step_completed)
 
     def _setup_kind(self, step) -> None:
         if step is not None:
@@ -43,6 +49,10 @@ class ModelExchangeFMU(FMUPortBlock, abstract=True):
                                                  "variables (discrete inputs change only at "
                                                  "events); map them to separate ports")
         self._event_ports = frozenset(p for p, flags in discrete.items() if all(flags))
+        #: whether step_completed can ask for an event (a discrete input, or the FMU needs
+        #: CompletedIntegratorStep); the compiled loop skips it otherwise
+        self.step_events = bool(self._event_ports) or \
+            bool(md.modelExchange.needsCompletedIntegratorStep)
         # outputs that are all scalar states are copied from x: no FMU call in output()
         order = state_order(md)
         vrs = [self._vars[n].valueReference for names in self._out_names.values() for n in names]
@@ -61,6 +71,16 @@ class ModelExchangeFMU(FMUPortBlock, abstract=True):
         # in initialization mode the states are not known yet: outputs come from the FMU
         self._shortcuts = (self._y_from_x, self._y_is_x)
         self._y_from_x, self._y_is_x = None, False
+
+    def kernel_args(self):
+        """As ``FMUPortBlock.kernel_args``; the outputs come from the states whenever
+        ``output`` takes them from there (not in initialization mode)."""
+        p, w = super().kernel_args()
+        w.state[K.MODE] = int(self._y_from_x is not None)
+        return p, w
+
+    def _kernel_options(self) -> dict:
+        return {"take": self._shortcuts[0]}
 
     # ------------------------------------------------------------------ per step
     def _set_txu(self, fmu, t, x, u, inputs=True):

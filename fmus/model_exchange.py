@@ -40,7 +40,8 @@ class ModelExchange(FMUInstance):
         super().__init__(*args, **kwargs)
         self.nx = int(self.md.numberOfContinuousStates)
         self.nz = int(self.md.numberOfEventIndicators)
-        self._t_set = math.nan
+        #: the time last sent with fmi*SetTime (an array: the compiled kernels share it)
+        self.time_set = np.full(1, math.nan)
 
     def _bind(self) -> None:
         raw, n = self._raw, {**self._ME_NAMES, "der": self._derivatives}
@@ -95,12 +96,13 @@ class ModelExchange(FMUInstance):
     # ------------------------------------------------------------------ hot path
     def set_time(self, t: float) -> None:
         """fmi*SetTime, skipped when ``t`` is the time last set (only setTime changes it)."""
-        if t == self._t_set:
+        last = self.time_set
+        if t == last[0]:
             return
         st = self._f_time(self.c, _c_double(t))
         if st > 1:
             self._check(self._names["time"], st, t)
-        self._t_set = t
+        last[0] = t
 
     def set_states(self, t: float) -> None:
         """Send ``x`` to the FMU."""

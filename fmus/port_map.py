@@ -22,6 +22,8 @@ from .adapter import FMUInstance, resolve_kind
 from .description import (description_problems, kinds_offered, read_description,
                           settable_before_init, state_names, validation_warning, variable_unit)
 from .factory import open_fmu
+from .kernel_status import kernel_status
+from .kernels import kernel_data
 from .fmi_types import PORT_TYPES, start_value
 
 _PORT_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -281,3 +283,28 @@ class FMUPortBlock(Block, abstract=True):
 
     def _fail(self):
         self.stop()
+
+    # ------------------------------------------------------------------ compiled
+    #: the kernels (kernels.py) take every port view flattened (an FMI 3 array port may be a
+    #: matrix; the kernels copy ports by flat index)
+    kernel_flat_views = True
+    _kdata = None
+
+    def kernel_args(self):
+        """``(p, w)`` of the kernels for the running instance (kernels.py: its function
+        addresses and buffers), made once per instance."""
+        fmu = self._running()
+        if self._kdata is None or self._kdata[0] is not fmu:
+            self._kdata = (fmu, kernel_data(self, fmu, **self._kernel_options()))
+        return self._kdata[1]
+
+    def _kernel_options(self) -> dict:
+        return {}
+
+    def _kernel_work(self):
+        return self.kernel_args()[1]
+
+    def kernel_status(self, method: str, status: int, t, *views) -> None:
+        """What the Python method would have done with a status of its kernel
+        (kernel_status.py)."""
+        kernel_status(self, method, status, t, views)

@@ -61,9 +61,9 @@ def _native_forms() -> None:
                        f"        return op{c}({args})\n" for c in range(len(ops)))
         ret = "    return 0.0\n" if fn is native.load_number else "    return None\n"
         env = {f"op{c}": op for c, op in enumerate(ops)}
-        exec(f"def impl({names}):\n{body}{ret}", env)
-        impl = env["impl"]
-        overload(fn, jit_options=KERNEL_OPTIONS)(lambda *a, _impl=impl: _impl)
+        exec(f"def impl({names}):\n{body}{ret}\n\ndef form({names}):\n    return impl\n",
+             env)
+        overload(fn, jit_options=KERNEL_OPTIONS)(env["form"])
 
 
 _native_forms()

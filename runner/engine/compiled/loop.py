@@ -91,7 +91,7 @@ class CompiledMaster(Master):
         self._nrec = sum(v.size for v in rec_views)
         nx = plan.X.size
         self._buf = np.zeros((CHUNK, 1 + idx.size))
-        self._service = Service(self, self._prog, self._zn)
+        self._service = Service(self, self._prog, self._zn, self._src.statics)
         data = dict(values=plan.values, X=plan.X, x0=np.zeros(nx), K=np.zeros((S, nx)),
                     DX=plan.DX, Z=self._Z, ZN=self._ZN, TE=self._TE, idx=idx, buf=self._buf,
                     A=A, B=np.array(solver.B, dtype=float), C=np.array(solver.C, dtype=float),
@@ -101,7 +101,7 @@ class CompiledMaster(Master):
         sig = "|".join(str(numba.typeof(a)) for a in self._args)
         key = structure_key(self._src.text, code_digest(self._src.kernels), sig)
         with loop_options():
-            loaded = load_or_build(key, self._src.text, lambda fn: self._call(fn, 1, 0))
+            loaded = load_or_build(key, self._src.text, lambda fn: self._call(fn, 1, 0, -1))
         self._chunk = loaded.chunk
         python = P.python_names(self._prog, plan)
         self.info = {"backend": "compiled", "cache": "built" if loaded.built else "loaded",
@@ -109,14 +109,14 @@ class CompiledMaster(Master):
                      "groups": len(self._prog.groups), **({"python": python} if python
                                                           else {})}
 
-    def _call(self, fn, n: int, n_end: int):
-        return fn(n, n_end, self.t0, self.h, self.N, *self._args)
+    def _call(self, fn, n: int, n_end: int, resume: int):
+        return fn(n, n_end, resume, self.t0, self.h, self.N, *self._args)
 
     def _entry(self):
         """The machine code's entry point for the types of the arguments, or the dispatcher
         if it has none: a call through numba's dispatcher types every argument again, the
         entry point only unboxes them."""
-        return entry_point(self._chunk, (0, 0, self.t0, self.h, self.N, *self._args))
+        return entry_point(self._chunk, (0, 0, -1, self.t0, self.h, self.N, *self._args))
 
     def next_events(self) -> None:
         """The blocks' next event times into the loop's ``TE`` (read in Python: after the
@@ -142,10 +142,12 @@ class CompiledMaster(Master):
             P.refresh(prog, plan, i, self._zn)
         self.next_events()
         chunk = self._entry()
-        n = 0
+        n, resume = 0, -1
         while True:
-            first = n
-            n, rows, status, _, t = self._call(chunk, n, min(first + CHUNK - 1, N))
+            first = n if resume < 0 else n + 1
+            n, rows, status, which, t = self._call(chunk, n, min(first + CHUNK - 1, N),
+                                                   resume)
+            resume = -1
             if rows:
                 self._emit(first, rows)
                 self.n, self.t = first + rows - 1, t0 + (first + rows - 1) * h
@@ -155,6 +157,9 @@ class CompiledMaster(Master):
             if status == codegen.MORE:
                 if self.progress is not None:
                     self.progress(self.t + h)
+                continue
+            if status == codegen.RESUME:     # a Python accept replaced arrays: the next one
+                resume = which + 1
                 continue
             self.n, self.t = n, t0 + n * h
             if status == codegen.NONFINITE:

@@ -96,6 +96,7 @@ class Program:
     zero_cross: list                # slot indices with event indicators (Z order)
     group_of: dict = field(default_factory=dict)     # slot -> group index
     tables: dict = field(default_factory=dict)
+    vis_base: dict = field(default_factory=dict)     # phase -> its first row in VIS
 
     @property
     def structure(self) -> tuple:
@@ -245,6 +246,8 @@ def encode_slot(i: int, s, calls: dict, classes: dict, zn, ext_base: int):
     exprs, keys = {}, []
     if any(c.fns for c in calls.values()):
         values = {"x": s.x, "u": s.u, "y": s.y, "dx": s.dx}
+        if getattr(s.blk, "kernel_flat_views", False):
+            values = {k: tuple(a.reshape(-1) for a in v) for k, v in values.items()}
         if s.z is not None:
             values["z"] = s.z
             values["zn"] = (zn or {}).get(id(s), s.z)
@@ -271,7 +274,7 @@ def _tables(prog: Program, rows: dict) -> None:
     vis, run, ph = [], [], [0]
     for name in PHASES:
         slots = [i for i in prog.phases[name]]
-        base = len(vis)
+        base = prog.vis_base[name] = len(vis)
         for i in slots:
             vis.append(at[i][:2])
         for g, a, b in prog.runs[name]:
@@ -287,10 +290,11 @@ def _tables(prog: Program, rows: dict) -> None:
     prog.keep = [a for r in rows.values() for a in r.keep]
 
 
-def refresh(prog: Program, plan, i: int, zn=None) -> None:
+def refresh(prog: Program, plan, i: int, zn=None) -> bool:
     """Write slot ``i``'s current views, parameters and work into its rows (after Python ran
-    one of its methods: an array it replaced gets its new address). The structure must not
-    change (a different type or rank would need other machine code)."""
+    one of its methods: an array it replaced gets its new address); True if they changed.
+    The structure must not change (a different type or rank would need other machine
+    code)."""
     s = plan.slots[i]
     oi, of, old = prog.rows[i]
     g = prog.groups[prog.group_of[i]]
@@ -299,10 +303,13 @@ def refresh(prog: Program, plan, i: int, zn=None) -> None:
         from fmuloop.errors import SolverError
         raise SolverError(f"block {s.name!r} changed the types of its kernel arguments during "
                           "the run (the compiled loop was built for the others)")
-    prog.tables["I"][oi:oi + len(row.ints)] = row.ints
-    prog.tables["F"][of:of + len(row.floats)] = row.floats
+    changed = row.ints != old.ints or row.floats != old.floats
+    if changed:
+        prog.tables["I"][oi:oi + len(row.ints)] = row.ints
+        prog.tables["F"][of:of + len(row.floats)] = row.floats
+        prog.keep += row.keep
     prog.rows[i] = (oi, of, row)
-    prog.keep += row.keep
+    return changed
 
 
 __all__ = ["PERIOD", "SLOT", "METHODS", "PHASES", "Program", "Group", "build", "refresh",

@@ -11,8 +11,9 @@ The generated loop (codegen.py) calls it in place, with the GIL taken by ctypes 
   step (``Master._advance_with_events``: event location, the FMI event iteration);
   ``codegen.STEP_EVENT``: a step event asked for after a step (``Master._handle_event``).
 
-It returns 0 to go on, 2 for a ``step_completed`` that asks for an event, and 1 after an
-exception, which it keeps (``error``) for the master to raise once the loop has returned:
+It returns 0 to go on, 2 for a ``step_completed`` that asks for an event, 3 after an accept
+in Python replaced an array of a block whose arguments the loop decoded before it (the loop
+returns RESUME and is entered again after that accept), and 1 after an exception, which it keeps (``error``) for the master to raise once the loop has returned:
 an exception must not unwind through machine code. After Python ran, the rows of the block
 (layout.py: a replaced array has a new address) and the next event times are written again.
 """
@@ -29,8 +30,8 @@ _SERVICE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes
 class Service:
     """The callback of one compiled run (``address`` is what the loop gets as ``svc``)."""
 
-    def __init__(self, master, prog: P.Program, zn: dict):
-        self.master, self.prog, self.zn = master, prog, zn
+    def __init__(self, master, prog: P.Program, zn: dict, statics: set = frozenset()):
+        self.master, self.prog, self.zn, self.statics = master, prog, zn, statics
         self.error: BaseException | None = None
         self._fn = _SERVICE(self._call)
         self.address = ctypes.cast(self._fn, ctypes.c_void_p).value
@@ -63,8 +64,15 @@ class Service:
             out = getattr(s.blk, name)(t, *views)
         else:
             out = s.blk.kernel_status(name, int(code), t, *views)
-        P.refresh(self.prog, m.plan, slot, self.zn)
+        changed = P.refresh(self.prog, m.plan, slot, self.zn)
         m.next_events()
+        if changed and slot in self.statics:      # decoded before the loop: enter it again
+            if method != P.ACCEPT:
+                from fmuloop.errors import SolverError
+                raise SolverError(f"block {s.name!r} replaced an array of its kernels in its "
+                                  f"Python {name}: the compiled loop allows that in accept "
+                                  "only")
+            return 3
         return 2 if method == P.STEP_COMPLETED and out else 0
 
     def _views(self, s, method: int) -> tuple:
