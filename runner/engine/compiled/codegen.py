@@ -378,6 +378,7 @@ def _solve(w: _Source, plan) -> None:
     w("        return n, r, FAILED, -1, t")
     w("else:")
     w.depth += 1
+    w("pass")
     if plan.X.size:
         _solver_step(w)
     if prog.zero_cross:

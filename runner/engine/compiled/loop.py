@@ -5,9 +5,10 @@ initial states), the ``initialize`` passes at t0, ``stop``, the names in a ``Non
 and what the loop hands back to Python through the service callback (service.py): a kernel's
 status (the block's ``kernel_status``), the methods of blocks without kernels, and the steps
 with events (``_advance_with_events``, ``_handle_event``). The loop runs in chunks of grid
-steps; after each chunk the logged rows go to the recorder and the metric samples to the
-metrics (``record_rows``), so memory stays flat, a progress bar moves and Ctrl-C (seen between
-chunks) leaves complete files. An exception in Python during a chunk ends it (FAILED) and is
+steps (of CHUNK_SECONDS of wall time at most, CHUNK steps at most); after each chunk the logged
+rows go to the recorder and the metric samples to the metrics (``record_rows``), so memory
+stays flat, a progress bar moves, a supervising parent gets the rows as from the interpreted
+loop, and Ctrl-C (seen between chunks) leaves complete files. An exception in Python during a chunk ends it (FAILED) and is
 raised here, after the rows up to that step were handed on. If numba cannot compile the
 diagram, the run continues interpreted and says why.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 
 import numpy as np
 
@@ -26,8 +28,14 @@ from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
 from fmuloop.runner.engine.solvers.registry import FIXED
 
-#: grid steps per call of the compiled loop (rows handed back at once)
+#: grid steps per call of the compiled loop at most (rows handed back at once)
 CHUNK = 2000
+#: wall seconds a call of the loop aims at: chunks start short and double while they take
+#: less, halve while they take more, so that rows reach the recorder (and a supervising
+#: parent) as often with a slow FMU as from the interpreted loop, and a fast loop runs in
+#: chunks of CHUNK steps
+CHUNK_SECONDS = 0.02
+FIRST_CHUNK = 16
 
 
 class CompiledMaster(Master):
@@ -142,11 +150,17 @@ class CompiledMaster(Master):
             P.refresh(prog, plan, i, self._zn)
         self.next_events()
         chunk = self._entry()
-        n, resume = 0, -1
+        n, resume, size, clock = 0, -1, min(FIRST_CHUNK, CHUNK), time.perf_counter
         while True:
             first = n if resume < 0 else n + 1
-            n, rows, status, which, t = self._call(chunk, n, min(first + CHUNK - 1, N),
+            began = clock()
+            n, rows, status, which, t = self._call(chunk, n, min(first + size - 1, N),
                                                    resume)
+            took = clock() - began
+            if took < CHUNK_SECONDS / 4:
+                size = min(CHUNK, 2 * size)
+            elif took > CHUNK_SECONDS:
+                size = max(1, size // 2)
             resume = -1
             if rows:
                 self._emit(first, rows)

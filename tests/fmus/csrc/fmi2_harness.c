@@ -96,11 +96,12 @@ static int check(Inst *m, fmi2ValueReference vr, int type, int set) {
 
 #define GET2(NAME, CT, TYPE, EXPR) \
 fmi2Status fmi2Get##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n, CT value[]) { \
-    GUARD model_outputs(M); \
+    GUARD int s_ = HOOK_STATUS(M, 1); if (s_ > 1) return (fmi2Status)s_; \
+    model_outputs(M); \
     for (size_t k = 0; k < n; ++k) { \
         if (!check(M, vr[k], TYPE, 0)) return fmi2Error; \
         Val *s = &M->v[VR_SLOT[vr[k]]]; (void)s; value[k] = (CT)(EXPR); } \
-    return fmi2OK; }
+    return (fmi2Status)s_; }
 #define SET2(NAME, CT, TYPE, STMT) \
 fmi2Status fmi2Set##NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n, const CT value[]) { \
     GUARD \
@@ -162,7 +163,9 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
     GUARD return h_get_x(M, x, n) ? fmi2OK : fmi2Error;
 }
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
-    GUARD return h_derivatives(M, dx, n) ? fmi2OK : fmi2Error;
+    GUARD int s_ = HOOK_STATUS(M, 0);
+    if (s_ > 1) return (fmi2Status)s_;
+    return h_derivatives(M, dx, n) ? (fmi2Status)s_ : fmi2Error;
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
     (void)z; GUARD return h_event_indicators(M, n) ? fmi2OK : fmi2Error;
@@ -177,9 +180,11 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size
 /* ---- co-simulation: a termination request is fmi2Discard + fmi2Terminated */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean np) {
     (void)np; GUARD
+    int s_ = HOOK_STATUS(M, 2);
+    if (s_ > 1) return (fmi2Status)s_;
     if (!h_fixed_step(M, h)) return fmi2Error;
     if (h_step(M, t, h)) return fmi2Discard;
-    return fmi2OK;
+    return (fmi2Status)s_;
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { GUARD return fmi2Error; }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) {

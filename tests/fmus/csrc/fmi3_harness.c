@@ -89,13 +89,15 @@ static int check(Inst *m, fmi3ValueReference vr, int type, int set) {
 #define GET3(NAME, CT, TYPE, FIELD) \
 fmi3Status fmi3Get##NAME(fmi3Instance inst, const fmi3ValueReference vr[], size_t n, \
                          CT values[], size_t nv) { \
-    size_t off = 0; GUARD model_outputs(M); \
+    size_t off = 0; GUARD int s_ = HOOK_STATUS(M, 1); \
+    if (s_ > 1) return (fmi3Status)s_; \
+    model_outputs(M); \
     for (size_t k = 0; k < n; ++k) { \
         if (!check(M, vr[k], TYPE, 0)) return fmi3Error; \
         for (unsigned j = 0; j < VR_N[vr[k]]; ++j) { \
             if (off >= nv) return fmi3Error; \
             values[off++] = (CT)M->v[VR_SLOT[vr[k]] + j].FIELD; } } \
-    return off == nv ? fmi3OK : fmi3Error; } \
+    return off == nv ? (fmi3Status)s_ : fmi3Error; } \
 fmi3Status fmi3Set##NAME(fmi3Instance inst, const fmi3ValueReference vr[], size_t n, \
                          const CT values[], size_t nv) { \
     size_t off = 0; GUARD \
@@ -211,7 +213,9 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance inst, fmi3Float64 x[], size_t n)
     GUARD return h_get_x(M, x, n) ? fmi3OK : fmi3Error;
 }
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance inst, fmi3Float64 dx[], size_t n) {
-    GUARD return h_derivatives(M, dx, n) ? fmi3OK : fmi3Error;
+    GUARD int s_ = HOOK_STATUS(M, 0);
+    if (s_ > 1) return (fmi3Status)s_;
+    return h_derivatives(M, dx, n) ? (fmi3Status)s_ : fmi3Error;
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance inst, fmi3Float64 z[], size_t n) {
     (void)z; GUARD return h_event_indicators(M, n) ? fmi3OK : fmi3Error;
@@ -230,11 +234,13 @@ fmi3Status fmi3EnterStepMode(fmi3Instance inst) { GUARD return fmi3OK; }
 fmi3Status fmi3DoStep(fmi3Instance inst, fmi3Float64 t, fmi3Float64 h, fmi3Boolean np,
                       fmi3Boolean *ev, fmi3Boolean *term, fmi3Boolean *early, fmi3Float64 *last) {
     (void)np; GUARD
+    int s_ = HOOK_STATUS(M, 2);
+    if (s_ > 1) return (fmi3Status)s_;
     if (!h_fixed_step(M, h)) return fmi3Error;
     *ev = fmi3False; *early = fmi3False;
     *term = h_step(M, t, h) ? fmi3True : fmi3False;
     *last = M->time;
-    return fmi3OK;
+    return (fmi3Status)s_;
 }
 
 /* ---- not supported (not declared in the model descriptions) */

@@ -9,7 +9,8 @@
  * Behaviours of real exporters, switched on by preprocessor definitions of a test model:
  * RESET_IN_SETUP (fmi2SetupExperiment resets every start value, as 20-sim's FMUs do, so start
  * values set before it are lost), FIXED_STEP_ONLY (doStep refuses a communication step other
- * than the first, canHandleVariableCommunicationStepSize="false"). Every model refuses state
+ * than the first, canHandleVariableCommunicationStepSize="false"), STATUS_HOOK (status.c: a
+status of the model's choice from some calls). Every model refuses state
  * functions when it has no states, and event-indicator calls for more than the none it has
  * (calls with nz = 0 are counted in indicator_calls: fmpy's Euler makes them).
  */
@@ -69,4 +70,14 @@ int h_get_x(const Inst *m, double *x, size_t n);
 int h_derivatives(Inst *m, double *dx, size_t n);
 int h_event_indicators(Inst *m, size_t n);         /* none: 0 unless n = 0 (counted) */
 void h_event_update(Inst *m);
+
+/* STATUS_HOOK (status.c): the wrappers ask the model for the status of the derivatives
+ * (where 0), of getting the outputs (1) and of doStep (2): a warning does the call's work,
+ * a worse status returns at once */
+#ifdef STATUS_HOOK
+int model_status(Inst *m, int where);
+#define HOOK_STATUS(m, where) model_status(m, where)
+#else
+#define HOOK_STATUS(m, where) 0
+#endif
 #endif
