@@ -137,6 +137,12 @@ def _widths(block: Block, value) -> tuple[int, ...]:
     return tuple(as_count(block, "widths", w) for w in np.asarray(value).tolist())
 
 
+def _static(D: np.ndarray):
+    """(A, B, C, D) of a block without state."""
+    m, n = D.shape
+    return np.zeros((0, 0)), np.zeros((0, n)), np.zeros((m, 0)), D
+
+
 class Gain(Block):
     """A static gain y = k u (k scalar or vector: elementwise; k matrix: matrix product).
 
@@ -191,6 +197,13 @@ class Gain(Block):
             self.kernels = Kernels(output=gain_matrix if K.ndim == 2 else gain_vector)
             self.kernel_params = (self.k,)
 
+    def linear_model(self):
+        """(A, B, C, D) with no state: D = k I, diag(k) or K (exact for linearize and for
+        the Jacobian of an algebraic loop)."""
+        K = np.asarray(self.k, dtype=float)
+        D = K if K.ndim == 2 else np.diag(np.broadcast_to(K, (self.n,)))
+        return _static(D)
+
 
 class Sum(Block):
     """A sum of inputs with signs, y = s1 in1 + s2 in2 + ...
@@ -238,6 +251,11 @@ class Sum(Block):
         self.kernels = Kernels(output={"++": sum_add, "+-": sum_sub, "-+": sum_sub_first}.get(
             s, combine_output))
         self.kernel_params = tuple(ADD if c == "+" else SUB for c in s)
+
+    def linear_model(self):
+        """(A, B, C, D) with no state: D = [s1 I, s2 I, ...]."""
+        eye = np.eye(self.n)
+        return _static(np.hstack([eye if c == "+" else -eye for c in self.signs]))
 
 
 class Product(Block):

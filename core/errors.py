@@ -76,16 +76,6 @@ class WiringError(FmuloopError, ValueError):
     """A bad connection: unknown block/port, shape mismatch, doubly driven or unconnected input."""
 
 
-class AlgebraicLoopError(WiringError):
-    """A cycle of direct feedthrough; ``cycle`` lists the port names along it."""
-
-    def __init__(self, cycle: list[str]):
-        self.cycle = cycle
-        super().__init__("algebraic loop (direct feedthrough cycle): " + " -> ".join(cycle)
-                         + "; break it with a block without feedthrough (e.g. a state or a "
-                           "sampled block)")
-
-
 class NonFiniteError(FmuloopError, ArithmeticError):
     """A state or signal became NaN/Inf."""
 
@@ -98,6 +88,21 @@ class NonFiniteError(FmuloopError, ArithmeticError):
 
 class SolverError(FmuloopError, RuntimeError):
     """The integrator failed or was configured wrongly."""
+
+
+class AlgebraicLoopError(SolverError):
+    """An algebraic loop (a cycle of direct feedthrough, ``cycle`` its port names) that could
+    not be solved at time ``t``: ``residual`` is the scaled residual of its tear variables."""
+
+    def __init__(self, loop: str, cycle: list[str], t: float, residual: float, what: str,
+                 hint: str = ""):
+        self.loop, self.cycle, self.t, self.residual = loop, list(cycle), t, residual
+        super().__init__(f"{loop} {what} at t = {t:.6g} s: residual {residual:.3g}"
+                         + (f"; {hint}" if hint else ""))
+
+
+class CouplingError(SolverError):
+    """Iterative coupling of co-simulation FMUs did not converge in a communication step."""
 
 
 class FMUError(FmuloopError, RuntimeError):

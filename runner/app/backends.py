@@ -17,7 +17,9 @@ def make_master(plan: Plan, sim, views: list[np.ndarray], profile: bool = False
     signal buffer)."""
     kw = dict(t0=sim.start_time, t1=sim.stop_time, h=sim.step, solver=sim.solver,
               seed=sim.seed, solver_options={"rtol": sim.rtol, "atol": sim.atol,
-                                             "max_step": sim.max_step})
+                                             "max_step": sim.max_step},
+              algebraic_loops={"tolerance": sim.algebraic_loops.tolerance,
+                               "max_iterations": sim.algebraic_loops.max_iterations})
     if profile:
         from fmuloop.runner.engine.profile import ProfiledMaster
         notes = ["--profile times the interpreted backend (per block and stage); the "

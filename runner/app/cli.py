@@ -190,6 +190,8 @@ def _validate(a) -> int:
     print(f"{d.file}: ok ({s['blocks']} blocks, {s['connections']} connections, "
           f"{s['states']} continuous states, {s['signals']} signal elements)")
     print(f"evaluation order: {s['order']}")
+    for line in s["loops"]:
+        print(line)
     print(f"backend: {backend_line(c.plan, d.spec.simulation)}")
     for note in c.notes:
         print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)

@@ -129,7 +129,7 @@ def _build(d: Diagram) -> tuple[dict[str, Block], list[Wire], Plan]:
                                            if b >= 0.01 * need), d.file)
         try:
             with WarningsAtLines(lm):
-                plan = build_plan(blocks, wires)
+                plan = build_plan(blocks, wires, _tears(d))
                 check_sample_periods(plan, sim.step)
         except PlanError as err:
             raise plan_error(lm, d.file, err) from err
@@ -137,6 +137,24 @@ def _build(d: Diagram) -> tuple[dict[str, Block], list[Wire], Plan]:
         _stop_quietly(blocks)
         raise
     return blocks, wires, plan
+
+
+def _tears(d: Diagram) -> list[tuple[PortRef, tuple]]:
+    """The tear variables ``simulation.algebraic_loops.tear`` names, with their paths."""
+    out = []
+    for i, text in enumerate(d.spec.simulation.algebraic_loops.tear):
+        path = ("simulation", "algebraic_loops", "tear", i)
+        try:
+            ref = parse_ref(text)
+        except ValueError as err:
+            raise d.lines.error(path, str(err)) from err
+        if not ref.whole:
+            raise d.lines.error(path, f"tear variable {text!r}: name a whole output port "
+                                      "(block.port), not a slice")
+        if ref.block not in d.spec.blocks:
+            raise d.lines.error(path, f"tear variable {text!r}: unknown block {ref.block!r}")
+        out.append((ref, path))
+    return out
 
 
 def build(d: Diagram) -> tuple[dict[str, Block], Plan]:
@@ -269,8 +287,24 @@ def check_diagram(d: Diagram, plots: bool = True) -> Compiled:
     return c
 
 
+def _order(plan: Plan) -> str:
+    """The visits in order, an algebraic loop's span as ``[loop 1: a -> b]``."""
+    names, starts, i = [], {lp.start: lp for lp in plan.loops}, 0
+    while i < len(plan.visits):
+        lp = starts.get(i)
+        if lp is None:
+            names.append(plan.visits[i].name)
+            i += 1
+            continue
+        names.append(f"[loop {lp.index}: "
+                     + " -> ".join(s.name for s in plan.visits[lp.start:lp.stop]) + "]")
+        i = lp.stop
+    return " -> ".join(names)
+
+
 def describe(c: Compiled) -> dict[str, Any]:
     """Sizes for ``validate``'s summary line."""
     return {"blocks": len(c.blocks), "connections": len(c.wires),
             "states": c.plan.X.size, "signals": c.plan.sig.size,
-            "order": " -> ".join(s.name for s in c.plan.visits)}
+            "order": _order(c.plan),
+            "loops": [lp.describe() for lp in c.plan.loops]}

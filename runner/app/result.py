@@ -34,6 +34,9 @@ class RunResult(ResultViews):
     backend: dict = field(default_factory=dict)
     #: with ``profile=True``: the ``Profile`` of the run (fmuloop.runner.engine.profile)
     profile: Any = None
+    #: what solving cost: ``algebraic_loops`` (per loop: tear, iterations, residual) and
+    #: ``coupling`` (iterative coupling: iterations per step, final residual); as in run.json
+    solve: dict = field(default_factory=dict)
     #: the logged columns ``block.port[i]`` (the columns of signals.csv)
     columns: list[str] = field(default_factory=list, repr=False)
     #: the diagram's checked ``plots:`` entries for ``figures()``: None after plots=False, the

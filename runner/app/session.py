@@ -147,6 +147,7 @@ class RunSession:
                                terminated=_termination(master),
                                backend=_backend_info(master),
                                profile=getattr(master, "profile", None),
+                               solve=master.solve_info(),
                                columns=list(c.columns), plots=self._figure_plots(c))
             if result.profile is not None and self.out is not None:
                 from fmuloop.runner.results.profile_report import draw_profile
@@ -253,7 +254,8 @@ class RunSession:
                 status, more = f"failed: {failure}", {"metrics_partial": True,
                                                        "metrics_up_to_t": master.t}
             files.append(self.write_run_info(status, master.t, master.n, wall, master.events,
-                                             backend=_backend_info(master), **more))
+                                             backend=_backend_info(master),
+                                             **master.solve_info(), **more))
         except OSError as err:
             if failure is not None:         # report the first problem, the run's own
                 return files

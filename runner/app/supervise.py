@@ -218,7 +218,7 @@ class Supervisor:
                                    "events": res.events, "notes": res.notes,
                                    "terminated": res.terminated, "data": data,
                                    "backend": res.backend, "profile": res.profile,
-                                   "plots": res.plots}))
+                                   "plots": res.plots, "solve": res.solve}))
                 code = 0
             except BaseException as err:  # noqa: BLE001 -- reported to the parent
                 send(w, ("failed", packed(err)))
@@ -348,7 +348,7 @@ class Supervisor:
                          d["wall"], d["steps"], d["t_end"], d["events"], self.s.notes,
                          terminated=d["terminated"], backend=d["backend"],
                          profile=d["profile"], columns=list(self.c.columns),
-                         plots=d["plots"])
+                         plots=d["plots"], solve=d["solve"])
 
     def _reraise(self):
         blob, name, text, tb = self.failed

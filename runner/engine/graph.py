@@ -4,8 +4,10 @@
   (slice of the) output that drives it, so wiring costs nothing per step;
 * continuous states live in one vector ``X`` (derivatives in ``DX``), each block gets views;
 * outputs are scheduled per output port from the declared direct feedthrough (a block may be
-  visited more than once per pass); only a true feedthrough cycle raises
-  ``AlgebraicLoopError``, naming the ports along it;
+  visited more than once per pass); a true feedthrough cycle is an algebraic loop
+  (``loops.py``): torn, its readers of the tear variables read guesses kept in the value
+  buffer between the signals and the states, its visits one contiguous span of the schedule
+  that the master solves as one equation (``loop_solver.py``);
 * parameters that blocks declare coupled to their drivers' are checked (``couplings.py``).
 
 Errors name the place in the diagram's tree (``PlanError``, ``places.py``); the compile step
@@ -20,8 +22,9 @@ import numpy as np
 
 from fmuloop.blocks.base import Block
 
-from fmuloop.errors import AlgebraicLoopError, WiringError
+from fmuloop.errors import WiringError
 from fmuloop.runner.engine.couplings import check_couplings
+from fmuloop.runner.engine.loops import AlgebraicLoop, find_loops, port_dependencies
 from fmuloop.runner.engine.places import LineOf, PlanError
 from fmuloop.runner.engine.refs import PortRef
 
@@ -60,11 +63,13 @@ class Plan:
     in_source: dict[tuple[str, str], str] = field(default_factory=dict)
     #: flat views of every input port (the driving output's memory, or zeros if unconnected)
     in_views: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
-    #: [sig, X] in one buffer (sig and X are views of it)
+    #: [sig, tear guesses, X] in one buffer (sig and X are views of it)
     values: np.ndarray | None = None
     #: the output visits of one pass in evaluation order (per-port schedule): a block whose
     #: output ports become ready at different times appears more than once
     visits: tuple = ()
+    #: the algebraic loops, each solved over its span ``visits[start:stop]``
+    loops: tuple[AlgebraicLoop, ...] = ()
 
     def _flat(self, ref: PortRef) -> np.ndarray:
         key = (ref.block, ref.port)
@@ -117,9 +122,11 @@ def _check_end(w: Wire, ref: PortRef, have: dict, other: dict, kind: str) -> Non
                             f"{kind}s: {', '.join(have[ref.block]) or 'none'}", where=repr(w.text))
 
 
-def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
-    """Allocate buffers, resolve every wire to a view, and order the blocks; ``PlanError`` at
-    the wire or block that is wrong."""
+def build_plan(blocks: dict[str, Block], wires: list[Wire],
+               tears: list[tuple[PortRef, tuple]] = ()) -> Plan:
+    """Allocate buffers, resolve every wire to a view, find and tear the algebraic loops
+    (``tears``: tear variables the user names, with their path in the diagram tree), and order
+    the blocks; ``PlanError`` at the wire or block that is wrong."""
     # --- shapes and buffers
     ins, outs, sts = {}, {}, {}
     for name, blk in blocks.items():
@@ -139,9 +146,7 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
         for st, shp in sts[name].items():
             state_index[(name, st)] = (off, shp)
             off += math.prod(shp)
-    # signals and states share one buffer so one reduction per step checks both for NaN/Inf
-    values = np.zeros(nsig + off)
-    sig, X, DX = values[:nsig], values[nsig:], np.zeros(off)
+    nx = off
 
     # --- wires -> input views
     drivers: dict[tuple[str, str], Wire] = {}
@@ -166,6 +171,25 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
     # the two values, not as the port shapes they make
     check_couplings(blocks, drivers)
 
+    deps = port_dependencies(blocks, drivers)
+    loops = find_loops(blocks, drivers, deps,
+                       {k: math.prod(shp) for k, (_, shp) in out_index.items()},
+                       [((r.block, r.port), path) for r, path in tears])
+    # signals, tear guesses and states share one buffer: one reduction per step checks all
+    ntear = sum(lp.size for lp in loops)
+    values = np.zeros(nsig + ntear + nx)
+    sig, X, DX = values[:nsig], values[nsig + ntear:], np.zeros(nx)
+    guess, read_guess = nsig, {}
+    for lp in loops:
+        for t in lp.tears:
+            o, _ = out_index[(t.block, t.port)]
+            t.y, t.z = sig[o: o + t.size], values[guess: guess + t.size]
+            guess += t.size
+        tear_of = {(t.block, t.port): t for t in lp.tears}
+        for key in lp.readers:
+            w = drivers[key]
+            read_guess[key] = tear_of[(w.src.block, w.src.port)].z
+
     slots_by_name: dict[str, Slot] = {}
     in_source, in_views = {}, {}
     for name, blk in blocks.items():
@@ -180,6 +204,7 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
                                                       f"'<block>.<port> -> {name}.{port}'",
                                     where=f"block {name!r}")
                 u.append(np.zeros(shp))
+                in_views[(name, port)] = u[-1].reshape(-1)
                 continue
             soff, sshp = out_index[(w.src.block, w.src.port)]
             try:
@@ -193,7 +218,16 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
             if w.src.whole and len(sshp) > 1 and sshp != shp:
                 raise PlanError(w.path, f"shape mismatch: {w.src} has shape {sshp}, "
                                         f"{name}.{port} expects {shp}", where=repr(w.text))
-            u.append(sig[soff + a: soff + b].reshape(shp))
+            # a reader of a tear variable inside its loop reads the guess; the input itself is
+            # (logged as) the signal driving it
+            in_views[(name, port)] = sig[soff + a: soff + b]
+            for lp in loops:
+                if name in lp.blocks and (w.src.block, w.src.port) in lp.ports:
+                    lp.sources[(name, port)] = ("guess" if (name, port) in read_guess
+                                                else "loop", (w.src.block, w.src.port), a, b)
+            src = read_guess[(name, port)][a:b] if (name, port) in read_guess \
+                else sig[soff + a: soff + b]
+            u.append(src.reshape(shp))
             in_source[(name, port)] = str(w.src)
         y = tuple(sig[o: o + math.prod(s)].reshape(s)
                   for (o, s) in (out_index[(name, p)] for p in outs[name]))
@@ -204,49 +238,50 @@ def build_plan(blocks: dict[str, Block], wires: list[Wire]) -> Plan:
         z = np.zeros(blk.n_event_indicators) if blk.n_event_indicators else None
         slots_by_name[name] = Slot(name, blk, x, tuple(u), y, dx,
                                    sampled=blk.sample_period is not None, z=z)
-        for port, view in zip(ins[name], u):
-            in_views[(name, port)] = view.reshape(-1)
 
-    visits = schedule(blocks, drivers)
+    visits = schedule(blocks, deps, loops)
     last = {n: i for i, n in enumerate(visits)}
     order = sorted(blocks, key=last.__getitem__)
     return Plan([slots_by_name[n] for n in order], sig, X, DX, out_index, state_index, in_source,
-                in_views, values, tuple(slots_by_name[n] for n in visits))
+                in_views, values, tuple(slots_by_name[n] for n in visits), tuple(loops))
 
 
-def schedule(blocks: dict[str, Block], drivers: dict[tuple[str, str], Wire]) -> list[str]:
+def schedule(blocks: dict[str, Block], deps, loops: list[AlgebraicLoop] = ()) -> list[str]:
     """The visit order of the blocks' ``output`` calls, computed per output port.
 
     An output port can be evaluated once the output ports driving the inputs it reads
-    (``feedthrough``) are. A block whose ports become ready at different times is visited more
-    than once per pass (``output`` is pure, so an early visit only has to get its ready ports
-    right; the last visit gets them all), so only true feedthrough cycles are algebraic loops.
-    Greedy and deterministic: visit the first block (diagram order) whose remaining ports are all
-    ready; failing that, the first block with some ready port. Returns block names, a name
-    repeated for each extra visit; a cycle raises ``AlgebraicLoopError`` naming its ports."""
+    (``feedthrough``; ``deps``, ``loops.port_dependencies``) are. A block whose ports become
+    ready at different times is visited more than once per pass (``output`` is pure, so an
+    early visit only has to get its ready ports right; the last visit gets them all), so only
+    true feedthrough cycles are algebraic loops. Greedy and deterministic: visit the first
+    block (diagram order) whose remaining ports are all ready; failing that, an algebraic loop
+    whose inputs from outside are ready (its ports in signal-flow order from the tear guesses,
+    one contiguous span whose bounds are set on the loop); failing that, the first block with
+    some ready port. Returns block names, a name repeated for each extra visit."""
     names = list(blocks)
-    deps: dict[tuple[str, str], list[tuple[tuple[str, str], str]]] = {}
-    for name in names:
-        blk = blocks[name]
-        for port in blk.out_ports:
-            reads = blk.feedthrough.get(port, ())
-            deps[(name, port)] = [((w.src.block, w.src.port),
-                                   f"{w.src} -> {name}.{inp} ~> {name}.{port}")
-                                  for inp in reads
-                                  if (w := drivers.get((name, inp))) is not None]
+    loop_of = {n: lp for lp in loops for n in lp.ports}
     done: set[tuple[str, str]] = set()
-    left = {n: [p for p in blocks[n].out_ports] for n in names}
+    left = {n: [p for p in blocks[n].out_ports if (n, p) not in loop_of] for n in names}
     visits: list[str] = []
-    pending = list(names)
-    while pending:
+    pending = [n for n in names if left[n] or not blocks[n].out_ports]   # sinks: one visit
+    waiting = list(loops)
+    while pending or waiting:
         ready = {n: [p for p in left[n] if all(d in done for d, _ in deps[(n, p)])]
                  for n in pending}
         pick = next((n for n in pending if len(ready[n]) == len(left[n])), None)
+        lp = None
         if pick is None:
-            pick = next((n for n in pending if ready[n]), None)
+            lp = next((lp for lp in waiting if all(
+                d in done or d in lp.ports for n in lp.ports for d, _ in deps[n])), None)
+        if lp is not None:
+            lp.start = len(visits)
+            visits += _loop_visits(lp, deps)
+            lp.stop = len(visits)
+            done.update(lp.ports)
+            waiting.remove(lp)
+            continue
         if pick is None:
-            raise AlgebraicLoopError(_find_cycle(
-                [(n, p) for n in pending for p in left[n]], deps))
+            pick = next(n for n in pending if ready[n])
         visits.append(pick)
         done.update((pick, p) for p in ready[pick])
         left[pick] = [p for p in left[pick] if p not in ready[pick]]
@@ -255,28 +290,27 @@ def schedule(blocks: dict[str, Block], drivers: dict[tuple[str, str], Wire]) -> 
     return visits
 
 
-def _find_cycle(nodes: list[tuple[str, str]],
-                deps: dict[tuple[str, str], list[tuple[tuple[str, str], str]]]) -> list[str]:
-    """One feedthrough cycle among the unfinished output ports ``nodes``, as port names in
-    signal-flow order: ``src.out -> dst.in ~> dst.out -> ...`` ending where it started."""
-    todo = set(nodes)
-    # walk backwards along unfinished dependencies until a port repeats
-    cur, path, seen = nodes[0], [], {}
-    while cur not in seen:
-        seen[cur] = len(path)
-        d, label = next((d, lab) for d, lab in deps[cur] if d in todo)
-        path.append(label)
-        cur = d
-    labels = path[seen[cur]:][::-1]                 # forward (signal-flow) order
-    ports: list[str] = []
-    for lab in labels:
-        src, rest = lab.split(" -> ")
-        dst_in, dst_out = rest.split(" ~> ")
-        if not ports:
-            ports.append(src)
-        ports += [dst_in, dst_out]
-    ports[-1] = ports[0] if ports[-1].split("[")[0] == ports[0].split("[")[0] else ports[-1]
-    return ports
+def _loop_visits(lp: AlgebraicLoop, deps) -> list[str]:
+    """The visits that evaluate loop ``lp``'s ports from its tear guesses: the same greedy
+    order on the loop's ports, a port waiting only for ports of the loop that are not torn."""
+    torn = {(t.block, t.port) for t in lp.tears}
+    inner = {n: [d for d, _ in deps[n] if d in lp.ports and d not in torn] for n in lp.ports}
+    left = {b: [p for bb, p in lp.ports if bb == b] for b in lp.blocks}
+    done: dict = {}
+    visits: list[str] = []
+    pending = list(lp.blocks)
+    while pending:
+        ready = {b: [p for p in left[b] if all(d in done for d in inner[(b, p)])]
+                 for b in pending}
+        pick = next((b for b in pending if len(ready[b]) == len(left[b])), None) \
+            or next(b for b in pending if ready[b])
+        visits.append(pick)
+        done.update(((pick, p), None) for p in ready[pick])
+        left[pick] = [p for p in left[pick] if p not in ready[pick]]
+        if not left[pick]:
+            pending.remove(pick)
+    lp.order = tuple(done)
+    return visits
 
 
 def check_sample_periods(plan: Plan, h: float) -> None:

@@ -10,6 +10,8 @@ Semantics (like Simulink/Scicos):
   ``n % m == 0`` included, others held), the signals are recorded, blocks keeping an input
   history ``accept`` the grid point (delay lines), then the hitting sampled blocks (and
   co-simulation FMUs) ``update``;
+* wherever outputs are evaluated, an algebraic loop is solved in place of its visits
+  (``loop_passes.py``, ``loop_solver.py``), so every pass and stage sees a consistent loop;
 * time events, state events (sign changes of event indicators, located by bisection on the
   step) and step events of model-exchange FMUs are handled inside the step;
 * after every step one finiteness check of states and signals; a NaN/Inf stops the run with a
@@ -39,6 +41,7 @@ from fmuloop.blocks.base import Block, has_method, method_calls
 from fmuloop.errors import FmuloopError, NonFiniteError, SolverError, TerminationRequested
 from fmuloop.runner.engine.failures import block_failure, solver_failure
 from fmuloop.runner.engine.graph import Plan
+from fmuloop.runner.engine.loop_passes import LoopSolvers
 from fmuloop.runner.engine.progress import Progress  # noqa: F401 (re-exported)
 from fmuloop.runner.engine.solvers.registry import make_solver
 from fmuloop.runner.engine.stepping import Stepping
@@ -107,7 +110,8 @@ class Master(Stepping):
     def __init__(self, plan: Plan, *, t0: float, t1: float, h: float, solver: str, seed: int,
                  on_record: Callable[[int, float], None] | None = None,
                  solver_options: dict | None = None,
-                 progress: Callable[[float], None] | None = None):
+                 progress: Callable[[float], None] | None = None,
+                 algebraic_loops: dict | None = None):
         self.plan, self.t0, self.t1, self.h = plan, float(t0), float(t1), float(h)
         self.N = int(round((self.t1 - self.t0) / self.h))
         if abs(self.N * self.h - (self.t1 - self.t0)) > 1e-9 * max(1.0, self.t1):
@@ -134,6 +138,8 @@ class Master(Stepping):
         self.events: list[tuple[float, str]] = []
         #: the request that ended the run early, if a block made one
         self.terminated: TerminationRequested | None = None
+        #: the solvers of the plan's algebraic loops (settings: tolerance, max_iterations)
+        self.loops = LoopSolvers(plan, **(algebraic_loops or {}))
 
     # ------------------------------------------------------------------ passes
     def _calls(self, slot, method: str, *views) -> tuple[tuple, ...]:
@@ -145,14 +151,15 @@ class Master(Stepping):
         sampled = [s for s in self.plan.slots if s.sampled]
         calls = self._calls
         out = {id(s): calls(s, "output", s.x, s.u, s.y) for s in self._visits}
-        self._cont_out = tuple(c for s in self._visits if not s.sampled for c in out[id(s)])
+        outputs = self.loops.output_calls          # the visits kept, each loop one solve
+        self._cont_out = outputs(self._visits, out, lambda s: not s.sampled, straight_line)
         self._derivs = tuple(c for s in self.plan.slots if s.x and not s.sampled
                              for c in calls(s, "derivative", s.x, s.u, s.dx))
         passes, updates = [], []
         for k in range(self._L):
             hit = {id(s) for s in sampled if k % s.period_steps == 0}
-            passes.append(tuple(c for s in self._visits if not s.sampled or id(s) in hit
-                                for c in out[id(s)]))
+            passes.append(outputs(self._visits, out, lambda s: not s.sampled or id(s) in hit,
+                                  straight_line))
             updates.append(tuple(c for s in self.plan.slots if s.sampled and id(s) in hit
                                  for c in calls(s, "update", s.x, s.u)))
         self._passes, self._updates = tuple(passes), tuple(updates)
@@ -202,6 +209,11 @@ class Master(Stepping):
         self._build_passes()
         self.solver = make_solver(self._solver_name, plan.X, plan.DX, self._eval_derivs,
                                   self._eval_stage, **self._solver_options)
+
+    def solve_info(self) -> dict:
+        """What the run's algebraic loops (and, for iterative coupling, communication steps)
+        cost, for run.json; empty for a diagram with neither."""
+        return {"algebraic_loops": self.loops.report()} if self.plan.loops else {}
 
     def stop(self) -> None:
         """Stop every block of the plan (see ``stop_blocks``)."""
@@ -294,11 +306,19 @@ class Master(Stepping):
         if not hooked:
             return
         last = {id(s.blk): i for i, s in enumerate(visits)}
-        for i, s in enumerate(visits):
-            if id(s.blk) in hooked and last[id(s.blk)] == i:
-                s.blk.initialize(t0, s.x, s.u)
-            for f, *args in self._calls(s, "output", s.x, s.u, s.y):
-                f(t0, *args)
+        calls = {id(s): self._calls(s, "output", s.x, s.u, s.y) for s in visits}
+        for first, stop, span in self.loops.spans(visits, calls, straight_line):
+            for i in range(first, stop):            # hooks right before the last visit
+                s = visits[i]
+                if id(s.blk) in hooked and last[id(s.blk)] < stop and \
+                        (last[id(s.blk)] == i or span is not None):
+                    s.blk.initialize(t0, s.x, s.u)
+                    hooked.discard(id(s.blk))
+                if span is None:
+                    for f, *args in calls[id(s)]:
+                        f(t0, *args)
+            if span is not None:                    # an algebraic loop: solved
+                span(t0)
         run(t0)
 
     # ------------------------------------------------------------------ events

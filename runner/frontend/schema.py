@@ -40,6 +40,18 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class AlgebraicLoopsSpec(_Strict):
+    """How algebraic loops (direct-feedthrough cycles) are solved at every evaluation point."""
+
+    tolerance: PositiveFloat = Field(1e-10, description="converged when every tear variable z "
+                                     "agrees with the value the loop computes from it: "
+                                     "|g(z) - z| <= tolerance * max(1, |z|)")
+    max_iterations: PositiveInt = Field(50, description="Newton (then damped fixed-point) "
+                                        "iterations per evaluation point before the run fails")
+    tear: list[str] = Field(default_factory=list, description="output ports to tear the loops "
+                            "at (block.port); the rest are chosen automatically")
+
+
 class SimulationSpec(_Strict):
     """Simulation settings."""
 
@@ -70,6 +82,17 @@ class SimulationSpec(_Strict):
                                    "this (a typo in step or stop_time cannot start a year-long run)")
     max_memory_mb: PositiveFloat = Field(MAX_MEMORY_MB, description="memory budget (MB) of "
                                          "the arrays of blocks, signals and states")
+    algebraic_loops: AlgebraicLoopsSpec = Field(default_factory=AlgebraicLoopsSpec)
+    coupling: Literal["one_step", "iterative"] = Field(
+        "one_step", description="co-simulation FMUs: one_step (each communication step once, "
+        "inputs held) or iterative (each step repeated from the saved FMU states until the "
+        "exchanged values agree; needs canGetAndSetFMUstate)")
+    coupling_tolerance: PositiveFloat = Field(1e-8, description="iterative coupling: converged "
+                                              "when the exchanged values change by at most "
+                                              "this * max(1, |value|) between iterations")
+    coupling_max_iterations: PositiveInt = Field(20, description="iterative coupling: "
+                                                 "iterations per communication step before "
+                                                 "the run fails")
 
     @field_validator("solver")
     @classmethod

@@ -122,8 +122,12 @@ def test_algebraic_loop_cli(tmp_path):
         connections: [g.y -> h.u, h.y -> g.u]
         """)
     f, p = run_cli(tmp_path, text, "validate")
+    assert p.returncode == 0 and "Traceback" not in p.stderr
+    assert "algebraic loop 1: g.y -> h.u" in p.stdout and "tear: g.y (1 element)" in p.stdout
+    f, p = run_cli(tmp_path, text.replace("k: 3", "k: 0.5"), "run", "--out", "o")
     assert p.returncode == 1 and "Traceback" not in p.stderr
-    assert "algebraic loop" in p.stderr and "g.y -> h.u" in p.stderr
+    assert p.stderr.count("\n") == 1 and "algebraic loop 1" in p.stderr
+    assert "no unique solution at t = 0 s" in p.stderr
 
 
 def test_missing_file(tmp_path):

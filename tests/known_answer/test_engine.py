@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from fmuloop.runner.app.api import build, load_diagram
+from fmuloop.runner.app.api import build, load_diagram, run_diagram
 from fmuloop.errors import AlgebraicLoopError, NonFiniteError
 from fmuloop.runner.engine.master import Master
 
@@ -90,16 +90,16 @@ def test_sampled_block_matches_difference_equation():
             assert np.all(y[i:i + 10, 0] == y[i, 0])
 
 
-def test_algebraic_loop_is_reported_with_its_ports():
+def test_loop_of_gain_one_has_no_unique_solution_and_names_its_ports():
     d = {"simulation": {"stop_time": 1, "step": 0.1},
          "blocks": {"g1": {"type": "gain", "params": {"k": 2.0}},
                     "g2": {"type": "gain", "params": {"k": 0.5}}},
          "connections": ["g1.y -> g2.u", "g2.y -> g1.u"]}
     with pytest.raises(AlgebraicLoopError) as ei:
-        build(load_diagram(d))
+        run_diagram(load_diagram(d))
     msg = str(ei.value)
-    assert "g1.y -> g2.u" in msg and "g2.y -> g1.u" in msg
-    assert ei.value.cycle[0] == ei.value.cycle[-1]
+    assert "g1.y -> g2.u" in msg and "g2.y -> g1.u" in msg and "no unique solution" in msg
+    assert ei.value.cycle[0] == ei.value.cycle[-1] and ei.value.t == 0.0
 
 
 def test_feedthrough_free_loop_is_ordered_and_correct():

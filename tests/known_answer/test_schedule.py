@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from fmuloop.errors import AlgebraicLoopError
 from fmuloop.runner.app.api import build, load_diagram, run_diagram
 
 K_, A_ = 2.0, 1.0          # filter k, alpha
@@ -88,7 +87,7 @@ def test_partial_visit_then_complete_visit_in_a_longer_chain():
     (["f.eta -> g1.u", "g1.y -> g2.u", "g2.y -> f.xtilde", "f.xtilde_f -> h.u"],
      ["f.eta -> g1.u", "g1.y -> g2.u", "g2.y -> f.xtilde"]),
 ])
-def test_true_feedthrough_cycle_is_still_reported(conns, must):
+def test_true_feedthrough_cycle_is_the_algebraic_loop(conns, must):
     blocks = {"f": {"type": "dynamic_filter", "params": {"n": 1}},
               "g": {"type": "gain", "params": {"k": 1.0}},
               "g1": {"type": "gain", "params": {"k": 1.0}},
@@ -97,10 +96,10 @@ def test_true_feedthrough_cycle_is_still_reported(conns, must):
     used = {c.split(".")[0] for w in conns for c in w.split(" -> ")}
     d = {"simulation": {"stop_time": 1.0, "step": 0.1},
          "blocks": {k: v for k, v in blocks.items() if k in used}, "connections": conns}
-    with pytest.raises(AlgebraicLoopError) as ei:
-        build(load_diagram(d))
-    msg, cyc = str(ei.value), ei.value.cycle
+    blocks, plan = build(load_diagram(d))
+    (lp,) = plan.loops
+    msg, cyc = lp.describe(), lp.cycle
     assert cyc[0] == cyc[-1]
     for m in must:
         assert m in msg
-    assert "xtilde_f" not in msg
+    assert "xtilde_f" not in msg and ("f", "xtilde_f") not in lp.ports

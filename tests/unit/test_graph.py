@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fmuloop.runner.app.api import build, load_diagram
-from fmuloop.errors import AlgebraicLoopError
 from fmuloop.runner.frontend.ports import PortRef, parse_connection, parse_ref
 
 names = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,8}", fullmatch=True)
@@ -68,18 +67,24 @@ def test_random_dags_are_ordered(n, rnd):
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(2, 7), st.randoms(use_true_random=False))
-def test_random_cycles_name_their_ports(n, rnd):
+def test_random_cycles_are_torn_and_name_their_ports(n, rnd):
     cyc = list(range(n))
     rnd.shuffle(cyc)
     k = rnd.randint(2, n)
     loop = cyc[:k]
     edges = [(loop[i], loop[(i + 1) % k]) for i in range(k)]
-    with pytest.raises(AlgebraicLoopError) as ei:
-        build(load_diagram(chain_diagram(n, edges)))
-    cycle = ei.value.cycle
+    blocks, plan = build(load_diagram(chain_diagram(n, edges)))
+    (lp,) = plan.loops
+    cycle = lp.cycle
     assert cycle[0] == cycle[-1]
     named = {p.split(".")[0] for p in cycle}
-    assert named == {f"b{i}" for i in loop}
-    msg = str(ei.value)
+    assert named == {f"b{i}" for i in loop} == set(lp.blocks)
+    msg = lp.describe()
     for a, b in edges:
         assert f"b{a}.y -> b{b}.in" in msg
+    # one tear breaks a simple cycle; the loop's span evaluates every member, the others
+    # are outside it
+    assert len(lp.tears) == 1 and lp.tears[0].block in lp.blocks
+    span = {s.name for s in plan.visits[lp.start:lp.stop]}
+    assert span == set(lp.blocks)
+    assert not {s.name for s in plan.visits[:lp.start] + plan.visits[lp.stop:]} & span
