@@ -16,6 +16,7 @@ FAMILIES = (
     "fmuloop.blocks.plants",
     "fmuloop.blocks.sources",
     "fmuloop.blocks.mathops",
+    "fmuloop.blocks.functions",
     "fmuloop.blocks.linear",
     "fmuloop.blocks.lti",
     "fmuloop.blocks.sinks",

@@ -8,7 +8,8 @@ An opened input element has its row of ``W`` cut and reads a channel of ``q`` in
 opened output element is replaced by a channel for every reader (``F``). Blocks whose outputs
 are held (sampled blocks in continuous time, delay lines) are constants whose outputs enter as
 ``w`` (``G``). The static loop ``(I - D W) y = C x + (D E + F) q + G w`` is solved once, in
-signal-flow order (``D W`` is nilpotent because the diagram has no algebraic loop), then
+signal-flow order (``D W`` is nilpotent when the diagram has no algebraic loop; with one, by a
+dense solve), then
 
 * continuous time: ``x' = (A + B W Y_x) x + B (W Y_q + E) q``;
 * discrete time at ``dt``: the sampled blocks update from the instant solution at ``t_k``; the
@@ -81,9 +82,10 @@ def _static(asm: Assembly, C, D, extra: list[np.ndarray]):
     sp = asm.sp
     DW = D @ sp.W
     R = np.hstack([C, D @ sp.E + sp.F] + extra)
-    # (I - D W)^-1 R as the series R + DW R + (DW)^2 R + ..., which ends because D W is
+    # (I - D W)^-1 R as the series R + DW R + (DW)^2 R + ..., which ends when D W is
     # nilpotent (no algebraic loop): the evaluation in signal-flow order, so an entry that no
-    # path reaches stays an exact zero (a dense solve would smear rounding over it)
+    # path reaches stays an exact zero (a dense solve would smear rounding over it); with an
+    # algebraic loop the series does not end and the loop is solved densely
     Y = R.copy()
     for _ in range(sp.ny + 1):
         nxt = R + DW @ Y
@@ -91,8 +93,12 @@ def _static(asm: Assembly, C, D, extra: list[np.ndarray]):
             break
         Y = nxt
     else:
-        raise LinearizationError("the linearised loop does not settle: an algebraic loop "
-                                 "through the blocks' feedthrough")
+        I_DW = np.eye(sp.ny) - DW
+        if np.linalg.cond(I_DW) > 1e12:
+            raise LinearizationError("the linearised algebraic loop has no unique solution "
+                                     "(I - D W is singular: a loop gain of 1 through the "
+                                     "blocks' feedthrough)")
+        Y = np.linalg.solve(I_DW, R)
     n = C.shape[1]
     Einj = np.zeros((sp.nu, R.shape[1]))
     Einj[:, n:n + sp.nq] = sp.E

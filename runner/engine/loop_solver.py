@@ -8,8 +8,9 @@ and iterates until ``|F_i| <= tol * max(1, |z_i|)`` for every element:
 * Newton ``(J - I) dz = -F`` with a backtracking line search (halving the step until
   ``||F||`` falls, Armijo); ``J = dg/dz`` is exact and constant when every block of the loop
   gives ``linear_model()`` (the blocks' D matrices composed in signal-flow order), else by
-  forward differences (one evaluation per unknown), kept across evaluation points and
-  recomputed when a step with it does not halve ``||F||``;
+  forward differences (one evaluation per unknown), then kept across iterations and
+  evaluation points with Broyden's rank-one updates, and recomputed when a step with it does
+  not halve ``||F||``;
 * damped fixed-point ``z <- z + (g(z) - z) / 2`` when Newton cannot proceed (a singular
   ``J - I``, or no decrease even with a fresh ``J``).
 
@@ -116,12 +117,15 @@ class LoopSolver:
                 self.loop.name, self.loop.cycle, t, r, "has no unique solution",
                 "the loop is linear and I - dg/dz (tear variables "
                 f"{', '.join(map(str, self.loop.tears))}) is singular: its loop gain is 1")
-        it = 0
-        while r > self.tol:
+        it, best = 0, r
+        # a linear loop takes its exact Newton step even within the tolerance: the solution
+        # then holds to rounding, not to the tolerance
+        while r > self.tol or (self.exact and r > 0.0 and it == 0):
             it += 1
             if it > self.max_iterations:
-                raise self._failure(t, r, it - 1)
+                raise self._failure(t, best, it - 1)
             r = self._newton(t, r) if self.m else r
+            best = min(best, r)
         stats.iterations += it
         stats.max_iterations = max(stats.max_iterations, it)
         stats.max_residual = max(stats.max_residual, r)
@@ -144,8 +148,14 @@ class LoopSolver:
                     r = self._residual(t, self.F)
                     norm = float(np.linalg.norm(self.F))
                     if norm <= (1.0 - 1e-4 * lam) * norm0 or r <= self.tol:
-                        if not self.exact and norm > 0.5 * norm0:
-                            self.J = None           # slow: a fresh Jacobian next time
+                        if not self.exact:
+                            if norm > 0.5 * norm0:
+                                self.J = None       # slow: a fresh Jacobian next time
+                            else:                   # Broyden's update of dF/dz = J - I
+                                step = lam * dz
+                                dF = self.F - F
+                                self.J += np.outer(dF - (self.J - np.eye(self.m)) @ step,
+                                                   step) / float(step @ step)
                         self._fresh = False
                         return r
                     lam *= 0.5
@@ -179,7 +189,8 @@ class LoopSolver:
     def _failure(self, t: float, r: float, iterations: int) -> AlgebraicLoopError:
         return AlgebraicLoopError(
             self.loop.name, self.loop.cycle, t, r,
-            f"did not converge in {iterations} iterations", f"tolerance {self.tol:g}; the "
+            f"did not converge in {iterations} iterations", f"the smallest reached; tolerance "
+            f"{self.tol:g}; the "
             "loop may have no solution there, or raise simulation.algebraic_loops."
             "max_iterations or name other tear variables (simulation.algebraic_loops.tear)")
 

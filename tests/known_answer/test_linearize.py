@@ -39,7 +39,7 @@ def test_state_space_in_feedback_with_a_gain_equals_control_feedback():
     for got, ref in zip((lin.sys.A, lin.sys.B, lin.sys.C, lin.sys.D),
                         (want.A, want.B, want.C, want.D)):
         assert np.abs(np.asarray(got) - np.asarray(ref)).max() < 1e-9
-    assert lin.exact == ["P"]                       # the gain went through differences
+    assert lin.exact == ["e", "P", "K"]             # all give linear_model(): no differences
     assert lin.sys.input_labels == ["e:in1[0]"] and lin.sys.output_labels == ["P:y[0]"]
     assert lin.states == ["P.x[0]", "P.x[1]"]
 
@@ -204,3 +204,13 @@ def test_linearised_central_difference_predicts_its_noise_floor_in_the_ch4_run()
     pred = np.abs(np.squeeze(H(np.exp(2j * np.pi * f[band] * 1e-3)))) * 2 * sigma / np.sqrt(w.sum())
     ratio = np.sqrt(np.mean(amp[band, 0] ** 2)) / np.sqrt(np.mean(pred ** 2))
     assert 0.9 < ratio < 1.1, ratio        # measured 0.980 (3 s), 0.997 (10 s run)
+
+
+def test_algebraic_loop_is_linearised_by_a_dense_solve():
+    """p: x' = -x + v, y = x + 2 v, in the loop v = e.in1 - 4 y: y = (x + 2 e.in1) / 9."""
+    d = loop({"type": "state_space", "params": {"A": [[-1]], "B": [[1]], "C": [[1]],
+                                                "D": [[2]]}},
+             {"type": "gain", "params": {"k": 4}})
+    lin = linearize_diagram(d, ["e.in1"], ["P.y"])
+    np.testing.assert_allclose([lin.sys.A[0, 0], lin.sys.B[0, 0], lin.sys.C[0, 0],
+                                lin.sys.D[0, 0]], [-13 / 9, 1 / 9, 1 / 9, 2 / 9], rtol=1e-12)
