@@ -51,6 +51,9 @@ class FMUBlock(FMUPortBlock):
         approx, not constant) of any type: numbers, true/false, an enumeration's value or item
         name, text for a String, a hex string for a Binary; arrays as lists.
     step : s, positive; the communication step of kind ``cs`` (default ``simulation.step``).
+    interpolate_inputs : bool, kind ``cs``: the inputs move linearly over each communication
+        step instead of being held (needs FMI 2 ``canInterpolateInputs`` or FMI 3
+        ``providesIntermediateUpdate``, and Real/Float64 scalar inputs).
     direct_feedthrough : bool or None; None reads it from the ModelStructure.
 
     Choices
@@ -70,12 +73,17 @@ class FMUBlock(FMUPortBlock):
     ends the run at that time with a last row: ME at the event time, CS at the communication
     point after the doStep that asked (the FMU's time is in the message). FMI errors raise
     ``FMUError`` naming the FMU, the function and t, and free the instance at once; ``stop`` is
-    idempotent.
+    idempotent. Inputs between communication points (``interpolate_inputs``): with the default
+    one-step coupling the slope is the backward difference of the inputs at the last two
+    communication points (extrapolated over the step, zero at the first); with
+    ``simulation.coupling: iterative`` it is the slope to the inputs at the end of the step,
+    iterated (interpolation). ``simulation.coupling: iterative`` saves and restores the FMU's
+    state (``canGetAndSetFMUstate``) to repeat a step.
     """
 
     type_name = "fmu"
     #: block-level YAML keys the runner passes to the constructor (beside type/params)
-    yaml_keys = ("path", "kind", "inputs", "outputs", "start", "step")
+    yaml_keys = ("path", "kind", "inputs", "outputs", "start", "step", "interpolate_inputs")
     #: it runs the FMU's native code: a diagram with an fmu block runs supervised
     #: (runner/app/supervise.py), and a crash names the block and its FMU file
     foreign_code = True
@@ -87,9 +95,13 @@ class FMUBlock(FMUPortBlock):
     def __init__(self, *, path: str, kind: str | None = None, inputs: dict | None = None,
                  outputs: dict | None = None, start: dict | None = None,
                  step: float | None = None, direct_feedthrough: bool | None = None,
-                 base_dir: str = "", name: str = "fmu"):
+                 interpolate_inputs: bool = False, base_dir: str = "", name: str = "fmu"):
         self.name = name
         self._map_fmu(path, kind, inputs, outputs, start, direct_feedthrough, base_dir)
+        if interpolate_inputs and self.kind != "cs":
+            raise self.param_error("interpolate_inputs", "applies to kind cs (a model-exchange "
+                                                         "FMU sees its inputs at every stage)")
+        self.interpolate_inputs = bool(interpolate_inputs)
         self.__class__ = FMUBlockME if self.kind == "me" else FMUBlockCS
         self._setup_kind(step)
 

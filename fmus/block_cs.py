@@ -5,10 +5,18 @@ doStep(t_k, step); ``initialize`` sends u(t0) before the outputs at t0 are read.
 reports that the FMU asks to end the simulation, the block holds the outputs the FMU had then
 and the request reaches the master in the next pass (the row of the next communication point
 is the last one).
+
+With ``interpolate_inputs`` the inputs move over the step, u(t_k) + du (t - t_k): ``update``
+(the one-step scheme) extrapolates with the backward difference du = (u(t_k) - u(t_k-1)) / step
+(zero at the first step); ``step_toward`` (iterative coupling, ``runner/engine/
+iterative_coupling.py``) interpolates to the inputs at the end of the step that the master
+iterates. ``save_state`` / ``restore_state`` let that master repeat a step.
 """
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from fmuloop.errors import FMUError, TerminationRequested
 
@@ -21,6 +29,8 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
     nx = 0
     n_event_indicators = 0
     has_events = False
+    #: a co-simulation FMU: the iterative-coupling master repeats its steps
+    co_simulation = True
 
     def _setup_kind(self, step) -> None:
         self.states = {}
@@ -32,12 +42,41 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
             self.sample_period = step
         else:
             self.inherit_sample_period = True
+        if self.interpolate_inputs:
+            self._check_interpolation()
+
+    def _check_interpolation(self) -> None:
+        cs, three = self.md.coSimulation, self.fmi_version == "3.0"
+        able = cs.providesIntermediateUpdate if three else cs.canInterpolateInputs
+        if not able:
+            flag = "providesIntermediateUpdate" if three else "canInterpolateInputs"
+            raise self.param_error("interpolate_inputs", f"{self.path.name} does not declare "
+                                                         f"{flag}; it can only hold its inputs")
+        bad = [v.name for v in self._in_vars if v.type not in ("Real", "Float64") or v.shape
+               or v.variability != "continuous"]
+        if bad:
+            raise self.param_error("interpolate_inputs", f"interpolates continuous Real/Float64 "
+                                                         f"scalar inputs only, not "
+                                                         f"{', '.join(bad)}")
+
+    def can_roll_back(self) -> bool:
+        """Whether the FMU declares ``canGetAndSetFMUstate`` (a step can be repeated)."""
+        return bool(self.md.coSimulation.canGetAndSetFMUstate)
+
+    def _configure(self, fmu) -> None:
+        if self.interpolate_inputs:
+            fmu.interpolate = True
+            fmu.interpolate_vrs = tuple(v.valueReference for v in self._in_vars)
 
     def start(self, t0, rng):
         if self.sample_period is None:
             raise self.param_error("step", "is not set and was not inherited from simulation.step")
         self._h = self.sample_period
-        return super().start(t0, rng)
+        self._u_last = None
+        out = super().start(t0, rng)
+        if self.interpolate_inputs:
+            self._fmu.prepare_interpolation()
+        return out
 
     def output(self, t, x, u, y):
         fmu = self._running()
@@ -65,6 +104,11 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
             raise
 
     def update(self, t, x, u):
+        if self.interpolate_inputs:            # extrapolate: the slope of the last step
+            u_last, self._u_last = self._u_last, tuple(v.copy() for v in u)
+            self.step_toward(t, u, None if u_last is None else
+                             tuple(2.0 * a - b for a, b in zip(u, u_last)))
+            return
         fmu = self._running()
         try:
             if self._u_pairs:
@@ -73,6 +117,63 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
             fmu.do_step(t, self._h)
         except TerminationRequested as req:
             fmu.defer(req)
+        except FMUError:
+            self._fail()
+            raise
+
+    # ------------------------------------------------------------------ iterative coupling
+    def step_toward(self, t, u, u_end) -> None:
+        """doStep(t, step) from the inputs ``u`` (tuple per port, at t): held, or with
+        ``interpolate_inputs`` moving linearly to ``u_end`` at t + step (None: held)."""
+        fmu = self._running()
+        try:
+            if self._u_pairs:
+                if self.interpolate_inputs:
+                    if u_end is None:
+                        fmu.du[:] = 0.0
+                    else:
+                        self._inputs(u_end)
+                        np.copyto(fmu.du, fmu.u)
+                    self._inputs(u)
+                    if u_end is not None:
+                        fmu.du -= fmu.u
+                        fmu.du /= self._h
+                else:
+                    self._inputs(u)
+                fmu.set_inputs(t)
+            if self.interpolate_inputs:
+                fmu.do_step_interpolated(t, self._h)
+            else:
+                fmu.do_step(t, self._h)
+        except TerminationRequested as req:
+            fmu.defer(req)
+        except FMUError:
+            self._fail()
+            raise
+
+    def peek_outputs(self, t, y) -> None:
+        """The FMU's outputs now (after a step) into the views ``y`` (tuple per port)."""
+        fmu = self._running()
+        try:
+            fmu.get_outputs(t)
+        except FMUError:
+            self._fail()
+            raise
+        self._outputs(y)
+
+    def save_state(self, t) -> None:
+        """Keep the FMU's state, to repeat the next step from it."""
+        self._state_at = t
+        try:
+            self._running().save_state(t)
+        except FMUError:
+            self._fail()
+            raise
+
+    def restore_state(self, t) -> None:
+        """Back to the state ``save_state`` kept."""
+        try:
+            self._running().restore_state(t)
         except FMUError:
             self._fail()
             raise

@@ -96,6 +96,19 @@ class FMI2ModelExchange(ModelExchange, FMI2):
 
 
 class FMI2CoSimulation(CoSimulation, FMI2):
+    def _bind_interpolation(self) -> None:
+        vrs = self._iv.groups[0][1] if self._iv.groups else []   # Real inputs only (block_cs)
+        n = len(vrs)
+        self._d_args = (self.c, (ctypes.c_uint * n)(*vrs), ctypes.c_size_t(n),
+                        (ctypes.c_int * n)(*([1] * n)),
+                        self.du.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        self._f_derivs = self._raw("SetRealInputDerivatives")
+
+    def _send_derivatives(self, t: float) -> None:
+        st = self._f_derivs(*self._d_args)
+        if st > 1:
+            self._check("fmi2SetRealInputDerivatives", st, t)
+
     def _bind_step(self) -> None:
         self._true = ctypes.c_int(1)
         self._f_bstatus = self._raw("GetBooleanStatus")

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ctypes
 
+import numpy as np
+
 from .adapter import FMUInstance
 from .co_simulation import CoSimulation
 from .model_exchange import ModelExchange
@@ -28,11 +30,16 @@ class FMI3(FMUInstance):
             self._logger(status, message)
         if self.kind == "me":
             self._call("instantiate", False, False, log3)
-        else:   # visible, loggingOn, eventModeUsed, earlyReturnAllowed, logMessage
-            self._call("instantiate", False, False, False, False, log3)
+        else:   # visible, loggingOn, eventModeUsed, earlyReturnAllowed, logMessage[, ...]
+            self._call("instantiate", False, False, False, False, log3,
+                       *self._intermediate_update())
 
     def _enter_initialization(self, t0, stop_time, tolerance) -> None:
         self._call("enterInitializationMode", tolerance, t0, stop_time, t=t0)
+
+    def _intermediate_update(self) -> tuple:
+        """Co-simulation: fmpy's (intermediateUpdate, requiredIntermediateVariables)."""
+        return ()
 
     def _io_args(self, vr, nvr: int, cbuf, n: int) -> tuple:
         return (self.c, vr, ctypes.c_size_t(nvr), cbuf, ctypes.c_size_t(n))
@@ -45,6 +52,35 @@ class FMI3ModelExchange(ModelExchange, FMI3):
 
 
 class FMI3CoSimulation(CoSimulation, FMI3):
+    _STATE = ("GetFMUState", "SetFMUState", "FreeFMUState")
+    #: the input variables (scalar Float64) set at intermediate updates (before ``open``)
+    interpolate_vrs: tuple = ()
+
+    def _intermediate_update(self) -> tuple:
+        if not self.interpolate:
+            return ()
+
+        def update(env, t, set_requested, get_allowed, finished, can_return, early, when):
+            if not set_requested or self._callback_error is not None:
+                return
+            try:                   # an exception must not cross the C frame: kept, raised
+                np.multiply(self.du, t - self._tc, out=self._u_at)     # after the doStep
+                self._u_at += self.u
+                st = self._f_set_at(*self._at_args)
+                if st > 1:
+                    self._check("fmi3SetFloat64", st, t)
+            except BaseException as err:  # noqa: BLE001
+                self._callback_error = err
+        return update, list(self.interpolate_vrs)
+
+    def _bind_interpolation(self) -> None:
+        n = len(self.interpolate_vrs)
+        buf = (ctypes.c_double * n)()
+        self._u_at = np.frombuffer(buf, dtype=np.float64)
+        self._at_args = (self.c, (ctypes.c_uint * n)(*self.interpolate_vrs), ctypes.c_size_t(n),
+                         buf, ctypes.c_size_t(n))
+        self._f_set_at = self._raw("SetFloat64")
+
     def _bind_step(self) -> None:
         self._true = ctypes.c_bool(True)
         self._b_evt, self._b_term = ctypes.c_bool(), ctypes.c_bool()

@@ -75,8 +75,8 @@ def model_description_fmi2(spec: dict) -> bytes:
                        completedIntegratorStepNotNeeded="true", canGetAndSetFMUstate="true",
                        canNotUseMemoryManagementFunctions="true")
     cs = ET.SubElement(root, "CoSimulation", modelIdentifier=name,
-                       canHandleVariableCommunicationStepSize="true", canGetAndSetFMUstate="true",
-                       canNotUseMemoryManagementFunctions="true")
+                       canHandleVariableCommunicationStepSize="true", canInterpolateInputs="true",
+                       canGetAndSetFMUstate="true", canNotUseMemoryManagementFunctions="true")
     for el in (me, cs):
         ET.SubElement(ET.SubElement(el, "SourceFiles"), "File", name="all.c")
     _common_xml(root, spec)
@@ -121,13 +121,15 @@ def model_description_fmi3(spec: dict) -> bytes:
     ET.SubElement(root, "ModelExchange", modelIdentifier=name, canGetAndSetFMUState="true",
                   needsCompletedIntegratorStep="false")
     ET.SubElement(root, "CoSimulation", modelIdentifier=name, canGetAndSetFMUState="true",
-                  canHandleVariableCommunicationStepSize="true", hasEventMode="false")
+                  canHandleVariableCommunicationStepSize="true", hasEventMode="false",
+                  providesIntermediateUpdate="true", recommendedIntermediateInputSmoothness="0")
     _common_xml(root, spec)
     mv = ET.SubElement(root, "ModelVariables")
     ET.SubElement(mv, "Float64", name="time", valueReference="0", causality="independent",
                   variability="continuous", description="simulation time")
-    for v in V:
-        ET.SubElement(mv, "Float64", {**_var_attrs(v), **_value_attrs(v, vr)})
+    for v in V:               # inputs may be set in intermediate update mode (interpolated)
+        extra = {"intermediateUpdate": "true"} if v["causality"] == "input" else {}
+        ET.SubElement(mv, "Float64", {**_var_attrs(v), **extra, **_value_attrs(v, vr)})
     ms = ET.SubElement(root, "ModelStructure")
     model_structure(ms, "3.0", [v for v in V if v["causality"] == "output"],
                     [v for v in V if "derivative" in v],

@@ -185,6 +185,7 @@ class FMUPortBlock(Block, abstract=True):
         self.stop()
         fmu = open_fmu(self.path, kind=self.kind, name=self.name, model_description=self.md)
         try:
+            self._configure(fmu)
             fmu.open()
             ins, events, outs = self._io_variables()
             fmu.prepare_io(ins, outs, events)
@@ -195,6 +196,9 @@ class FMUPortBlock(Block, abstract=True):
         self._fmu = fmu
         self._started(fmu)
         return {"x": fmu.x.copy()} if getattr(self, "nx", 0) else None
+
+    def _configure(self, fmu: FMUInstance) -> None:
+        """What the kind class sets on the instance before it is opened (instantiated)."""
 
     def _started(self, fmu: FMUInstance) -> None:
         """Views of the adapter's buffers per port: ``_u_pairs`` (view, input index) for the

@@ -20,12 +20,26 @@ def make_master(plan: Plan, sim, views: list[np.ndarray], profile: bool = False
                                              "max_step": sim.max_step},
               algebraic_loops={"tolerance": sim.algebraic_loops.tolerance,
                                "max_iterations": sim.algebraic_loops.max_iterations})
+    iterative = sim.coupling == "iterative" and any(
+        getattr(s.blk, "co_simulation", False) for s in plan.slots)
+    if iterative:
+        kw.update(coupling_tolerance=sim.coupling_tolerance,
+                  coupling_max_iterations=sim.coupling_max_iterations)
     if profile:
         from fmuloop.runner.engine.profile import ProfiledMaster
         notes = ["--profile times the interpreted backend (per block and stage); the "
                  "compiled loop is one machine-code function"] \
             if sim.backend == "compiled" else []
+        if iterative:
+            from fmuloop.runner.engine.iterative_coupling import IterativeMaster
+            return type("ProfiledIterativeMaster", (ProfiledMaster, IterativeMaster), {})(
+                plan, **kw), notes
         return ProfiledMaster(plan, **kw), notes
+    if iterative:           # co-simulation FMUs have no kernels: the compiled loop is out
+        from fmuloop.runner.engine.iterative_coupling import IterativeMaster
+        notes = [] if sim.backend != "compiled" else [
+            "backend compiled: co-simulation FMUs run interpreted; running interpreted"]
+        return IterativeMaster(plan, **kw), notes
     if sim.backend != "compiled":
         return Master(plan, **kw), []
     from fmuloop.runner.engine.compiled.support import plan_obstacle

@@ -135,6 +135,7 @@ class RunSession:
             failure, wall = self._integrate(c)
             if getattr(master, "fallback", None):
                 self.notes.append(f"backend compiled: {master.fallback}; ran interpreted")
+            self.notes += getattr(master, "notes", list)()
             files = self._publish(rec, metrics, master, failure, wall)
             if heartbeat is not None:
                 heartbeat.published(files)

@@ -91,8 +91,9 @@ class SimulationSpec(_Strict):
                                               "when the exchanged values change by at most "
                                               "this * max(1, |value|) between iterations")
     coupling_max_iterations: PositiveInt = Field(20, description="iterative coupling: "
-                                                 "iterations per communication step before "
-                                                 "the run fails")
+                                                 "iterations per communication step at most; "
+                                                 "a step that stalls above the tolerance keeps "
+                                                 "its best iterate (counted in run.json)")
 
     @field_validator("solver")
     @classmethod

@@ -247,10 +247,21 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 }
 
 /* ---------------- Co-Simulation ---------------- */
+/* canInterpolateInputs: first derivatives (maxInputDerivativeOrder 1), used by the next
+ * fmi2DoStep at every RK4 stage, then reset to zero. */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)nvr; (void)order; (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives");
+    CHECK_COMP("fmi2SetRealInputDerivatives")
+    for (size_t i = 0; i < nvr; ++i) {
+        if (order[i] != 1) {
+            core_log(COMP, ST_ERROR, "logStatusError", "fmi2SetRealInputDerivatives: order %d "
+                     "of value reference %u; this FMU takes first derivatives only",
+                     (int)order[i], (unsigned)vr[i]);
+            return fmi2Error;
+        }
+        if (core_set_input_derivative(COMP, vr[i], value[i]) != ST_OK) return fmi2Error;
+    }
+    return fmi2OK;
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[], fmi2Real value[]) {

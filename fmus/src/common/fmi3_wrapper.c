@@ -9,6 +9,7 @@ typedef struct {
     ModelInstance m;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log_message;
+    fmi3IntermediateUpdateCallback intermediate_update;
 } Instance3;
 
 #define COMP ((ModelInstance *)instance)
@@ -32,6 +33,16 @@ static fmi3Status unsupported(fmi3Instance instance, const char *fname) {
     if (instance)
         core_log(COMP, ST_ERROR, "logStatusError", "%s is not supported by this FMU", fname);
     return fmi3Error;
+}
+
+/* providesIntermediateUpdate: at every RK4 stage time of a doStep the importer may set the
+ * inputs (each declared intermediateUpdate="true"), e.g. to its interpolation polynomial. */
+static void fmi3_intermediate(ModelInstance *comp, double t) {
+    Instance3 *inst = (Instance3 *)comp;
+    fmi3Boolean early = fmi3False;
+    fmi3Float64 early_time = t;
+    inst->intermediate_update(inst->env, t, fmi3True, fmi3False, fmi3False, fmi3False, &early,
+                              &early_time);
 }
 
 static ModelInstance *instantiate(fmi3String name, fmi3String token, fmi3Boolean loggingOn,
@@ -86,13 +97,26 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed;
-    (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables;
-    (void)intermediateUpdate;
     if (eventModeUsed && logMessage)   /* hasEventMode="false": events are handled in doStep */
         logMessage(instanceEnvironment, fmi3Warning, "logStatusWarning",
                    "eventModeUsed is ignored: this FMU handles its events inside fmi3DoStep");
-    return instantiate(instanceName, instantiationToken, loggingOn, 1, instanceEnvironment,
-                       logMessage);
+    for (size_t i = 0; i < nRequiredIntermediateVariables; ++i) {
+        fmi3ValueReference vr = requiredIntermediateVariables[i];
+        if (vr >= NR || VAR_KIND[vr] != KIND_INPUT) {
+            if (logMessage)
+                logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                           "requiredIntermediateVariables: only the inputs are intermediate "
+                           "variables of this FMU");
+            return NULL;
+        }
+    }
+    ModelInstance *comp = instantiate(instanceName, instantiationToken, loggingOn, 1,
+                                      instanceEnvironment, logMessage);
+    if (comp && intermediateUpdate && nRequiredIntermediateVariables > 0) {
+        ((Instance3 *)comp)->intermediate_update = intermediateUpdate;
+        comp->intermediate = fmi3_intermediate;
+    }
+    return comp;
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String token,

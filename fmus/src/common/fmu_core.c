@@ -1,7 +1,11 @@
 /* FMI-version-independent core of the fmuloop bundled FMUs (see fmu_core.h).
  *
  * Co-simulation (doStep): the FMU integrates its own ODE with the classical fixed-step RK4
- * method, holding the inputs constant over the communication step.  The step H is split into
+ * method, holding the inputs constant over the communication step, or, when the importer
+ * interpolates them, with the inputs at each stage time t_s: u(t_c) + du (t_s - t_c) from the
+ * derivatives set by fmi2SetRealInputDerivatives (FMI 2; reset to zero after the step), or as
+ * the importer sets them in the intermediate update it is called for at t_s (FMI 3).  The
+ * step H is split into
  * n = ceil(H / cs_max_step) equal substeps (cs_max_step is a parameter, default 1e-3 s), so a
  * master stepping at 1 ms takes exactly one RK4 step per doStep, like the native block.
  * State events (models with event indicators): after each substep the indicators are checked
@@ -30,6 +34,7 @@ void core_log(ModelInstance *comp, Status status, const char *category, const ch
 void core_reset(ModelInstance *comp) {
     memcpy(comp->r, START_VALUES, sizeof(comp->r));
     memset(comp->aux, 0, sizeof(comp->aux));
+    memset(comp->du, 0, sizeof(comp->du));
     comp->mode = MODE_INSTANTIATED;
     comp->values_changed = 0;
     comp->start_time = 0.0;
@@ -114,6 +119,53 @@ static void rk4(const ModelInstance *comp, double t, const double *x, double h, 
     for (i = 0; i < NX; ++i) xn[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
+#if NZ == 0
+/* The inputs at time ts of a step from tc (u_c: their values at tc). */
+static void inputs_at(ModelInstance *comp, const double *u_c, double tc, double ts) {
+    if (comp->intermediate) {
+        comp->intermediate(comp, ts);
+        return;
+    }
+    for (int i = 0; i < NU; ++i) comp->r[INPUT_VRS[i]] = u_c[i] + comp->du[i] * (ts - tc);
+}
+
+/* rk4() with the inputs moving over the step (inputs_at at each stage time). */
+static void rk4_moving(ModelInstance *comp, const double *u_c, double tc, double t,
+                       const double *x, double h, double *xn) {
+    double k1[NX], k2[NX], k3[NX], k4[NX], xs[NX];
+    int i;
+    inputs_at(comp, u_c, tc, t);
+    model_derivatives(comp, t, x, k1);
+    for (i = 0; i < NX; ++i) xs[i] = x[i] + 0.5 * h * k1[i];
+    inputs_at(comp, u_c, tc, t + 0.5 * h);
+    model_derivatives(comp, t + 0.5 * h, xs, k2);
+    for (i = 0; i < NX; ++i) xs[i] = x[i] + 0.5 * h * k2[i];
+    model_derivatives(comp, t + 0.5 * h, xs, k3);
+    for (i = 0; i < NX; ++i) xs[i] = x[i] + h * k3[i];
+    inputs_at(comp, u_c, tc, t + h);
+    model_derivatives(comp, t + h, xs, k4);
+    for (i = 0; i < NX; ++i) xn[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+#endif
+
+static int inputs_move(const ModelInstance *comp) {
+    if (comp->intermediate) return 1;
+    for (int i = 0; i < NU; ++i) if (comp->du[i] != 0.0) return 1;
+    return 0;
+}
+
+Status core_set_input_derivative(ModelInstance *comp, unsigned vr, double value) {
+    for (int i = 0; i < NU; ++i) {
+        if (INPUT_VRS[i] == vr) {
+            comp->du[i] = value;
+            return ST_OK;
+        }
+    }
+    core_log(comp, ST_ERROR, "logStatusError", "value reference %u is no input: it has no "
+             "input derivative", vr);
+    return ST_ERROR;
+}
+
 #if NZ > 0
 static int crossed(const double *z0, const double *z1) {
     for (int i = 0; i < NZ; ++i)
@@ -172,18 +224,26 @@ Status core_do_step(ModelInstance *comp, double t, double H) {
     long n = (long)ceil(H / hmax - 1e-9);
     if (n < 1) n = 1;
     double h = H / (double)n, x[NX], xn[NX];
+    double u_c[NU > 0 ? NU : 1];
+    const int moving = NZ == 0 && inputs_move(comp);   /* models with events hold them */
+    for (int i = 0; i < NU; ++i) u_c[i] = comp->r[INPUT_VRS[i]];
     core_get_states(comp, x);
     for (long k = 0; k < n; ++k) {
         double tk = t + (double)k * h;
 #if NZ > 0
         substep_with_events(comp, tk, h, x);
-        (void)xn;
+        (void)xn; (void)moving;
 #else
-        rk4(comp, tk, x, h, xn);
+        if (moving) rk4_moving(comp, u_c, t, tk, x, h, xn);
+        else rk4(comp, tk, x, h, xn);
         memcpy(x, xn, sizeof xn);
 #endif
     }
     core_set_states(comp, x);
+    if (moving && !comp->intermediate) {      /* FMI 2: the inputs as set, derivatives spent */
+        for (int i = 0; i < NU; ++i) comp->r[INPUT_VRS[i]] = u_c[i];
+        memset(comp->du, 0, sizeof(comp->du));
+    }
 #endif
     comp->r[vr_time] = t + H;
     for (int i = 0; i < NX; ++i) {

@@ -31,6 +31,7 @@ typedef void (*CoreLogger)(struct ModelInstance *comp, Status status, const char
 typedef struct ModelInstance {
     double r[NR];             /* all Real variables by value reference; r[0] is the time */
     double aux[N_AUX];        /* model-private discrete state (e.g. "ball at rest") */
+    double du[NU > 0 ? NU : 1];   /* CS: first derivatives of the inputs (INPUT_VRS order) */
     Mode mode;
     int is_cs;                /* instantiated for co-simulation */
     int logging_on;
@@ -38,6 +39,9 @@ typedef struct ModelInstance {
     double start_time;
     char instance_name[128];
     CoreLogger log;           /* set by the FMI wrapper */
+    /* CS, FMI 3: called at every RK4 stage time inside doStep so that the importer sets the
+     * inputs there (intermediate update); NULL when the importer does not interpolate */
+    void (*intermediate)(struct ModelInstance *comp, double t);
     void *env;                /* FMI environment (callbacks) for the wrapper's logger */
     const void *fmi_callbacks;
 } ModelInstance;
@@ -63,6 +67,9 @@ void core_get_event_indicators(ModelInstance *comp, double *z);
 Status core_get_real(ModelInstance *comp, unsigned vr, double *value);
 Status core_set_real(ModelInstance *comp, unsigned vr, double value);
 Status core_do_step(ModelInstance *comp, double t, double h);
+/* CS, FMI 2: the first derivative of the input with value reference vr (held until the next
+ * doStep ends); ST_ERROR if vr is no input. */
+Status core_set_input_derivative(ModelInstance *comp, unsigned vr, double value);
 void core_log(ModelInstance *comp, Status status, const char *category, const char *fmt, ...);
 
 #endif
