@@ -103,7 +103,8 @@ def test_fmu_block_registers_itself():
     assert "fmuloop.fmus.block" in plugin_modules()
     from fmuloop.fmus.block import FMUBlock
     assert all_block_types()["fmu"] is FMUBlock
-    assert FMUBlock.yaml_keys == ("path", "kind", "inputs", "outputs", "start", "step")
+    assert FMUBlock.yaml_keys == ("path", "kind", "inputs", "outputs", "start", "step",
+                                  "interpolate_inputs")
 
 
 def test_runner_names_no_block_type():
