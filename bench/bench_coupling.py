@@ -1,0 +1,106 @@
+"""Figure 3-2 with the CS robot FMU: one-step against iterative coupling, with and without
+input interpolation; the distance to the model-exchange run and the cost per step.
+
+    python bench/bench_coupling.py [--stop 8] [--steps 1000] [--rounds 5] [--fmu PATH]
+
+Part 1 runs diagrams/ch3_identifier_rise_fmu.yaml to ``--stop`` s (and to 3 s, the horizon of
+tests/fmus/test_swap.py) with the plant as model exchange (the reference) and as
+co-simulation in four ways: one-step (inputs held), one-step with extrapolated input slopes,
+iterative (inputs held), iterative with interpolated inputs; it prints max |q - q_ME| (rad),
+the iterations per step and the steps whose iteration stalled. Part 2 times the marginal cost
+of a step (runs of n and 2n steps, so loading and building cancel) of each CS variant and of
+the ME run, in interleaved rounds, best of ``--rounds``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
+
+ROOT = Path(__file__).resolve().parents[1]
+DIAGRAM = ROOT / "diagrams" / "ch3_identifier_rise_fmu.yaml"
+VARIANTS = {
+    "ME (reference)": ["blocks.plant.kind=me"],
+    "CS one-step, held": ["blocks.plant.kind=cs"],
+    "CS one-step, extrapolated": ["blocks.plant.kind=cs", "blocks.plant.interpolate_inputs=true"],
+    "CS iterative, held": ["blocks.plant.kind=cs", "simulation.coupling=iterative"],
+    "CS iterative, interpolated": ["blocks.plant.kind=cs", "simulation.coupling=iterative",
+                                   "blocks.plant.interpolate_inputs=true"],
+}
+
+
+def _fmu(arg: str | None) -> Path:
+    if arg:
+        return Path(arg)
+    p = ROOT / "build" / "fmus" / "two_link_robot.fmu"
+    if not p.exists():
+        from fmuloop.fmus.build import build
+        build("two_link_robot", out=p.parent, fmi_version="2")
+    return p
+
+
+def _run(fmu: Path, stop: float, extra: list[str]):
+    from fmuloop.runner.app.api import load_diagram, run_diagram
+    d = load_diagram(DIAGRAM, [f"blocks.plant.path={fmu}", f"simulation.stop_time={stop:g}",
+                               *extra])
+    return run_diagram(d, plots=False, supervise=False)
+
+
+def accuracy(fmu: Path, stop: float) -> None:
+    print(f"max |q - q_ME| (rad) of Figure 3-2 at 1 ms, {fmu.name}")
+    print(f"{'variant':28s} {'to 3 s':>10s} {f'to {stop:g} s':>10s} {'it/step':>8s} "
+          f"{'max it':>6s} {'stalled':>8s} {'final residual':>15s}")
+    me = _run(fmu, stop, VARIANTS["ME (reference)"])
+    three = me.t <= 3.0 + 1e-9
+    for name, extra in list(VARIANTS.items())[1:]:
+        r = _run(fmu, stop, extra)
+        e = np.abs(r.signals["plant.q"] - me.signals["plant.q"]).max(axis=1)
+        c = r.solve.get("coupling")
+        it = f"{c['iterations_mean']:8.3f} {c['iterations_max']:6d} " \
+             f"{c['unconverged_steps']:8d} {c['final_residual_max']:15.3g}" if c else \
+            f"{'-':>8s} {'-':>6s} {'-':>8s} {'-':>15s}"
+        print(f"{name:28s} {e[three].max():10.3e} {e.max():10.3e} {it}")
+
+
+def cost(fmu: Path, steps: int, rounds: int) -> None:
+    def marginal(extra):
+        def timed(n):
+            t0 = time.perf_counter()
+            _run(fmu, n * 1e-3, extra)
+            return time.perf_counter() - t0
+        return lambda: (timed(2 * steps) - timed(steps)) / steps * 1e6
+
+    loops = {k: marginal(v) for k, v in VARIANTS.items()}
+    best = {k: math.inf for k in loops}
+    for _ in range(rounds):
+        for k, fn in loops.items():
+            best[k] = min(best[k], fn())
+    base = best["CS one-step, held"]
+    print(f"\ncost of a step (marginal, best of {rounds} interleaved rounds of {steps} and "
+          f"{2 * steps} steps; python {sys.version.split()[0]}, {os.cpu_count()} cpus, load "
+          f"{os.getloadavg()[0]:.1f})")
+    for k, us in best.items():
+        print(f"{k:28s} {us:9.1f} us/step  {us / base:5.2f}x one-step held")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--stop", type=float, default=8.0, help="end time of part 1 (s)")
+    ap.add_argument("--steps", type=int, default=1000, help="steps of part 2's short runs")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--fmu", help="the robot FMU (default build/fmus/two_link_robot.fmu)")
+    a = ap.parse_args(argv)
+    fmu = _fmu(a.fmu)
+    accuracy(fmu, a.stop)
+    cost(fmu, a.steps, a.rounds)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run(main, __file__))
