@@ -72,12 +72,16 @@ class LoopSolver:
         self.m = m
         self.z = np.zeros(m)
         self.F = np.zeros(m)
+        self._I = np.eye(m)
+        self._abs_z, self._abs_F = np.zeros(m), np.zeros(m)
         self.exact = jacobian is not None
         self.J = None if jacobian is None else np.asarray(jacobian, dtype=float)
         self._fresh = self.exact
         self._singular = False
         if self.exact and m:
-            self._singular = bool(np.linalg.cond(self.J - np.eye(m)) > 1e12)
+            self._singular = bool(np.linalg.cond(self.J - self._I) > 1e12)
+            if not self._singular:      # the Newton step of a linear loop: dz = -(J - I)^-1 F
+                self._newton_matrix = -np.linalg.inv(self.J - self._I)
 
     # ------------------------------------------------------------------ buffers
     def _read_z(self) -> None:
@@ -102,7 +106,14 @@ class LoopSolver:
             np.subtract(tr.y, tr.z, out=out[off:off + tr.size])
             off += tr.size
         self._read_z()
-        return float(np.max(np.abs(out) / np.maximum(1.0, np.abs(self.z)))) if self.m else 0.0
+        if not self.m:
+            return 0.0
+        az, af = self._abs_z, self._abs_F
+        np.absolute(self.z, out=az)
+        np.maximum(az, 1.0, out=az)
+        np.absolute(out, out=af)
+        np.divide(af, az, out=af)
+        return float(af.max())
 
     # ------------------------------------------------------------------ solve
     def __call__(self, t: float) -> None:
@@ -132,13 +143,16 @@ class LoopSolver:
 
     def _newton(self, t: float, r: float) -> float:
         """One iteration: a Newton step with line search, else a damped fixed-point step."""
+        if self.exact:                  # linear: the full step is the solution
+            self._write_z(self.z + self._newton_matrix @ self.F)
+            return self._residual(t, self.F)
         F, z0 = self.F.copy(), self.z.copy()
         norm0 = float(np.linalg.norm(F))
         for attempt in range(2):
             if self.J is None:
                 self._jacobian(t, z0, F)
             try:
-                dz = np.linalg.solve(self.J - np.eye(self.m), -F)
+                dz = np.linalg.solve(self.J - self._I, -F)
             except np.linalg.LinAlgError:
                 dz = None
             if dz is not None and np.all(np.isfinite(dz)):
@@ -154,7 +168,7 @@ class LoopSolver:
                             else:                   # Broyden's update of dF/dz = J - I
                                 step = lam * dz
                                 dF = self.F - F
-                                self.J += np.outer(dF - (self.J - np.eye(self.m)) @ step,
+                                self.J += np.outer(dF - (self.J - self._I) @ step,
                                                    step) / float(step @ step)
                         self._fresh = False
                         return r
