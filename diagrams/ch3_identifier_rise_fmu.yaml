@@ -5,6 +5,8 @@
 #
 #   fmuloop run diagrams/ch3_identifier_rise_fmu.yaml                          # ME: states join the ODE
 #   fmuloop run diagrams/ch3_identifier_rise_fmu.yaml --set blocks.plant.kind=cs  # CS: doStep every 1 ms
+#   ... --set blocks.plant.kind=cs --set simulation.coupling=iterative --set blocks.plant.interpolate_inputs=true
+#       (each step iterated from the saved FMU state, inputs interpolated: 5e-5 rad from ME over 3 s)
 #   ... --set blocks.plant.path=../build/fmus/two_link_robot_fmi3.fmu           # FMI 3.0
 #   ... --set blocks.plant.path=../build/fmus/two_link_robot_pythonfmu.fmu --set blocks.plant.kind=cs
 #       (the same robot exported by PythonFMU: `fmuloop fmu build pythonfmu`)

@@ -201,12 +201,17 @@ class LoopSolver:
         self._fresh = True
 
     def _failure(self, t: float, r: float, iterations: int) -> AlgebraicLoopError:
-        return AlgebraicLoopError(
-            self.loop.name, self.loop.cycle, t, r,
-            f"did not converge in {iterations} iterations", f"the smallest reached; tolerance "
-            f"{self.tol:g}; the "
-            "loop may have no solution there, or raise simulation.algebraic_loops."
-            "max_iterations or name other tear variables (simulation.algebraic_loops.tear)")
+        return not_converged(self.loop, t, r, iterations, self.tol)
+
+
+def not_converged(loop: AlgebraicLoop, t: float, r: float, iterations: int,
+                  tol: float) -> AlgebraicLoopError:
+    """The error of a loop that did not converge at ``t`` (``r``: its smallest residual)."""
+    return AlgebraicLoopError(
+        loop.name, loop.cycle, t, r, f"did not converge in {iterations} iterations",
+        f"the smallest reached; tolerance {tol:g}; the loop may have no solution there, or "
+        "raise simulation.algebraic_loops.max_iterations or name other tear variables "
+        "(simulation.algebraic_loops.tear)")
 
 
 def exact_jacobian(loop: AlgebraicLoop, blocks: dict, evaluated: set[str], active) -> \

@@ -24,10 +24,15 @@ compiled loop), the logged indices. The code is generated from the plan's own ob
 functions, their import names and, for generated time functions, their checked source), never
 from user text.
 
+An algebraic loop (``plan.loops``, all its blocks continuous) is solved where its span of
+visits is, in the grid pass and in every stage: ``loop_start``, then its kernels and
+``loop_step`` (``loop_newton.py``) until the loop is solved; ``loops[k]`` is its data.
+
 ``chunk`` returns ``(n, rows, status, which, t)``: DONE (the last grid point was recorded),
 MORE (``n_end`` reached), NONFINITE (at grid point ``n``, nothing of it recorded), SERVICE
 (accepting block ``which`` returned a status at ``n``: Python runs its method, then resumes
-with ``resume = which + 1``), FAILED (call site ``which`` returned a status at time ``t``).
+with ``resume = which + 1``), FAILED (call site ``which`` returned a status at time ``t``),
+LOOPFAIL (algebraic loop ``which`` did not converge at time ``t``).
 """
 from __future__ import annotations
 
@@ -38,13 +43,14 @@ import numpy as np
 
 from fmuloop.blocks.base import kernel_functions
 
-DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
+DONE, NONFINITE, MORE, SERVICE, FAILED, LOOPFAIL = 0, 1, 2, 3, 4, 5
 
 _ARGS = {"output": ("x", "u", "y"), "derivative": ("x", "u", "dx"), "update": ("x", "u"),
          "accept": ("x", "u")}
 #: the generated loop function's name (numba names its library after it, jit._light_passes)
 FUNCTION = "chunk"
-_SIG = "n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, C"
+_SIG = ("n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, "
+        "C, loops")
 
 
 @dataclass
@@ -99,6 +105,10 @@ class _Source:
                      "from numba import njit", "",
                      "from fmuloop.runner.engine.compiled.jit import failed, jitable", ""]
         self.defs: list[str] = []
+        if plan.loops:
+            self.head[-1:] = ["from fmuloop.runner.engine.compiled.loop_newton import "
+                              "loop_start, loop_step", ""]
+            self.defs += ["jitable(loop_start)", "jitable(loop_step)", ""]
         self.lines: list[str] = []
         self.depth = 0
         self.view_names: dict[str, str] = {}            # "values[a:b], ..." -> its name
@@ -179,13 +189,52 @@ class _Source:
             self.depth -= 1
 
 
+def _outputs(w: _Source, items: list, t: str, stage: int | None) -> None:
+    """The output calls of ``items`` (slot indices, or ``(k, [slot indices])`` for algebraic
+    loop k: solved, ``loop_newton.py``)."""
+    for item in items:
+        if isinstance(item, int):
+            w.call(item, "output", t, stage)
+            continue
+        k, members = item
+        w(f"loop_start(loops[{k}])")
+        w("while True:")
+        w.depth += 1
+        for i in members:
+            w.call(i, "output", t, stage)
+        w(f"ls = loop_step(values, loops[{k}])")
+        w("if ls == 0:")
+        w("    break")
+        w("if ls == 2:")
+        w(f"    return n, r, LOOPFAIL, {k}, {t}")
+        w.depth -= 1
+
+
+def _visit_items(plan, index: dict, keep) -> list:
+    """The visits ``keep(slot)`` selects as slot indices, each loop's span as ``(k,
+    members)``."""
+    starts = {lp.start: (k, lp) for k, lp in enumerate(plan.loops)}
+    visits = list(plan.visits or plan.slots)
+    items, pos = [], 0
+    while pos < len(visits):
+        if pos in starts:
+            k, lp = starts[pos]
+            items.append((k, [index[id(s)] for s in visits[lp.start:lp.stop] if keep(s)]))
+            pos = lp.stop
+            continue
+        if keep(visits[pos]):
+            items.append(index[id(visits[pos])])
+        pos += 1
+    return items
+
+
 def generate(plan) -> LoopSource:
     """The loop of ``plan`` (see the module docstring)."""
     slots = plan.slots
     index = {id(s): i for i, s in enumerate(slots)}
-    visits = [index[id(s)] for s in (plan.visits or slots)]
     w = _Source(plan)
-    cont = [i for i in visits if not slots[i].sampled]
+    grid = _visit_items(plan, index, lambda s: True)
+    cont = _visit_items(plan, index, lambda s: not s.sampled)
     derivs = [i for i, s in enumerate(slots) if s.x and not s.sampled]
     w.out.accepting = [i for i, s in enumerate(slots) if kernel_functions(s.blk, "accept")]
 
@@ -206,8 +255,7 @@ def generate(plan) -> LoopSource:
     w("if resume < 0:")
     w.depth = 3
     w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
-    for i in visits:
-        w.call(i, "output", "t", None)
+    _outputs(w, grid, "t", None)
     w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
     w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
     w("bad = 0")
@@ -241,14 +289,14 @@ def generate(plan) -> LoopSource:
     w("return n, r, MORE, -1, t")
     consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
                                          ("MORE", MORE), ("SERVICE", SERVICE),
-                                         ("FAILED", FAILED),
+                                         ("FAILED", FAILED), ("LOOPFAIL", LOOPFAIL),
                                          ("EXPONENT", "0x7FF0000000000000"))]
     w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
     return w.out
 
 
-def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
+def _solver_step(w: _Source, cont: list, derivs: list[int]) -> None:
     """One step of the explicit RK tableau (A, B, C) in place on X, as ExplicitRK does it:
     stage 0 reuses the outputs at t, stage s evaluates the continuous outputs at
     t + C[s] h on X = x0 + h sum_j A[s, j] K[j]."""
@@ -262,8 +310,7 @@ def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
     w.depth += 1
     w("ts = t + C[s] * h")
     _combine(w, "A[s, j] * h", "s", skip_zero=True)
-    for i in cont:
-        w.call(i, "output", "ts", 1)
+    _outputs(w, cont, "ts", 1)
     for i in derivs:
         w.call(i, "derivative", "ts", 1)
     w("for i in range(nx):")

@@ -19,6 +19,7 @@ import numpy as np
 from fmuloop.blocks.kernels import KERNEL_VIEWS
 from fmuloop.errors import SolverError
 from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled.loop_data import fold_loop_stats, loop_failure, loops_data
 from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
 from fmuloop.runner.engine.solvers.registry import FIXED
@@ -74,9 +75,11 @@ class CompiledMaster(Master):
         nx = plan.X.size
         periods = np.array([max(1, s.period_steps) for s in plan.slots], dtype=np.int64)
         self._buf = np.zeros((CHUNK, 1 + idx.size))
+        self._loops = loops_data(plan, self.loops)
         self._static = (plan.values, plan.DX, np.zeros(max(1, self._src.nzeros)), plan.X,
                         np.zeros(nx), np.zeros((S, nx)), idx, self._buf, periods, A,
-                        np.array(solver.B, dtype=float), np.array(solver.C, dtype=float))
+                        np.array(solver.B, dtype=float), np.array(solver.C, dtype=float),
+                        self._loops)
         blocks = self._blocks()
         sig = str(numba.typeof(blocks)) + "|" + "|".join(str(numba.typeof(a))
                                                           for a in self._static)
@@ -110,8 +113,11 @@ class CompiledMaster(Master):
     def _run(self) -> None:
         if self._chunk is None:
             return super()._run()
-        with _CtrlC() as ctrl_c:
-            self._run_chunks(ctrl_c)
+        try:
+            with _CtrlC() as ctrl_c:
+                self._run_chunks(ctrl_c)
+        finally:
+            fold_loop_stats(self._loops, self.loops)
 
     def _run_chunks(self, ctrl_c: "_CtrlC") -> None:
         t0, h, N = self.t0, self.h, self.N
@@ -137,6 +143,9 @@ class CompiledMaster(Master):
             self.n, self.t = n, t0 + n * h
             if status == codegen.NONFINITE:
                 self._raise_nonfinite(self.t)
+            if status == codegen.LOOPFAIL:
+                raise loop_failure(self.plan.loops[which], self._loops[which], t,
+                                   self.loops.tolerance)
             if status == codegen.SERVICE:              # the block's Python accept, then on
                 s = self.plan.slots[self._src.accepting[which]]
                 s.blk.accept(self.t, s.x, s.u)

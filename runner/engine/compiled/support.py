@@ -45,8 +45,11 @@ def plan_obstacle(plan, solver: str, views: list[np.ndarray] = ()) -> str | None
         why = block_obstacle(s.name, s.blk)
         if why:
             return why
-    if plan.loops:
-        return f"{plan.loops[0].name} is solved by the interpreted master"
+    for lp in plan.loops:
+        sampled = [s.name for s in plan.visits[lp.start:lp.stop] if s.sampled]
+        if sampled:
+            return f"{lp.name} has sampled blocks ({', '.join(dict.fromkeys(sampled))}), " \
+                   "solved by the interpreted master"
     for v in views:
         if value_offset(plan.values, v) is None:
             return "a logged signal or metric is not in the signal buffer"
