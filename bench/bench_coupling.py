@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_fmu import _fmu_path as _fmu  # noqa: E402  (next to this script)
 from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,16 +34,6 @@ VARIANTS = {
     "CS iterative, interpolated": ["blocks.plant.kind=cs", "simulation.coupling=iterative",
                                    "blocks.plant.interpolate_inputs=true"],
 }
-
-
-def _fmu(arg: str | None) -> Path:
-    if arg:
-        return Path(arg)
-    p = ROOT / "build" / "fmus" / "two_link_robot.fmu"
-    if not p.exists():
-        from fmuloop.fmus.build import build
-        build("two_link_robot", out=p.parent, fmi_version="2")
-    return p
 
 
 def _run(fmu: Path, stop: float, extra: list[str]):

@@ -134,24 +134,12 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
             raise
 
     def update(self, t, x, u):
+        u_end = None
         if self.interpolate_inputs:            # extrapolate: the slope of the last step
             u_last, self._u_last = self._u_last, tuple(v.copy() for v in u)
-            self.step_toward(t, u, None if u_last is None else
-                             tuple(2.0 * a - b for a, b in zip(u, u_last)))
-            return
-        fmu = self._running()
-        if t + self._h > self._t_last:    # it would end past the stop time: nothing to see
-            return
-        try:
-            if self._u_pairs:
-                self._inputs(u)
-                fmu.set_inputs(t)
-            fmu.do_step(t, self._h)
-        except TerminationRequested as req:
-            fmu.defer(req)
-        except FMUError:
-            self._fail()
-            raise
+            if u_last is not None:
+                u_end = tuple(2.0 * a - b for a, b in zip(u, u_last))
+        self.step_toward(t, u, u_end)
 
     # ------------------------------------------------------------------ iterative coupling
     def step_toward(self, t, u, u_end) -> None:
