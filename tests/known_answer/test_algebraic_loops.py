@@ -7,6 +7,8 @@ import textwrap
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from fmuloop.errors import AlgebraicLoopError, DiagramError
@@ -158,3 +160,26 @@ def test_validate_prints_each_loop_and_its_tears(tmp_path):
     assert "evaluation order: u -> [loop 1: s -> p]" in p.stdout or \
         "evaluation order: u -> [loop 1: p -> s]" in p.stdout, p.stdout
     assert "algebraic loop 1: s.y -> p.in" in p.stdout and "tear: s.y (1 element)" in p.stdout
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-2.0, 2.0), min_size=1, max_size=5), st.integers(0, 4))
+def test_random_rings_of_gains_are_solved(gains, tear):
+    """s = c + g_n ... g_1 s around a ring of gains (any one of them named as the tear):
+    s = c / (1 - prod(g))."""
+    assume(abs(1.0 - np.prod(gains)) > 0.05)
+    n = len(gains)
+    blocks = {"c": {"type": "constant", "params": {"value": [1.5]}},
+              "s": {"type": "sum", "params": {"signs": "++"}}}
+    conns = ["c.y -> s.in1", "s.y -> g0.u", f"g{n - 1}.y -> s.in2"]
+    for i, g in enumerate(gains):
+        blocks[f"g{i}"] = {"type": "gain", "params": {"k": g}}
+        if i:
+            conns.append(f"g{i - 1}.y -> g{i}.u")
+    d = {"simulation": {"stop_time": 0.02, "step": 0.01,
+                        "algebraic_loops": {"tear": [f"g{tear % n}.y"]}},
+         "blocks": blocks, "connections": conns, "log": ["s.y"]}
+    res = run_diagram(load_diagram(d))
+    np.testing.assert_allclose(res.signals["s.y"][:, 0], 1.5 / (1.0 - np.prod(gains)),
+                               rtol=1e-12)
+    assert res.solve["algebraic_loops"][0]["tear"] == [f"g{tear % n}.y"]
