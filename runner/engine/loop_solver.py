@@ -131,12 +131,12 @@ class LoopSolver:
         it, best = 0, r
         # a linear loop takes its exact Newton step even within the tolerance: the solution
         # then holds to rounding, not to the tolerance
-        while r > self.tol or (self.exact and r > 0.0 and it == 0):
+        while not r <= self.tol or (self.exact and r > 0.0 and it == 0):    # NaN: not yet
             it += 1
             if it > self.max_iterations:
                 raise self._failure(t, best, it - 1)
             r = self._newton(t, r) if self.m else r
-            best = min(best, r)
+            best = r if r < best or best != best else best
         stats.iterations += it
         stats.max_iterations = max(stats.max_iterations, it)
         stats.max_residual = max(stats.max_residual, r)
