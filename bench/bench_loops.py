@@ -4,10 +4,10 @@
 
 Part 1 (with ``--baseline``, a folder holding another build of fmuloop, e.g. made with
 ``git archive <rev> | tar -x -C /tmp/base && pip install --no-deps --target /tmp/base_site
-/tmp/base``): the marginal cost of a step (runs of n and 2n steps, so setup cancels) of the
-loop-free diagrams pd_robot and ch3_identifier_rise, interpreted, with this checkout and with
-the baseline, each measurement in its own subprocess, the two alternating, best of
-``--rounds``. Part 2: the cost of a step of small diagrams with a loop (the sum/gain loop,
+/tmp/base``): the cost of a step (the master's loop alone, ``Master.run`` after the blocks
+started, over ``--steps`` steps, best of 3 in a process) of the loop-free diagrams pd_robot and ch3_identifier_rise, interpreted,
+with this checkout and with the baseline, each measurement in its own subprocess, the two
+alternating, best of ``--rounds``. Part 2: the cost of a step of small diagrams with a loop (the sum/gain loop,
 solved with its exact Jacobian; y = u - tanh(y), Newton with a difference Jacobian) against
 the same diagrams with the feedback wire cut (a constant in its place).
 """
@@ -29,17 +29,18 @@ LOOP_FREE = {"pd_robot": ["log=[plant.q]", "metrics={}", "plots=[]"],
 
 _CHILD = r"""
 import json, sys, time
-from fmuloop.runner.app.api import load_diagram, run_diagram
+from fmuloop.runner.app.api import compile_diagram, load_diagram
 spec, steps = json.loads(sys.argv[1]), int(sys.argv[2])
-def timed(n):
-    d = load_diagram(spec["diagram"], [f"simulation.stop_time={n * spec['h']:g}", *spec["set"]])
-    t0 = time.perf_counter()
-    run_diagram(d, plots=False)
-    return time.perf_counter() - t0
-timed(steps // 4)                                    # imports and caches warm
-print((timed(2 * steps) - timed(steps)) / steps * 1e6)
+d = load_diagram(spec["diagram"], [f"simulation.stop_time={steps * spec['h']:g}", *spec["set"]])
+best = float("inf")
+for _ in range(3):         # the master's loop alone: blocks started, passes built before
+    with compile_diagram(d) as c:
+        c.start()
+        t0 = time.perf_counter()
+        c.master.run()
+        best = min(best, time.perf_counter() - t0)
+print(best / steps * 1e6)
 """
-
 
 def _child(spec: dict, steps: int, site: str | None) -> float:
     env = dict(os.environ)
@@ -51,8 +52,8 @@ def _child(spec: dict, steps: int, site: str | None) -> float:
 
 
 def hot_path(baseline: str, steps: int, rounds: int) -> None:
-    print(f"loop-free diagrams, interpreted: marginal us/step, best of {rounds} alternating "
-          f"subprocess rounds ({steps} and {2 * steps} steps); baseline {baseline}")
+    print(f"loop-free diagrams, interpreted: us/step of Master.run ({steps} steps), best of "
+          f"{rounds} alternating subprocess rounds; baseline {baseline}")
     print(f"{'diagram':22s} {'this':>9s} {'baseline':>9s} {'ratio':>7s}")
     for name, sets in LOOP_FREE.items():
         spec = {"diagram": str(ROOT / "diagrams" / f"{name}.yaml"), "h": 1e-3, "set": sets}
@@ -77,8 +78,8 @@ def _loop(kind: str, closed: bool) -> dict:
 
 def loop_cost(steps: int, rounds: int) -> None:
     import tempfile
-    print(f"\ndiagrams with a loop and the same with the feedback cut: marginal us/step, best "
-          f"of {rounds} alternating rounds")
+    print(f"\ndiagrams with a loop and the same with the feedback cut: us/step of Master.run, "
+          f"best of {rounds} alternating rounds")
     with tempfile.TemporaryDirectory() as tmp:
         specs = {}
         for kind in ("sum_gain", "tanh"):
