@@ -1,15 +1,15 @@
 """Figure 3-2 with the CS robot FMU: one-step against iterative coupling, with and without
 input interpolation; the distance to the model-exchange run and the cost per step.
 
-    python bench/bench_coupling.py [--stop 8] [--steps 1000] [--rounds 5] [--fmu PATH]
+    python bench/bench_coupling.py [--stop 8] [--steps 2000] [--rounds 5] [--fmu PATH]
 
 Part 1 runs diagrams/ch3_identifier_rise_fmu.yaml to ``--stop`` s (and to 3 s, the horizon of
 tests/fmus/test_swap.py) with the plant as model exchange (the reference) and as
 co-simulation in four ways: one-step (inputs held), one-step with extrapolated input slopes,
 iterative (inputs held), iterative with interpolated inputs; it prints max |q - q_ME| (rad),
-the iterations per step and the steps whose iteration stalled. Part 2 times the marginal cost
-of a step (runs of n and 2n steps, so loading and building cancel) of each CS variant and of
-the ME run, in interleaved rounds, best of ``--rounds``.
+the iterations per step and the steps whose iteration stalled. Part 2 times a step of each CS variant and of the ME run
+(``Master.run`` alone over ``--steps`` steps, the FMU instantiated before), in interleaved
+rounds, best of ``--rounds``.
 """
 from __future__ import annotations
 
@@ -60,21 +60,24 @@ def accuracy(fmu: Path, stop: float) -> None:
 
 
 def cost(fmu: Path, steps: int, rounds: int) -> None:
-    def marginal(extra):
-        def timed(n):
-            t0 = time.perf_counter()
-            _run(fmu, n * 1e-3, extra)
-            return time.perf_counter() - t0
-        return lambda: (timed(2 * steps) - timed(steps)) / steps * 1e6
+    from fmuloop.runner.app.api import compile_diagram, load_diagram
 
-    loops = {k: marginal(v) for k, v in VARIANTS.items()}
-    best = {k: math.inf for k in loops}
+    def timed(extra):
+        d = load_diagram(DIAGRAM, [f"blocks.plant.path={fmu}",
+                                   f"simulation.stop_time={steps * 1e-3:g}", *extra])
+        with compile_diagram(d, plots=False) as c:   # the master's loop alone
+            c.start()
+            t0 = time.perf_counter()
+            c.master.run()
+            return (time.perf_counter() - t0) / steps * 1e6
+
+    best = {k: math.inf for k in VARIANTS}
     for _ in range(rounds):
-        for k, fn in loops.items():
-            best[k] = min(best[k], fn())
+        for k, extra in VARIANTS.items():
+            best[k] = min(best[k], timed(extra))
     base = best["CS one-step, held"]
-    print(f"\ncost of a step (marginal, best of {rounds} interleaved rounds of {steps} and "
-          f"{2 * steps} steps; python {sys.version.split()[0]}, {os.cpu_count()} cpus, load "
+    print(f"\ncost of a step (Master.run over {steps} steps, best of {rounds} interleaved "
+          f"rounds; python {sys.version.split()[0]}, {os.cpu_count()} cpus, load "
           f"{os.getloadavg()[0]:.1f})")
     for k, us in best.items():
         print(f"{k:28s} {us:9.1f} us/step  {us / base:5.2f}x one-step held")
@@ -83,7 +86,7 @@ def cost(fmu: Path, steps: int, rounds: int) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stop", type=float, default=8.0, help="end time of part 1 (s)")
-    ap.add_argument("--steps", type=int, default=1000, help="steps of part 2's short runs")
+    ap.add_argument("--steps", type=int, default=2000, help="steps of part 2's runs")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--fmu", help="the robot FMU (default build/fmus/two_link_robot.fmu)")
     a = ap.parse_args(argv)
