@@ -261,11 +261,13 @@ def compile_diagram(d: Diagram, plots: bool = True, profile: bool = False) -> Co
 
 
 def check_diagram(d: Diagram, plots: bool = True) -> Compiled:
-    """What ``fmuloop validate`` does: compile ``d`` and start its blocks, then stop them.
-    Returns the (stopped) ``Compiled`` for its summary; raises whatever a run (drawing its
-    plots, unless ``plots=False``) would refuse before simulating."""
+    """What ``fmuloop validate`` does: compile ``d``, start its blocks and run the passes at
+    t0 that initialize them (FMUs leave initialization mode), then stop them. Returns the
+    (stopped) ``Compiled`` for its summary; raises whatever a run (drawing its plots, unless
+    ``plots=False``) would refuse before its first step."""
     with compile_diagram(d, plots) as c:
         c.start()
+        c.master.initialize_only()
     return c
 
 

@@ -255,6 +255,17 @@ class Master(Stepping):
                    np.zeros(plan.values.size), bool(self._events), self._has_sampled,
                    self.progress, max(1, N // 200))
 
+    def initialize_only(self) -> None:
+        """After ``start``: the passes at t0 that ``run`` begins with (the ``initialize`` hooks:
+        an FMU sends its inputs at t0 and leaves initialization mode) and nothing after them.
+        ``fmuloop validate`` runs this, so what a block refuses while it initializes is refused
+        there too."""
+        with np.errstate(all="ignore"), self._naming_blocks(self.t0):
+            try:
+                self._initialize(self.t0)
+            except TerminationRequested:
+                pass
+
     def _initialize(self, t0: float) -> None:
         """The passes at t0 that run the blocks' ``initialize`` hooks (states from initial
         inputs): a plain pass makes every signal valid for the start states; a second pass calls

@@ -418,3 +418,22 @@ def test_fmu_build_o_writes_the_named_file(tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"fmuloop: error: FMU 'two_link_robot': -o {tmp_path / 'both.fmu'} names one file, but "
         "two_link_robot builds FMI 2.0 and 3.0; add --fmi 2 or --fmi 3, or give -o a folder\n")
+
+
+@pytest.mark.parametrize("kind", ["me", "cs"])
+def test_validate_runs_the_initialization_and_refuses_a_bad_input_at_t0(test_fmus, tmp_path,
+                                                                       capsys, kind):
+    """The inputs at t0 are sent in initialization mode (before exitInitializationMode), so
+    ``fmuloop validate`` runs that far: what the FMU refuses while it initializes, validate
+    refuses, as run would, before any step."""
+    from fmuloop.runner.app.cli import main
+    f = tmp_path / "bad_t0.yaml"
+    f.write_text(bad_diagram(test_fmus["feedthrough"], kind, "i_in", "d", 1.5)
+                 .replace("time: 0.3", "time: 0.0"))
+    assert main(["validate", str(f)]) == 1
+    err = capsys.readouterr().err
+    assert err.splitlines() == ["fmuloop: error: FMU 'plant', at t = 0 s: input 'i_in' (Integer) "
+                                "cannot take the value 1.5: not a whole number"]
+    good = tmp_path / "good.yaml"
+    good.write_text(bad_diagram(test_fmus["feedthrough"], kind, "i_in", "d", 2))
+    assert main(["validate", str(good)]) == 0
