@@ -1,7 +1,8 @@
 """Generate the source of one diagram's compiled step loop (numba) from its plan.
 
 The generated ``chunk`` function runs grid steps ``n .. n_end`` exactly as the interpreted
-master does (master.py): at ``t_n`` the outputs in visit order (a sampled block only when
+master does, both following the one description of a step (``runner/engine/step.py``): at
+``t_n`` the outputs in visit order (a sampled block only when
 ``n % period == 0``, else held), one finiteness check of ``values`` = [signals, states], one
 row of logged values into ``buf``, the ``accept`` kernels, the sampled ``update`` kernels at
 their hits, then one step of the explicit Runge-Kutta tableau (stage 0 reuses the outputs at
@@ -25,7 +26,7 @@ functions, their import names and, for generated time functions, their checked s
 from user text.
 
 An algebraic loop (``plan.loops``, all its blocks continuous) is solved where its span of
-visits is, in the grid pass and in every stage: ``loop_start``, then its kernels and
+visits is, in the outputs at t_n and in every stage: ``loop_start``, then its kernels and
 ``loop_step`` (``loop_newton.py``) until the loop is solved; ``loops[k]`` is its data.
 
 ``chunk`` returns ``(n, rows, status, which, t)``: DONE (the last grid point was recorded),
@@ -41,13 +42,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmuloop.blocks.base import kernel_functions
+from fmuloop.blocks.kernels import KERNEL_VIEWS, kernel_functions
+from fmuloop.runner.engine import step
+from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
 
 DONE, NONFINITE, MORE, SERVICE, FAILED, LOOPFAIL = 0, 1, 2, 3, 4, 5
 
-_ARGS = {"output": ("x", "u", "y"), "derivative": ("x", "u", "dx"), "update": ("x", "u"),
-         "accept": ("x", "u")}
-#: the generated loop function's name (numba names its library after it, jit._light_passes)
+#: the generated loop function's name (numba names its library after it,
+#: numba_internals.light_passes)
 FUNCTION = "chunk"
 _SIG = ("n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, "
         "C, loops")
@@ -85,10 +87,14 @@ def import_name(fn) -> tuple[str, str] | None:
     return (mod, name) if m is not None and getattr(m, name, None) is fn else None
 
 
-def _offset(base: np.ndarray, v: np.ndarray) -> int | None:
+def value_offset(base: np.ndarray, v: np.ndarray) -> int | None:
+    """Element offset of the C-contiguous float64 view ``v`` (any shape) in the float64 buffer
+    ``base``, or None when ``v`` is not such a view of it."""
+    if v.dtype != np.float64 or not v.flags.c_contiguous:
+        return None
     off, rem = divmod(v.__array_interface__["data"][0] - base.__array_interface__["data"][0],
                       8)
-    if rem or off < 0 or off + v.size > base.size or not v.flags.c_contiguous:
+    if rem or off < 0 or off + v.size > base.size:
         return None
     return off
 
@@ -142,7 +148,7 @@ class _Source:
         """The expression of view ``v`` carved out of values, DX or (inputs) zeros."""
         plan = self.plan
         for base, name in ((plan.values, "values"), (plan.DX, "DX")):
-            off = _offset(base, v)
+            off = value_offset(base, v)
             if off is not None:
                 break
         else:
@@ -160,7 +166,7 @@ class _Source:
         if key not in self.arguments:
             s = self.plan.slots[i]
             names = []
-            for a in _ARGS[method]:
+            for a in KERNEL_VIEWS[method]:
                 views = "".join(self.view(v, a == "u") + ", " for v in getattr(s, a))
                 if views not in self.view_names:
                     self.view_names[views] = f"v{len(self.view_names)}"
@@ -189,9 +195,89 @@ class _Source:
             self.depth -= 1
 
 
-def _outputs(w: _Source, items: list, t: str, stage: int | None) -> None:
-    """The output calls of ``items`` (slot indices, or ``(k, [slot indices])`` for algebraic
-    loop k: solved, ``loop_newton.py``)."""
+def generate(plan) -> LoopSource:
+    """The loop of ``plan`` (see the module docstring): the phases of ``step.GRID_STEP`` in
+    order, one emitter each (``_PHASES``); the phases before ``accept`` run only when the loop
+    is not resuming after an accepting block's Python method."""
+    slots = plan.slots
+    index = {id(s): i for i, s in enumerate(slots)}
+    w = _Source(plan)
+    w.out.accepting = [index[id(s)] for s in step.accepting_slots(
+        plan, lambda blk: bool(kernel_functions(blk, "accept")))]
+    phases = {step.OUTPUTS: lambda: _outputs(w, _visit_items(plan, index,
+                                                             step.output_visits(plan))),
+              step.CHECK: lambda: _check(w),
+              step.RECORD: lambda: _record(w),
+              step.ACCEPT: lambda: _accept(w),
+              step.UPDATES: lambda: _updates(w, [index[id(s)] for s in step.sampled_slots(plan)]),
+              step.SOLVE: lambda: _solve(w, _visit_items(plan, index, step.stage_visits(plan)),
+                                         [index[id(s)] for s in step.derivative_slots(plan)])}
+    resumable = step.GRID_STEP.index(step.ACCEPT)
+
+    w("# no reference counting in the loop (see numba_internals.py): the caller owns the")
+    w("# arguments")
+    w(LOOP_DECORATOR)
+    w(f"def {FUNCTION}({_SIG}):")
+    w.depth = 1
+    w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")
+    w("bits = values.view(np.int64)")
+    at = len(w.lines)                        # the view tuples go here (known at the end)
+    w("r = 0")
+    w("st = 0")
+    w("t = t0")
+    w("while n <= n_end:")
+    w.depth = 2
+    w("t = t0 + n * h")
+    w("if resume < 0:")
+    w.depth = 3
+    for phase in step.GRID_STEP[:resumable]:
+        phases[phase]()
+    w("a = 0")
+    w.depth = 2
+    w("else:                                    # resume after accepting block resume - 1")
+    w("    a = resume")
+    w("    resume = -1")
+    for phase in step.GRID_STEP[resumable:]:
+        phases[phase]()
+    w("n += 1")
+    w.depth = 1
+    w("return n, r, MORE, -1, t")
+    consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
+                                         ("MORE", MORE), ("SERVICE", SERVICE),
+                                         ("FAILED", FAILED), ("LOOPFAIL", LOOPFAIL),
+                                         ("EXPONENT", "0x7FF0000000000000"))]
+    w.lines[at:at] = ["    " + line for line in w.prologue]
+    w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
+    return w.out
+
+
+# ------------------------------------------------------------------ the phases (step.py)
+def _outputs(w: _Source, items: list) -> None:
+    w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
+    _output_items(w, items, "t", None)
+
+
+def _visit_items(plan, index: dict, selected) -> list:
+    """The ``selected`` visits (a selector of ``step.py``) as slot indices in visit order,
+    each algebraic loop's span as ``(k, [slot indices])``."""
+    keep = {id(s) for s in selected}
+    starts = {lp.start: (k, lp) for k, lp in enumerate(plan.loops)}
+    visits = list(plan.visits or plan.slots)
+    items, pos = [], 0
+    while pos < len(visits):
+        if pos in starts:
+            k, lp = starts[pos]
+            items.append((k, [index[id(s)] for s in visits[lp.start:lp.stop] if id(s) in keep]))
+            pos = lp.stop
+            continue
+        if id(visits[pos]) in keep:
+            items.append(index[id(visits[pos])])
+        pos += 1
+    return items
+
+
+def _output_items(w: _Source, items: list, t: str, stage: int | None) -> None:
+    """The output calls of ``items`` (``_visit_items``); loop k solved (``loop_newton.py``)."""
     for item in items:
         if isinstance(item, int):
             w.call(item, "output", t, stage)
@@ -210,52 +296,7 @@ def _outputs(w: _Source, items: list, t: str, stage: int | None) -> None:
         w.depth -= 1
 
 
-def _visit_items(plan, index: dict, keep) -> list:
-    """The visits ``keep(slot)`` selects as slot indices, each loop's span as ``(k,
-    members)``."""
-    starts = {lp.start: (k, lp) for k, lp in enumerate(plan.loops)}
-    visits = list(plan.visits or plan.slots)
-    items, pos = [], 0
-    while pos < len(visits):
-        if pos in starts:
-            k, lp = starts[pos]
-            items.append((k, [index[id(s)] for s in visits[lp.start:lp.stop] if keep(s)]))
-            pos = lp.stop
-            continue
-        if keep(visits[pos]):
-            items.append(index[id(visits[pos])])
-        pos += 1
-    return items
-
-
-def generate(plan) -> LoopSource:
-    """The loop of ``plan`` (see the module docstring)."""
-    slots = plan.slots
-    index = {id(s): i for i, s in enumerate(slots)}
-    w = _Source(plan)
-    grid = _visit_items(plan, index, lambda s: True)
-    cont = _visit_items(plan, index, lambda s: not s.sampled)
-    derivs = [i for i, s in enumerate(slots) if s.x and not s.sampled]
-    w.out.accepting = [i for i, s in enumerate(slots) if kernel_functions(s.blk, "accept")]
-
-    w("# no reference counting in the loop (see jit.KERNEL_OPTIONS): the caller owns the")
-    w("# arguments")
-    w("@njit(cache=True, error_model='numpy', nogil=True, _nrt=False)")
-    w(f"def {FUNCTION}({_SIG}):")
-    w.depth = 1
-    w("nv, ni, nx, S = values.size, idx.size, X.size, B.size")
-    w("bits = values.view(np.int64)")
-    at = len(w.lines)                        # the view tuples go here (known at the end)
-    w("r = 0")
-    w("st = 0")
-    w("t = t0")
-    w("while n <= n_end:")
-    w.depth = 2
-    w("t = t0 + n * h")
-    w("if resume < 0:")
-    w.depth = 3
-    w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
-    _outputs(w, grid, "t", None)
+def _check(w: _Source) -> None:
     w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
     w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
     w("bad = 0")
@@ -263,37 +304,33 @@ def generate(plan) -> LoopSource:
     w("    bad |= (bits[i] & EXPONENT) == EXPONENT")
     w("if bad:")
     w("    return n, r, NONFINITE, -1, t")
+
+
+def _record(w: _Source) -> None:
     w("buf[r, 0] = t")
     w("for i in range(ni):")
     w("    buf[r, i + 1] = values[idx[i]]")
     w("r += 1")
     w("if n == N:")
     w("    return n + 1, r, DONE, -1, t")
-    w("a = 0")
-    w.depth = 2
-    w("else:                                    # resume after accepting block resume - 1")
-    w("    a = resume")
-    w("    resume = -1")
+
+
+def _accept(w: _Source) -> None:
     for j, i in enumerate(w.out.accepting):
         w(f"if a <= {j}:")
         w.depth += 1
         w.call(i, "accept", "t", None, f"n, r, SERVICE, {j}, t")
         w.depth -= 1
-    for i in range(len(slots)):
-        if slots[i].sampled:
-            w.call(i, "update", "t", None)
-    if plan.X.size:
+
+
+def _updates(w: _Source, sampled: list[int]) -> None:
+    for i in sampled:
+        w.call(i, "update", "t", None)
+
+
+def _solve(w: _Source, cont: list, derivs: list[int]) -> None:
+    if w.plan.X.size:
         _solver_step(w, cont, derivs)
-    w("n += 1")
-    w.depth = 1
-    w("return n, r, MORE, -1, t")
-    consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
-                                         ("MORE", MORE), ("SERVICE", SERVICE),
-                                         ("FAILED", FAILED), ("LOOPFAIL", LOOPFAIL),
-                                         ("EXPONENT", "0x7FF0000000000000"))]
-    w.lines[at:at] = ["    " + line for line in w.prologue]
-    w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
-    return w.out
 
 
 def _solver_step(w: _Source, cont: list, derivs: list[int]) -> None:
@@ -310,7 +347,7 @@ def _solver_step(w: _Source, cont: list, derivs: list[int]) -> None:
     w.depth += 1
     w("ts = t + C[s] * h")
     _combine(w, "A[s, j] * h", "s", skip_zero=True)
-    _outputs(w, cont, "ts", 1)
+    _output_items(w, cont, "ts", 1)
     for i in derivs:
         w.call(i, "derivative", "ts", 1)
     w("for i in range(nx):")
