@@ -13,7 +13,7 @@ Semantics (like Simulink/Scicos):
 * wherever outputs are evaluated, an algebraic loop is solved in place of its visits
   (``loop_passes.py``, ``loop_solver.py``), so every pass and stage sees a consistent loop;
 * time events, state events (sign changes of event indicators, located by bisection on the
-  step) and step events of model-exchange FMUs are handled inside the step;
+  step) and step events of model-exchange FMUs are handled inside the step (``events.py``);
 * after every step one finiteness check of states and signals; a NaN/Inf stops the run with a
   ``NonFiniteError`` naming the block, the state or port and the time; what was recorded is kept;
 * an exception raised inside a block method becomes a ``BlockError`` naming the block, the
@@ -46,6 +46,7 @@ from fmuloop.runner.engine.loop_passes import LoopSolvers
 from fmuloop.runner.engine.progress import Progress  # noqa: F401 (re-exported)
 from fmuloop.runner.engine.solvers.registry import make_solver
 from fmuloop.runner.engine import step
+from fmuloop.runner.engine.events import EventHandling
 from fmuloop.runner.engine.stepping import Stepping
 
 _MAX_PATTERN = 20000
@@ -99,7 +100,7 @@ def _no_record(n: int, t: float) -> None:
     """The default ``on_record``: nothing is recorded."""
 
 
-class Master(Stepping):
+class Master(Stepping, EventHandling):
     """Runs ``plan`` from ``t0`` to ``t1`` with step ``h``; calls ``on_record(n, t)`` at every
     grid point after the outputs are valid. The stepping API (``begin``, ``advance``,
     ``evaluate``) and the end of a run a block asks for (``_end_at``) are in ``stepping.py``;
@@ -307,86 +308,6 @@ class Master(Stepping):
             if span is not None:                    # an algebraic loop: solved
                 span(t0)
         run(t0)
-
-    # ------------------------------------------------------------------ events
-    def _update_indicators(self, t: float) -> None:
-        for s in self._zero_cross:
-            s.blk.event_indicators(t, s.x, s.u, s.z)
-
-    def _indicators_now(self, t: float) -> list[np.ndarray]:
-        self._eval_outputs(t)
-        out = []
-        for s in self._zero_cross:
-            z = np.empty_like(s.z)
-            s.blk.event_indicators(t, s.x, s.u, z)
-            out.append(z)
-        return out
-
-    def _crossed(self, znew: list[np.ndarray]) -> bool:
-        for s, z in zip(self._zero_cross, znew):
-            z0 = s.z
-            if np.any((z0 * z < 0) | ((z0 != 0) & (z == 0))):
-                return True
-        return False
-
-    def _handle_event(self, t: float, kind: str) -> None:
-        self.events.append((t, kind))
-        self._eval_outputs(t)
-        for s in self._events:
-            s.blk.handle_event(t, s.x, s.u)
-        self.solver.made_jump()
-        self._eval_outputs(t)
-        self._update_indicators(t)
-
-    def _advance_with_events(self, t: float, h: float) -> None:
-        """Advance from t to t + h, stopping at time, state and step events on the way."""
-        X, xs, solver = self.plan.X, self._x_save, self.solver
-        t_end = t + h
-        eps = 1e-12 * max(1.0, abs(t_end))
-        valid = True
-        while t < t_end - eps:
-            te = min(s.blk.next_event_time() for s in self._events)
-            timed = te < t_end + eps        # an event at t_end is handled before its pass
-            t_to = min(te, t_end) if timed else t_end
-            if t_to <= t + eps and timed:
-                self._handle_event(t, "time")
-                valid = True
-                continue
-            xs[:] = X
-            solver.step(t, t_to - t, valid)
-            znew = self._indicators_now(t_to) if self._zero_cross else []
-            if znew and self._crossed(znew):
-                lo, hi = t, t_to
-                for _ in range(200):
-                    if hi - lo <= 1e-12 * max(1.0, abs(hi)):
-                        break
-                    mid = 0.5 * (lo + hi)
-                    X[:] = xs
-                    solver.made_jump()
-                    solver.step(t, mid - t, False)
-                    if self._crossed(self._indicators_now(mid)):
-                        hi = mid
-                    else:
-                        lo = mid
-                X[:] = xs
-                solver.made_jump()
-                solver.step(t, hi - t, False)
-                t = hi
-                self._handle_event(t, "state")
-            else:
-                t = t_to
-                if timed:
-                    self._handle_event(t, "time")
-                else:
-                    self._eval_outputs(t)
-                    self._update_indicators(t)
-            need = False
-            for s in self._events:
-                need |= bool(s.blk.step_completed(t, s.x, s.u))
-            if need:
-                self._handle_event(t, "step")
-            valid = False
-        # leave the outputs to the next grid pass
 
     # ------------------------------------------------------------------ failures
     def _raise_nonfinite(self, t: float) -> None:
