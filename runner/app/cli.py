@@ -33,7 +33,6 @@ import gc
 import json
 import os
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -154,14 +153,15 @@ def _run(a) -> int:
 
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name
-    started = time.time()
+    from fmuloop.runner.app.results_cli import run_info_stamp
+    before = run_info_stamp(out)
     try:
         res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
                     timeout=a.timeout)
     except (FmuloopError, KeyboardInterrupt):
         if a.report:
             from fmuloop.runner.app.results_cli import report_after_run
-            report_after_run(out, since=started)
+            report_after_run(out, before, failed=True)
         raise
     b = res.backend
     how = "" if b.get("backend") != "compiled" else \

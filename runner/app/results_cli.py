@@ -11,7 +11,7 @@ from pathlib import Path
 
 from fmuloop.errors import FmuloopError, one_line
 
-__all__ = ["add_parsers", "report", "compare", "report_after_run"]
+__all__ = ["add_parsers", "report", "compare", "report_after_run", "run_info_stamp"]
 
 
 def add_parsers(sub) -> None:
@@ -49,12 +49,23 @@ def report(a) -> int:
     return 0
 
 
-def report_after_run(out: Path, since: float | None = None) -> None:
+def run_info_stamp(out: Path) -> tuple | None:
+    """What identifies the ``run.json`` now in ``out`` (None if there is none): a run that
+    publishes one replaces the file, so a changed stamp means this run wrote it."""
+    try:
+        st = (out / "run.json").stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def report_after_run(out: Path, before: tuple | None = None, failed: bool = False) -> None:
     """``fmuloop run --report``: the report of what the run left in ``out`` (also after a
-    failure: only if its ``run.json`` was written since ``since``, never of an older run's
-    files); a problem writing it is a warning line, never the run's error."""
-    info = out / "run.json"
-    if not info.is_file() or (since is not None and info.stat().st_mtime < since - 1):
+    failure: only if the run replaced ``run.json``, whose stamp was ``before`` at the start,
+    never of an older run's files); a problem writing it is a warning line, never the run's
+    error."""
+    now = run_info_stamp(out)
+    if now is None or (failed and now == before):
         return
     from fmuloop.runner.app.report import write_report
     try:
