@@ -105,7 +105,7 @@ def test_fmu_block_registers_itself():
     from fmuloop.fmus.block import FMUBlock
     assert all_block_types()["fmu"] is FMUBlock
     assert FMUBlock.yaml_keys == ("path", "kind", "inputs", "outputs", "start", "step",
-                                  "tolerance", "validate")
+                                  "tolerance", "validate", "interpolate_inputs")
 
 
 def test_runner_names_no_block_type():

@@ -28,9 +28,16 @@ a step without one, the indicators at its end (into ``ZN``) are compared with th
 start (``Z``): a sign change restores the states and hands the step to Python; otherwise
 ``step_completed`` may ask for a step event, which Python handles.
 
-``chunk`` returns ``(n, rows, status, -1, t)``: DONE (the last grid point was recorded), MORE
-(``n_end`` reached), NONFINITE (at grid point ``n``, nothing of it recorded), FAILED (the
-service callback failed at time ``t``, during grid step ``n``).
+An algebraic loop (``plan.loops``, all its blocks continuous) is solved where its span of
+visits is, in the outputs at t_n and in every stage: ``loop_start``, then its kernels and
+``loop_step`` (``loop_newton.py``) until the loop is solved; ``loops[k]`` is its data (the
+loop's runs, ``Program.loop_runs``, are constants of the code).
+
+``chunk`` returns ``(n, rows, status, which, t)``: DONE (the last grid point was recorded),
+MORE (``n_end`` reached), NONFINITE (at grid point ``n``, nothing of it recorded), RESUME
+(a Python accept at visit ``which`` replaced arrays: the loop resumes after it), FAILED (the
+service callback failed at time ``t``, during grid step ``n``), LOOPFAIL (algebraic loop
+``which`` did not converge at time ``t``).
 """
 from __future__ import annotations
 
@@ -43,7 +50,7 @@ from fmuloop.runner.engine.compiled import program as P
 from fmuloop.runner.engine.compiled.layout import PERIOD, SLOT, import_name  # noqa: F401
 from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
 
-DONE, NONFINITE, MORE, RESUME, FAILED = 0, 1, 2, 3, 4
+DONE, NONFINITE, MORE, RESUME, FAILED, LOOPFAIL = 0, 1, 2, 3, 4, 5
 #: at most this many runs over all phases: the loop is written out run by run
 UNROLL_RUNS = 96
 #: sites of the service callback that are no block's: a step handed to Python (an event in
@@ -54,7 +61,7 @@ EVENT_STEP, STEP_EVENT, PYTHON = -1, -2, -1
 #: numba_internals.light_passes)
 FUNCTION = "chunk"
 _SIG = ("n, n_end, resume, t0, h, N, values, X, x0, K, DX, Z, ZN, TE, idx, buf, A, B, C, I, F, VIS, "
-        "RUN, PH, ext, svc")
+        "RUN, PH, loops, ext, svc")
 #: the data arguments of ``chunk`` after ``N``, in order (loop.py passes them)
 ARGUMENTS = tuple(_SIG.split(", ")[6:])
 
@@ -100,6 +107,10 @@ class _Source:
             mod, qual = import_name(cls)
             self.head.append(f"from {mod} import {qual} as {name}")
         self.defs: list[str] = []
+        if prog.loop_runs:
+            self.head.append("from fmuloop.runner.engine.compiled.loop_newton import "
+                             "loop_start, loop_step")
+            self.defs += ["jitable(loop_start)", "jitable(loop_step)", ""]
         self.lines: list[str] = []
         self.depth = 0
         self.calls = 0
@@ -200,10 +211,31 @@ class _Source:
         runs = self.prog.runs[name]
         if not runs:
             return
-        if self.unrolled:
-            self._unrolled(name, runs, t, method, hits, on_step, hit_flag)
-        else:
-            self._dispatched(name, runs, t, method, hits, on_step, hit_flag)
+        at = 0
+        for k, a, b in [*self.prog.loop_runs.get(name, ()), (None, len(runs), len(runs))]:
+            self._runs(name, at, a, t, method, hits, on_step, hit_flag)
+            if k is None:
+                break
+            self(f"loop_start(loops[{k}])")      # algebraic loop k: Newton over its runs
+            self("while True:")
+            self.depth += 1
+            self._runs(name, a, b, t, method, hits, on_step, hit_flag)
+            self(f"ls = loop_step(values, loops[{k}])")
+            self("if ls == 0:")
+            self("    break")
+            self("if ls == 2:")
+            self(f"    return n, r, LOOPFAIL, {k}, {t}")
+            self.depth -= 1
+            at = b
+
+    def _runs(self, name, a, b, *how) -> None:
+        """Runs ``a:b`` of phase ``name``."""
+        if a < b:
+            sub = self.prog.runs[name][a:b]
+            if self.unrolled:
+                self._unrolled(name, sub, *how)
+            else:
+                self._dispatched(name, sub, *how, first=a, end=b)
 
     def _hit(self, period: str, hit_flag: str | None) -> None:
         self(f"if n % {period} == 0:")
@@ -248,11 +280,15 @@ class _Source:
                 self(f"{hit_flag} = 1")
         self.member_call(g, method, t, on_step)
 
-    def _dispatched(self, name, runs, t, method, hits, on_step, hit_flag) -> None:
-        """A loop over the runs of the phase (data): per run the call site of its group."""
+    def _dispatched(self, name, runs, t, method, hits, on_step, hit_flag, first=0,
+                    end=None) -> None:
+        """A loop over runs ``first:end`` of the phase (data): per run the call site of its
+        group."""
         k = P.PHASES.index(name)
         groups = sorted({g for g, _, _ in runs})
-        self(f"for ri in range(PH[{k}], PH[{k + 1}]):")
+        hi = f"PH[{k + 1}]" if end is None or end == len(self.prog.runs[name]) \
+            else f"PH[{k}] + {end}"
+        self(f"for ri in range(PH[{k}] + {first}, {hi}):")
         self.depth += 1
         self("gi = RUN[ri, 0]")
         for j, gi in enumerate(groups):
@@ -309,7 +345,7 @@ def generate(prog: P.Program, plan, unroll: int | None = None) -> LoopSource:
     w("return n, r, MORE, -1, t")
     consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
                                          ("MORE", MORE), ("RESUME", RESUME),
-                                         ("FAILED", FAILED),
+                                         ("FAILED", FAILED), ("LOOPFAIL", LOOPFAIL),
                                          ("EXPONENT", "0x7FF0000000000000"))]
     w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"

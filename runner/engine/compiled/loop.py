@@ -23,6 +23,7 @@ import numpy as np
 from fmuloop.errors import SolverError
 from fmuloop.runner.engine.compiled import codegen
 from fmuloop.runner.engine.compiled import program as P
+from fmuloop.runner.engine.compiled.loop_data import fold_loop_stats, loop_failure, loops_data
 from fmuloop.runner.engine.compiled.numba_internals import entry_point
 from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
@@ -99,11 +100,13 @@ class CompiledMaster(Master):
         self._nrec = sum(v.size for v in rec_views)
         nx = plan.X.size
         self._buf = np.zeros((CHUNK, 1 + idx.size))
+        self._loops = loops_data(plan, self.loops)
         self._service = Service(self, self._prog, self._zn, self._src.statics)
         data = dict(values=plan.values, X=plan.X, x0=np.zeros(nx), K=np.zeros((S, nx)),
                     DX=plan.DX, Z=self._Z, ZN=self._ZN, TE=self._TE, idx=idx, buf=self._buf,
                     A=A, B=np.array(solver.B, dtype=float), C=np.array(solver.C, dtype=float),
                     ext=tuple(self._prog.ext), svc=self._service.address,
+                    loops=self._loops,
                     **self._prog.tables)
         self._args = tuple(data[a] for a in codegen.ARGUMENTS)
         sig = "|".join(str(numba.typeof(a)) for a in self._args)
@@ -136,8 +139,11 @@ class CompiledMaster(Master):
     def _run(self) -> None:
         if self._chunk is None:
             return super()._run()
-        with _CtrlC() as ctrl_c:
-            self._run_chunks(ctrl_c)
+        try:
+            with _CtrlC() as ctrl_c:
+                self._run_chunks(ctrl_c)
+        finally:
+            fold_loop_stats(self._loops, self.loops)
 
     def _run_chunks(self, ctrl_c: "_CtrlC") -> None:
         t0, h, N = self.t0, self.h, self.N
@@ -178,6 +184,9 @@ class CompiledMaster(Master):
             self.n, self.t = n, t0 + n * h
             if status == codegen.NONFINITE:
                 self._raise_nonfinite(self.t)
+            if status == codegen.LOOPFAIL:
+                raise loop_failure(plan.loops[which], self._loops[which], t,
+                                   self.loops.tolerance)
             err, self._service.error = self._service.error, None
             if err is None:
                 raise SolverError(f"the compiled loop stopped at t = {t:.6g} s (status "

@@ -97,11 +97,14 @@ class Program:
     group_of: dict = field(default_factory=dict)     # slot -> group index
     tables: dict = field(default_factory=dict)
     vis_base: dict = field(default_factory=dict)     # phase -> its first row in VIS
+    #: phase -> [(loop k, first run, end run)]: the runs each algebraic loop solves over
+    loop_runs: dict = field(default_factory=dict)
 
     @property
     def structure(self) -> tuple:
         """What the generated code depends on (for tests and messages)."""
-        return tuple((g.key, g.sampled) for g in self.groups)
+        return tuple((g.key, g.sampled) for g in self.groups), tuple(
+            sorted(self.loop_runs.items()))
 
 
 def _kernel_identity(fn):
@@ -218,23 +221,41 @@ def build(plan, zn: dict | None = None) -> Program:
         g.members.append(i)
         slot_group[i] = g.index
         rows[i], keys[i] = row, key
-    runs = {}
+    runs, loop_runs = {}, {}
     for ph, slots in phases.items():
+        spans = _loop_spans(plan, ph)
+        cuts = {p for _, a, b in spans for p in (a, b)}
         rs = []
         for pos, i in enumerate(slots):
             g = slot_group[i]
             if PHASE_METHOD[ph] not in groups[g].calls:
                 continue
-            if rs and rs[-1][0] == g and rs[-1][2] == pos:
+            if rs and rs[-1][0] == g and rs[-1][2] == pos and pos not in cuts:
                 rs[-1][2] = pos + 1
             else:
                 rs.append([g, pos, pos + 1])
         runs[ph] = [tuple(r) for r in rs]
+        if spans:
+            loop_runs[ph] = [(k, sum(r[1] < a for r in rs), sum(r[1] < b for r in rs))
+                             for k, a, b in spans]
     prog = Program(groups, classes, phases, runs, {}, keys, ext,
                    [index[id(s)] for s in events], [index[id(s)] for s in plan.slots
-                                                    if id(s) in zc_ids], slot_group)
+                                                    if id(s) in zc_ids], slot_group,
+                   loop_runs=loop_runs)
     _tables(prog, rows)
     return prog
+
+
+def _loop_spans(plan, phase: str) -> list:
+    """[(k, first, end)]: algebraic loop k's visits as positions in ``phase``'s visits (the
+    outputs at a grid point and in a stage; a loop's blocks are all continuous)."""
+    if phase not in ("grid", "stage") or not plan.loops:
+        return []
+    visits = list(range(len(step.output_visits(plan))))
+    if phase == "stage":
+        visits = [v for v, s in enumerate(step.output_visits(plan)) if not s.sampled]
+    return [(k, sum(v < lp.start for v in visits), sum(v < lp.stop for v in visits))
+            for k, lp in enumerate(plan.loops)]
 
 
 def encode_slot(i: int, s, calls: dict, classes: dict, zn, ext_base: int):

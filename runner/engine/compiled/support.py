@@ -48,6 +48,11 @@ def plan_obstacle(plan, solver: str, views: list[np.ndarray] = ()) -> str | None
     if plan.slots and not any(has_kernels(s.blk) for s in plan.slots):
         names = ", ".join(f"{s.name!r} ({s.blk.type_name})" for s in plan.slots[:3])
         return f"no block has a compiled kernel ({names}{', ...' if len(plan.slots) > 3 else ''})"
+    for lp in plan.loops:
+        sampled = [s.name for s in plan.visits[lp.start:lp.stop] if s.sampled]
+        if sampled:
+            return f"{lp.name} has sampled blocks ({', '.join(dict.fromkeys(sampled))}), " \
+                   "solved by the interpreted master"
     for v in views:
         if value_offset(plan.values, v) is None:
             return "a logged signal or metric is not in the signal buffer"
