@@ -1,7 +1,7 @@
 """Benchmark: the interpreted and the compiled backend against a fused numba loop of the same
 equations (bench/fused_numba.py), all in this process, plus cold compile and warm start.
 
-    python bench/bench_backends.py [--repeat 5] [--only pd_robot,ch4] [--sweep]
+    python bench/bench_backends.py [--repeat 5] [--only pd_robot,ch4] [--fmu] [--sweep]
 
 Per diagram: the marginal microseconds per step, (T(2n) - T(n)) / n from runs of n and 2n
 steps (so building, loading and compiling drop out), best of ``--repeat``, with the diagram's
@@ -9,6 +9,10 @@ full log kept in memory (``out_dir=None``) and its metrics; then the ratios. Col
 warm start are the compiled backend's ``prepare_s`` (code generation, cache check, numba
 compile or load) of ``fmuloop run --backend compiled`` in a fresh process, first with an empty
 cache folder, then again. A diagram without a fused loop here shows ``-`` for it.
+
+``--fmu``: pd_robot and Chapter 4 with the two-link robot FMU as the plant (model exchange
+and co-simulation), compiled, against the same diagram with the native plant compiled (the
+marginal us per step of each, the pair in turns), and the FMU diagram interpreted.
 
 ``--sweep``: the wall time of ``fmuloop sweep diagrams/ch4_observer.yaml
 diagrams/ch4_snr_sweep.yaml`` (12 runs of 10 s) end to end, interpreted, compiled with an empty
@@ -49,6 +53,21 @@ CASES = {
     "ch4": (ROOT / "diagrams" / "ch4_observer.yaml", 1000, 4000,
             lambda T: fused_numba.ch4(stop_time=T)),
 }
+#: the robot FMU variants: (diagram, overrides, steps n compiled, the native case they equal,
+#: overrides of both: the FMU's ports are q and dq, the native pd_robot's plant logs x)
+_FMU = ROOT / "build" / "fmus" / "two_link_robot.fmu"
+_ON_PD = ["blocks.plant.type=fmu", f"blocks.plant.path={_FMU}", "blocks.plant.params={}",
+          "blocks.plant.inputs={u: [tau1, tau2]}",
+          "blocks.plant.outputs={q: [q1, q2], dq: [dq1, dq2]}",
+          "blocks.plant.start={fs1: 8.45, fs2: 2.35}"]
+FMU_CASES = {
+    f"{name}_{kind}": (path, ov + [f"blocks.plant.kind={kind}"], n, native, both)
+    for kind in ("me", "cs")
+    for name, path, ov, n, native, both in (
+        ("pd_robot", ROOT / "diagrams" / "pd_robot.yaml", _ON_PD, 200000, "pd_robot",
+         ["log=[plant.q]", "metrics={}"]),
+        ("ch4", ROOT / "diagrams" / "ch4_observer_fmu.yaml", [f"blocks.plant.path={_FMU}"],
+         20000, "ch4", []))}
 SWEEP = (ROOT / "diagrams" / "ch4_observer.yaml", ROOT / "diagrams" / "ch4_snr_sweep.yaml")
 
 
@@ -64,10 +83,11 @@ def marginal_us(run, n: int, h: float, repeat: int) -> float:
     return 1e6 * (t2 - t1) / n
 
 
-def engine(path: Path, backend: str):
+def engine(path: Path, backend: str, overrides=()):
     def run(stop_time: float):
         d = load_diagram(path, overrides=[f"simulation.backend={backend}", "plots=[]",
-                                          f"simulation.stop_time={stop_time:.9g}"])
+                                          f"simulation.stop_time={stop_time:.9g}",
+                                          *overrides])
         res = run_diagram(d, out_dir=None, plots=False)
         if res.backend.get("backend") != backend:
             raise SystemExit(f"{path.name}: expected the {backend} backend, got {res.backend}")
@@ -128,10 +148,35 @@ def sweep_times(workers: int, rounds: int) -> list[tuple[float, float, float]]:
     return out
 
 
+def fmu_table(repeat: int) -> None:
+    """The robot FMU as the plant, compiled, against the same diagram with the native plant
+    compiled: marginal us per step, each pair in turns in this process."""
+    if not _FMU.exists():
+        from fmuloop.fmus.build import build
+        build("two_link_robot", out=_FMU.parent, fmi_version="2")
+    print(f"\n{'diagram':12s} {'FMU comp':>10s} {'native comp':>12s} {'FMU/native':>11s} "
+          f"{'FMU interp':>11s}   (marginal us/step, best of {repeat})")
+    for name, (path, ov, n, native, both) in FMU_CASES.items():
+        npath = CASES[native][0]
+        h = load_diagram(npath).spec.simulation.step
+        fc, nc = engine(path, "compiled", both + ov), engine(npath, "compiled", both)
+        fc(n * h)
+        nc(n * h)
+        uf = un = math.inf
+        for _ in range(repeat):              # in turns: a slow spell hits both
+            uf = min(uf, marginal_us(fc, n, h, 1))
+            un = min(un, marginal_us(nc, n, h, 1))
+        ui = marginal_us(engine(path, "interpreted", both + ov), max(500, n // 20), h, 2)
+        print(f"{name:12s} {uf:10.3f} {un:12.3f} {uf / un:11.2f} {ui:11.2f}", flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--only", default=",".join(CASES), help="diagrams, comma-separated")
+    ap.add_argument("--fmu", action="store_true",
+                    help="also the pd_robot and ch4 diagrams with the robot FMU (ME and CS), "
+                         "compiled, against the native plant compiled")
     ap.add_argument("--sweep", action="store_true", help="also time the ch4 SNR sweep")
     ap.add_argument("--workers", type=int, default=2, help="sweep worker processes")
     ap.add_argument("--sweep-rounds", type=int, default=3,
@@ -140,7 +185,7 @@ def main(argv=None) -> None:
     print(f"{'diagram':12s} {'interpreted':>12s} {'compiled':>10s} {'fused numba':>12s} "
           f"{'interp/comp':>12s} {'comp/fused':>11s} {'cold s':>8s} {'warm s':>8s}"
           f"   (marginal us/step, best of {args.repeat})")
-    for name in args.only.split(","):
+    for name in filter(None, args.only.split(",")):
         path, n_int, n_comp, fused = CASES[name]
         h = load_diagram(path).spec.simulation.step
         cold, warm = start_times(path)
@@ -155,6 +200,8 @@ def main(argv=None) -> None:
         else:
             tail = f"{'-':>12s} {ui / uc:12.1f} {'-':>11s}"
         print(f"{name:12s} {ui:12.2f} {uc:10.3f} {tail} {cold:8.2f} {warm:8.2f}", flush=True)
+    if args.fmu:
+        fmu_table(args.repeat)
     if args.sweep:
         rounds = sweep_times(args.workers, args.sweep_rounds)
         for k, (si, sc, sw) in enumerate(rounds):

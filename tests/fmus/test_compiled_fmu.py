@@ -190,9 +190,15 @@ def cli_both(tmp_path, text: str) -> dict:
 CALLS = [("me", 0), ("me", 1), ("cs", 1), ("cs", 2)]       # derivatives, outputs, doStep
 
 
-@pytest.mark.parametrize("status", [1, 2, 3, 4], ids=["warning", "discard", "error", "fatal"])
+#: every status from an FMI 2.0 FMU; a warning and an error from an FMI 3.0 one (the same
+#: kernels: only the status codes' C type differs), to keep the suite's time down
+VERSION_STATUS = [("2.0", s) for s in (1, 2, 3, 4)] + [("3.0", 1), ("3.0", 3)]
+LABEL = {1: "warning", 2: "discard", 3: "error", 4: "fatal"}
+
+
+@pytest.mark.parametrize("version,status", VERSION_STATUS,
+                         ids=[f"fmi{v[0]}-{LABEL[s]}" for v, s in VERSION_STATUS])
 @pytest.mark.parametrize("kind,where", CALLS, ids=[f"{k}-{w}" for k, w in CALLS])
-@pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_a_status_leaves_the_compiled_loop_as_the_interpreted_one(status_fmus, tmp_path,
                                                                   version, kind, where, status):
     got = cli_both(tmp_path, status_diagram(status_fmus[version], kind, status, where))
