@@ -15,8 +15,9 @@ has merged the parents' parameters by key and after the ``--set`` overrides, so
 file:line: an undefined ``$name`` (listing the defined ones), a cycle of parameters, a name that
 is not an identifier, and, inside ``blocks`` and ``simulation``, a ``$name`` within a longer
 string (write the expression into the parameter instead; elsewhere such strings, e.g. plot
-labels in TeX, are left alone), and parameters that expand to more than ``MAX_NODES`` values
-(the YAML limit of ``safe_yaml``: parameters multiplying each other are a "billion laughs").
+labels in TeX, are left alone), and parameters that expand to more values than the YAML limit
+of ``safe_yaml`` (``node_limit`` of the declared blocks: parameters multiplying each other are
+a "billion laughs").
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ import re
 from typing import Any
 
 from fmuloop.runner.frontend.loader import LineMap
-from fmuloop.runner.frontend.safe_yaml import MAX_NODES
+from fmuloop.runner.frontend.safe_yaml import node_limit
 
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 REF = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
@@ -51,12 +52,13 @@ def substitute_parameters(data: Any, lm: LineMap) -> None:
     resolved: dict[str, Any] = {}
     sizes: dict[str, int] = {}
     count = [0]
+    limit = node_limit(len(data["blocks"]) if isinstance(data.get("blocks"), dict) else 0)
 
     def grow(n: int, path: tuple) -> None:
         """Count the values the substitution makes (as safe_yaml counts aliases)."""
         count[0] += n
-        if count[0] > MAX_NODES:
-            raise lm.error(path, f"the $name parameters expand to more than {MAX_NODES} values "
+        if count[0] > limit:
+            raise lm.error(path, f"the $name parameters expand to more than {limit} values "
                                  "(parameters that multiply each other, a 'billion laughs')",
                            ".".join(map(str, path)))
 

@@ -6,8 +6,10 @@ that gives the source line of any path into the tree (``("blocks", "plant", "par
 
 Limits (each exceeded one is a ``DiagramError`` at its line): the document's size
 (:data:`MAX_CHARS`), its nesting depth (:data:`MAX_DEPTH`, also after expanding aliases), the
-number of alias uses (:data:`MAX_ALIASES`) and of nodes after expanding aliases and merge keys
-(:data:`MAX_NODES`, so a "billion laughs" of nested aliases stays small), the length of a
+number of alias uses (:data:`MAX_ALIASES`) and of nodes, written and after expanding aliases and
+merge keys (:data:`MAX_NODES` and :data:`PER_BLOCK` more for each block the document declares
+under ``blocks:``, ``node_limit``: a 1000-block diagram loads, a "billion laughs" of nested
+aliases stays small), the length of a
 number (:data:`MAX_NUMBER_CHARS`, so a 5000-digit integer is refused before it is converted).
 A node that contains itself (``&a [*a]``) is refused, as are NUL and other control characters
 in texts (tab and newline are allowed) and values that are not plain data (dates, binary, sets).
@@ -30,6 +32,7 @@ MAX_CHARS = 1_000_000        #: characters of one document (a diagram is a few t
 MAX_DEPTH = 64               #: nesting of mappings and lists (also through aliases)
 MAX_ALIASES = 1_000          #: alias uses ``*name`` in one document
 MAX_NODES = 10_000           #: values after expanding aliases and merge keys (a diagram: ~500)
+PER_BLOCK = 100              #: more values for each declared block (a block has 5 to 50)
 MAX_NUMBER_CHARS = 100       #: characters of one number (digits, sign, exponent)
 
 _INT, _FLOAT = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
@@ -85,12 +88,19 @@ def control_character(text: str) -> str | None:
     return None
 
 
+def node_limit(blocks: int) -> int:
+    """The values a document declaring ``blocks`` blocks may hold (written or expanded)."""
+    return MAX_NODES + PER_BLOCK * max(0, blocks)
+
+
 class _Limited(yaml.SafeLoader):
-    """The safe loader with a depth limit and an alias count while composing."""
+    """The safe loader with a depth limit, an alias count and a node count while composing
+    (``blocks``: the keys of the top-level ``blocks:`` mapping composed so far)."""
 
     def __init__(self, text: str, file: str | None):
         super().__init__(text)
         self.file, self.depth, self.aliases, self.nodes = file, 0, 0, 0
+        self.blocks, self._in_blocks = 0, False
 
     def _fail(self, msg: str):
         mark = self.peek_event().start_mark
@@ -103,17 +113,25 @@ class _Limited(yaml.SafeLoader):
                 self._fail(f"more than {MAX_ALIASES} aliases (*name); a diagram needs few")
             return super().compose_node(parent, index)
         self.nodes += 1
-        if self.nodes > MAX_NODES:
-            self._fail(f"more than {MAX_NODES} values; a diagram has a few hundred")
+        if self._in_blocks and self.depth == 2 and index is None:    # a block's name
+            self.blocks += 1
+        if self.nodes > node_limit(self.blocks):
+            self._fail(f"more than {node_limit(self.blocks)} values; a diagram has a few "
+                       f"hundred ({PER_BLOCK} per block)")
         if self.check_event(yaml.ScalarEvent):
             return super().compose_node(parent, index)
         self.depth += 1                       # a mapping or a list: one level deeper
+        top = self.depth == 2 and isinstance(index, yaml.ScalarNode) and \
+            index.value == "blocks" and self.check_event(yaml.MappingStartEvent)
+        self._in_blocks |= top
         try:
             if self.depth > MAX_DEPTH:
                 self._fail(f"nested more than {MAX_DEPTH} levels deep")
             return super().compose_node(parent, index)
         finally:
             self.depth -= 1
+            if top:
+                self._in_blocks = False
 
 
 class _Builder:
@@ -122,6 +140,7 @@ class _Builder:
 
     def __init__(self, loader: _Limited, lm: LineMap):
         self.loader, self.lm, self.count, self.active = loader, lm, 0, set()
+        self.limit = node_limit(loader.blocks)
 
     def error(self, node: yaml.Node, msg: str, path: tuple = ()) -> DiagramError:
         return DiagramError(msg, self.lm.file, node.start_mark.line + 1,
@@ -129,8 +148,8 @@ class _Builder:
 
     def build(self, node: yaml.Node, path: tuple) -> Any:
         self.count += 1
-        if self.count > MAX_NODES:
-            raise self.error(node, f"more than {MAX_NODES} values after expanding aliases "
+        if self.count > self.limit:
+            raise self.error(node, f"more than {self.limit} values after expanding aliases "
                                    "(nested aliases that multiply, a 'billion laughs')")
         if len(path) + 1 > MAX_DEPTH and not isinstance(node, yaml.ScalarNode):
             raise self.error(node, f"nested more than {MAX_DEPTH} levels deep (after expanding "

@@ -66,7 +66,7 @@ CASES = {
     "laughs_in_set_value": ("set", "[" + laughs().replace("\n", ", ").rstrip(", ") + "]",
                             "is refused: more than 10000 values"),
     "parameter_laughs": ("diagram", parameter_laughs(),
-                         "the $name parameters expand to more than 10000 values"),
+                         "the $name parameters expand to more than 10200 values"),   # 2 blocks
     "deep_flow": ("diagram", "a: " + "[" * 100_000 + "]" * 100_000 + "\n",
                   "nested more than 64 levels deep"),
     "deep_block": ("diagram", "".join(f"{'  ' * k}k{k}:\n" for k in range(200)) + "  " * 200

@@ -153,3 +153,27 @@ def test_dump_text_writes_the_bundled_diagrams_as_pyyaml_does():
     for name in ("ch3_identifier_rise", "ch4_observer", "ch5_ofb", "ch6_delay"):
         d = load_diagram(root / f"{name}.yaml")
         assert dump_text(d.data) == yaml.safe_dump(d.data, sort_keys=False), name
+
+
+def _chain(n: int) -> str:
+    """A diagram of ``n`` state_space blocks in a chain (about 20 values a block)."""
+    blocks = "".join(f"  b{k}: {{type: state_space, params: {{A: [[-1.0]], B: [[1.0]], "
+                     f"C: [[1.0]], D: [[0.0]]}}}}\n" for k in range(1, n + 1))
+    conns = "".join(f"  - b{k}.y -> b{k + 1}.u\n" for k in range(1, n))
+    return f"simulation: {{stop_time: 1}}\nblocks:\n{blocks}connections:\n{conns}"
+
+
+def test_the_value_limits_grow_with_the_blocks_a_document_declares():
+    """A 1000-block diagram (some 25000 values) loads; the same values without blocks, or a
+    billion laughs beside the 1000 blocks, are refused at the limit those blocks allow."""
+    text = _chain(1000)
+    data, lm = load_yaml(text, "chain.yaml")
+    assert len(data["blocks"]) == 1000 and lm.line(("blocks", "b1000", "params", "A")) == 1002
+    assert safe_yaml.node_limit(1000) == safe_yaml.MAX_NODES + 1000 * safe_yaml.PER_BLOCK
+    with pytest.raises(DiagramError, match=f"more than {safe_yaml.MAX_NODES} values"):
+        load_yaml("x: [" + "1, " * 30_000 + "1]\n", "flat.yaml")
+    lol = ["a0: &a0 [" + ", ".join(["lol"] * 9) + "]"]
+    lol += [f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 9) + "]" for k in range(1, 9)]
+    with pytest.raises(DiagramError, match=f"more than {safe_yaml.node_limit(1000)} values "
+                                           "after expanding aliases"):
+        load_yaml(text + "\n".join(lol) + "\n", "laughs.yaml")
