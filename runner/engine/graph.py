@@ -15,6 +15,8 @@ writes them as file:line.
 """
 from __future__ import annotations
 
+import heapq
+
 import math
 from dataclasses import dataclass, field
 
@@ -260,34 +262,89 @@ def schedule(blocks: dict[str, Block], deps, loops: list[AlgebraicLoop] = ()) ->
     some ready port. Returns block names, a name repeated for each extra visit."""
     names = list(blocks)
     loop_of = {n: lp for lp in loops for n in lp.ports}
-    done: set[tuple[str, str]] = set()
     left = {n: [p for p in blocks[n].out_ports if (n, p) not in loop_of] for n in names}
+    r = _Readiness(names, left, deps,
+                   [n for n in names if left[n] or not blocks[n].out_ports])   # sinks: once
     visits: list[str] = []
-    pending = [n for n in names if left[n] or not blocks[n].out_ports]   # sinks: one visit
     waiting = list(loops)
-    while pending or waiting:
-        ready = {n: [p for p in left[n] if all(d in done for d, _ in deps[(n, p)])]
-                 for n in pending}
-        pick = next((n for n in pending if len(ready[n]) == len(left[n])), None)
+    while r.pending or waiting:
+        pick = r.first_full()
         lp = None
         if pick is None:
             lp = next((lp for lp in waiting if all(
-                d in done or d in lp.ports for n in lp.ports for d, _ in deps[n])), None)
+                d in r.done or d in lp.ports for n in lp.ports for d, _ in deps[n])), None)
         if lp is not None:
             lp.start = len(visits)
             visits += _loop_visits(lp, deps)
             lp.stop = len(visits)
-            done.update(lp.ports)
+            for port in lp.ports:
+                r.mark_done(port)
             waiting.remove(lp)
             continue
         if pick is None:
-            pick = next(n for n in pending if ready[n])
+            pick = r.first_some()
         visits.append(pick)
-        done.update((pick, p) for p in ready[pick])
-        left[pick] = [p for p in left[pick] if p not in ready[pick]]
-        if not left[pick]:
-            pending.remove(pick)
+        r.visit(pick)
     return visits
+
+
+class _Readiness:
+    """``schedule``'s bookkeeping in time linear in the ports and wires: per port the drivers
+    not yet evaluated, per block its ready ports, and the pending blocks that are wholly or
+    partly ready in two heaps by diagram order (entries checked when taken)."""
+
+    def __init__(self, names: list[str], left: dict, deps, pending: list[str]):
+        self.left, self.order = left, {n: i for i, n in enumerate(names)}
+        self.done: set[tuple[str, str]] = set()
+        self.unmet: dict = {}
+        self.readers: dict = {}
+        self.nready = dict.fromkeys(names, 0)
+        for n in names:
+            for p in left[n]:
+                for d, _ in deps[(n, p)]:
+                    self.readers.setdefault(d, []).append((n, p))
+                self.unmet[(n, p)] = len(deps[(n, p)])
+                self.nready[n] += not deps[(n, p)]
+        self.pending = set(pending)
+        self.full = [(self.order[n], n) for n in names if n in self.pending and self._full(n)]
+        self.some = [(self.order[n], n) for n in names if n in self.pending and self.nready[n]]
+
+    def _full(self, n: str) -> bool:
+        return self.nready[n] == len(self.left[n])
+
+    def first_full(self) -> str | None:
+        """The first pending block (diagram order) whose remaining ports are all ready."""
+        while self.full and not (self.full[0][1] in self.pending and self._full(self.full[0][1])):
+            heapq.heappop(self.full)
+        return self.full[0][1] if self.full else None
+
+    def first_some(self) -> str:
+        """The first pending block with some ready port."""
+        while self.some and not (self.some[0][1] in self.pending and self.nready[self.some[0][1]]):
+            heapq.heappop(self.some)
+        if not self.some:
+            raise RuntimeError("schedule: no block has a ready port (an unfound loop)")
+        return self.some[0][1]
+
+    def mark_done(self, port) -> None:
+        self.done.add(port)
+        for n, p in self.readers.get(port, ()):
+            self.unmet[(n, p)] -= 1
+            if self.unmet[(n, p)] == 0:
+                self.nready[n] += 1
+                heapq.heappush(self.some, (self.order[n], n))
+                if self._full(n):
+                    heapq.heappush(self.full, (self.order[n], n))
+
+    def visit(self, n: str) -> None:
+        """Visit ``n``: its ready ports are evaluated."""
+        ready = [p for p in self.left[n] if self.unmet[(n, p)] == 0]
+        self.left[n] = [p for p in self.left[n] if self.unmet[(n, p)] != 0]
+        self.nready[n] = 0
+        if not self.left[n]:
+            self.pending.discard(n)
+        for p in ready:
+            self.mark_done((n, p))
 
 
 def _loop_visits(lp: AlgebraicLoop, deps) -> list[str]:

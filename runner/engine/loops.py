@@ -99,6 +99,7 @@ def strongly_connected(nodes: list[Node], succ: dict[Node, list[Node]]) -> list[
     index: dict[Node, int] = {}
     low: dict[Node, int] = {}
     on, stack, out = set(), [], []
+    order = {n: i for i, n in enumerate(nodes)}
     for root in nodes:
         if root in index:
             continue
@@ -129,7 +130,6 @@ def strongly_connected(nodes: list[Node], succ: dict[Node, list[Node]]) -> list[
                     comp.append(w)
                     if w == v:
                         break
-                order = {n: i for i, n in enumerate(nodes)}
                 out.append(sorted(comp, key=order.__getitem__))
     return out
 

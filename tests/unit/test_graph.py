@@ -7,6 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import numpy as np
+
 from fmuloop.runner.app.api import build, load_diagram
 from fmuloop.runner.frontend.ports import PortRef, parse_connection, parse_ref
 
@@ -88,3 +90,44 @@ def test_random_cycles_are_torn_and_name_their_ports(n, rnd):
     span = {s.name for s in plan.visits[lp.start:lp.stop]}
     assert span == set(lp.blocks)
     assert not {s.name for s in plan.visits[:lp.start] + plan.visits[lp.stop:]} & span
+
+
+def _quadratic_schedule(blocks, deps):
+    """The schedule as it was written first (every pending block re-checked at each visit):
+    the reference the linear one must equal, visit for visit."""
+    names = list(blocks)
+    done = set()
+    left = {n: list(blocks[n].out_ports) for n in names}
+    visits, pending = [], [n for n in names if left[n] or not blocks[n].out_ports]
+    while pending:
+        ready = {n: [p for p in left[n] if all(d in done for d, _ in deps[(n, p)])]
+                 for n in pending}
+        pick = next((n for n in pending if len(ready[n]) == len(left[n])), None) \
+            or next(n for n in pending if ready[n])
+        visits.append(pick)
+        done.update((pick, p) for p in ready[pick])
+        left[pick] = [p for p in left[pick] if p not in ready[pick]]
+        if not left[pick]:
+            pending.remove(pick)
+    return visits
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_linear_schedule_visits_as_the_quadratic_one(seed):
+    """Random loop-free port graphs (blocks of 0 to 3 output ports, each port reading random
+    earlier ports of a random port order, sinks among them): the same visits."""
+    from types import SimpleNamespace
+
+    from fmuloop.runner.engine.graph import schedule
+    rng = np.random.default_rng(seed)
+    nb = int(rng.integers(1, 30))
+    blocks = {f"b{i}": SimpleNamespace(out_ports=[f"y{j}" for j in range(rng.integers(0, 4))])
+              for i in range(nb)}
+    ports = [(n, p) for n, b in blocks.items() for p in b.out_ports]
+    rng.shuffle(ports)
+    deps = {}
+    for k, port in enumerate(ports):
+        m = int(rng.integers(0, min(k, 3) + 1))
+        deps[tuple(port)] = [(tuple(ports[j]), "u") for j in rng.choice(k, m, replace=False)] \
+            if m else []
+    assert schedule(blocks, deps) == _quadratic_schedule(blocks, deps)
