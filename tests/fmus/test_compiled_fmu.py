@@ -22,39 +22,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmuloop.runner.app.api import load_diagram, load_text, run_diagram
+from fmuloop.runner.app.api import load_diagram, load_text
 
 from ..cli.inproc import fmuloop
+from ..compiled.test_equivalence import assert_same
+from ..compiled.test_equivalence import run_both as both
 from .conftest import typed_fmus_module
 from .diagrams import robot_fmu_diagram
 
 ROOT = Path(__file__).resolve().parents[2]
 TOL = 1e-10
-
-
-def assert_same(a, c, tol=TOL):
-    """Every logged signal and metric of the two results agree (relative above 1)."""
-    assert np.array_equal(a.t, c.t)
-    assert a.signals.keys() == c.signals.keys()
-    for k in a.signals:
-        err = np.max(np.abs(a.signals[k] - c.signals[k]) / np.maximum(1, np.abs(a.signals[k])),
-                     initial=0.0)
-        assert err <= tol, f"{k}: {err:.3g}"
-    for k, v in a.metrics.items():
-        if v is None:
-            assert c.metrics[k] is None, k
-            continue
-        np.testing.assert_allclose(c.metrics[k], v, rtol=tol, atol=tol, err_msg=k)
-
-
-def both(load):
-    """(interpreted, compiled) results of ``load(overrides)``, nothing written."""
-    out = []
-    for backend in ("interpreted", "compiled"):
-        res = run_diagram(load([f"simulation.backend={backend}"]), out_dir=None, plots=False)
-        assert res.backend["backend"] == backend, res.backend
-        out.append(res)
-    return out
 
 
 # ---------------------------------------------------------------- the bundled studies

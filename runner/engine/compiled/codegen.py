@@ -60,8 +60,8 @@ EVENT_STEP, STEP_EVENT, PYTHON = -1, -2, -1
 #: the generated loop function's name (numba names its library after it,
 #: numba_internals.light_passes)
 FUNCTION = "chunk"
-_SIG = ("n, n_end, resume, t0, h, N, values, X, x0, K, DX, Z, ZN, TE, idx, buf, A, B, C, I, F, VIS, "
-        "RUN, PH, loops, ext, svc")
+_SIG = ("n, n_end, resume, t0, h, N, values, X, x0, K, DX, Z, ZN, TE, idx, buf, A, B, C, I, F, "
+        "VIS, RUN, PH, loops, ext, svc")
 #: the data arguments of ``chunk`` after ``N``, in order (loop.py passes them)
 ARGUMENTS = tuple(_SIG.split(", ")[6:])
 

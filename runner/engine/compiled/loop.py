@@ -8,9 +8,9 @@ with events (``_advance_with_events``, ``_handle_event``). The loop runs in chun
 steps (of CHUNK_SECONDS of wall time at most, CHUNK steps at most); after each chunk the logged
 rows go to the recorder and the metric samples to the metrics (``record_rows``), so memory
 stays flat, a progress bar moves, a supervising parent gets the rows as from the interpreted
-loop, and Ctrl-C (seen between chunks) leaves complete files. An exception in Python during a chunk ends it (FAILED) and is
-raised here, after the rows up to that step were handed on. If numba cannot compile the
-diagram, the run continues interpreted and says why.
+loop, and Ctrl-C (seen between chunks) leaves complete files. An exception in Python during a
+chunk ends it (FAILED) and is raised here, after the rows up to that step were handed on. If
+numba cannot compile the diagram, the run continues interpreted and says why.
 """
 from __future__ import annotations
 

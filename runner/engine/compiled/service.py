@@ -13,9 +13,10 @@ The generated loop (codegen.py) calls it in place, with the GIL taken by ctypes 
 
 It returns 0 to go on, 2 for a ``step_completed`` that asks for an event, 3 after an accept
 in Python replaced an array of a block whose arguments the loop decoded before it (the loop
-returns RESUME and is entered again after that accept), and 1 after an exception, which it keeps (``error``) for the master to raise once the loop has returned:
-an exception must not unwind through machine code. After Python ran, the rows of the block
-(layout.py: a replaced array has a new address) and the next event times are written again.
+returns RESUME and is entered again after that accept), and 1 after an exception, which it
+keeps (``error``) for the master to raise once the loop has returned: an exception must not
+unwind through machine code. After Python ran, the rows of the block (layout.py: a replaced
+array has a new address) and the next event times are written again.
 """
 from __future__ import annotations
 
