@@ -83,14 +83,15 @@ def marginal_us(run, n: int, h: float, repeat: int) -> float:
     return 1e6 * (t2 - t1) / n
 
 
-def engine(path: Path, backend: str, overrides=()):
+def engine(path: "Path | dict", backend: str, overrides=()):
     def run(stop_time: float):
         d = load_diagram(path, overrides=[f"simulation.backend={backend}", "plots=[]",
                                           f"simulation.stop_time={stop_time:.9g}",
                                           *overrides])
         res = run_diagram(d, out_dir=None, plots=False)
         if res.backend.get("backend") != backend:
-            raise SystemExit(f"{path.name}: expected the {backend} backend, got {res.backend}")
+            raise SystemExit(f"{getattr(path, 'name', 'diagram')}: expected the {backend} backend, "
+                             f"got {res.backend}")
     return run
 
 
@@ -168,6 +169,19 @@ def fmu_table(repeat: int) -> None:
             un = min(un, marginal_us(nc, n, h, 1))
         ui = marginal_us(engine(path, "interpreted", both + ov), max(500, n // 20), h, 2)
         print(f"{name:12s} {uf:10.3f} {un:12.3f} {uf / un:11.2f} {ui:11.2f}", flush=True)
+    for kind in ("me", "cs"):              # the floor: the FMU's calls and an almost empty loop
+        alone = {"simulation": {"stop_time": 1.0, "step": 1e-3, "solver": "rk4"},
+                 "blocks": {"src": {"type": "constant", "params": {"value": [1.0, 0.5]}},
+                            "plant": {"type": "fmu", "path": str(_FMU), "kind": kind,
+                                      "inputs": {"u": ["tau1", "tau2"]},
+                                      "outputs": {"q": ["q1", "q2"]},
+                                      "start": {"fs1": 8.45, "fs2": 2.35}}},
+                 "connections": ["src.y -> plant.u"], "log": []}
+        fa = engine(alone, "compiled")
+        fa(20000 * 1e-3)
+        ua = marginal_us(fa, 20000, 1e-3, repeat)
+        print(f"{'FMU alone ' + kind:12s} {ua:10.3f}   (constant -> robot FMU, compiled: the "
+              "FMI calls' floor)", flush=True)
 
 
 def main(argv=None) -> None:

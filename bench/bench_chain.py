@@ -6,15 +6,16 @@ The diagram: a sine into x_1' = -x_1 + u, then x_k' = -x_k + x_(k-1) (y = x), k 
 at 1 ms, the last block's output logged. Each N runs in a fresh process of its own, which
 reports:
 
-* ``load s``: the wall seconds from the YAML file to the plan (``load_diagram`` and the
-  plan's build, once), and whether the file loaded (the hostile-input limits of
+* ``load s``: the wall seconds of ``load_diagram`` on the YAML file (PyYAML, the schema),
+  once, and whether the file loaded (the hostile-input limits of
   ``runner/frontend/safe_yaml.py``; a refused file is then loaded from the same diagram as a
   dict, and the line says so);
 * ``cold s``: ``prepare_s`` of the first compiled run with an empty cache folder (code
   generation, cache check, numba compile);
 * ``interp us`` and ``comp us``: marginal microseconds per step, (T(2n) - T(n)) / n from runs
-  of n and 2n steps (the compiled ones loaded from the cache), best of ``--repeat``, the two
-  backends in turns in the one process;
+  of n and 2n steps (each diagram loaded once, the compiled code loaded from the cache; a run
+  builds the plan and runs the loop), best of ``--repeat``, the two backends in turns in the
+  one process;
 * ``peak MB``: the process's peak resident memory (``ru_maxrss``) after all of it.
 """
 from __future__ import annotations
@@ -72,10 +73,13 @@ def child(n: int, repeat: int, steps: tuple[int, int]) -> dict:
         loaded = time.perf_counter() - t0
 
         def runner(backend):
-            def go(stop):
-                res = run_diagram(load([f"simulation.backend={backend}",
-                                        f"simulation.stop_time={stop:.9g}"]),
-                                  out_dir=None, plots=False)
+            loaded: dict = {}
+
+            def go(stop):          # each diagram loaded once: a run times the plan and the loop
+                if stop not in loaded:
+                    loaded[stop] = load([f"simulation.backend={backend}",
+                                         f"simulation.stop_time={stop:.9g}"])
+                res = run_diagram(loaded[stop], out_dir=None, plots=False)
                 assert res.backend["backend"] == backend, res.backend
                 return res
             return go
@@ -86,6 +90,9 @@ def child(n: int, repeat: int, steps: tuple[int, int]) -> dict:
         cold = first.backend.get("prepare_s")
         best = {"interpreted": [math.inf, math.inf], "compiled": [math.inf, math.inf]}
         sizes = {"interpreted": steps[0], "compiled": steps[1]}
+        for name, go in (("interpreted", interp), ("compiled", comp)):
+            for k in (1, 2):
+                go(k * sizes[name] * STEP)             # loaded (and the code) before timing
         for _ in range(repeat):
             for name, go in (("interpreted", interp), ("compiled", comp)):
                 for j, k in enumerate((1, 2)):
@@ -107,8 +114,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.child is not None:
         n = a.child
-        # steps of the interpreted and the compiled runs: about 0.2 s and 0.1 s of work
-        steps = (max(20, 4000 // n), max(200, 200000 // n))
+        # steps of the interpreted and the compiled runs: about a second of work each (the
+        # plan's build, 1 s at N = 1000, is in both runs of a pair and drops out)
+        steps = (max(40, 40000 // n), max(2000, 2000000 // n))
         print(json.dumps(child(n, a.repeat, steps)))
         return 0
     print(f"{'N':>5s} {'load s':>7s} {'cold s':>7s} {'interp us':>10s} {'comp us':>9s} "
