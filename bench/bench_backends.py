@@ -178,8 +178,8 @@ def fmu_table(repeat: int) -> None:
                                       "start": {"fs1": 8.45, "fs2": 2.35}}},
                  "connections": ["src.y -> plant.u"], "log": []}
         fa = engine(alone, "compiled")
-        fa(20000 * 1e-3)
-        ua = marginal_us(fa, 20000, 1e-3, repeat)
+        fa(200000 * 1e-3)
+        ua = marginal_us(fa, 200000, 1e-3, repeat)
         print(f"{'FMU alone ' + kind:12s} {ua:10.3f}   (constant -> robot FMU, compiled: the "
               "FMI calls' floor)", flush=True)
 
