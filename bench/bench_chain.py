@@ -13,9 +13,9 @@ reports:
 * ``cold s``: ``prepare_s`` of the first compiled run with an empty cache folder (code
   generation, cache check, numba compile);
 * ``interp us`` and ``comp us``: marginal microseconds per step, (T(2n) - T(n)) / n from runs
-  of n and 2n steps (each diagram loaded once, the compiled code loaded from the cache; a run
-  builds the plan and runs the loop), best of ``--repeat``, the two backends in turns in the
-  one process;
+  of n and 2n steps, T the run's ``wall_time`` (blocks started, the loop) less the compiled
+  code's load (``prepare_s``), so the plan's build and the loading stay out (each diagram
+  loaded once), best of ``--repeat``, the two backends in turns in the one process;
 * ``peak MB``: the process's peak resident memory (``ru_maxrss``) after all of it.
 """
 from __future__ import annotations
@@ -96,9 +96,9 @@ def child(n: int, repeat: int, steps: tuple[int, int]) -> dict:
         for _ in range(repeat):
             for name, go in (("interpreted", interp), ("compiled", comp)):
                 for j, k in enumerate((1, 2)):
-                    t0 = time.perf_counter()
-                    go(k * sizes[name] * STEP)
-                    best[name][j] = min(best[name][j], time.perf_counter() - t0)
+                    res = go(k * sizes[name] * STEP)       # the run alone: start and loop
+                    took = res.wall_time - (res.backend.get("prepare_s") or 0.0)
+                    best[name][j] = min(best[name][j], took)
     us = {k: 1e6 * (b[1] - b[0]) / sizes[k] for k, b in best.items()}
     return {"n": n, "load_s": loaded, "refused": refused, "cold_s": cold,
             "cold_wall_s": cold_wall, "interp_us": us["interpreted"],
