@@ -1,5 +1,6 @@
-"""An FMU plant cannot run in compiled code (yet): the run falls back to the interpreted
-backend with one line naming the FMU block, and its numbers are those of the interpreted run."""
+"""An FMU plant runs in compiled code from the command line (issue 23; it used to fall back to
+the interpreted backend): no fallback note, run.json says compiled, and the metrics are those
+of the interpreted run to 1e-10."""
 from __future__ import annotations
 
 import json
@@ -7,10 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 PD = str(Path(__file__).resolve().parents[2] / "diagrams" / "pd_robot.yaml")
 
 
-def test_fmu_plant_falls_back_with_one_note(built_fmus, tmp_path):
+def test_fmu_plant_runs_compiled_from_the_cli(built_fmus, tmp_path):
     plant = (f"blocks.plant={{type: fmu, path: {built_fmus['two_link_robot']}, kind: me, "
              "inputs: {u: [tau1, tau2]}, outputs: {q: [q1, q2], dq: [dq1, dq2], "
              "x: [q1, q2, dq1, dq2]}}")
@@ -22,8 +25,15 @@ def test_fmu_plant_falls_back_with_one_note(built_fmus, tmp_path):
                             "--set", "simulation.stop_time=0.2"],
                            capture_output=True, text=True, timeout=300)
         assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
-        runs[backend] = (p.stderr, json.loads((out / "metrics.json").read_text()))
-    notes = [ln for ln in runs["compiled"][0].splitlines() if "backend" in ln]
-    assert notes == ["fmuloop: note: backend compiled: block 'plant' (fmu) has no compiled "
-                     "kernel; running interpreted"]
-    assert runs["compiled"][1] == runs["interpreted"][1]
+        runs[backend] = (p.stderr, json.loads((out / "metrics.json").read_text()),
+                         json.loads((out / "run.json").read_text())["backend"])
+    err, metrics, info = runs["compiled"]
+    assert not [ln for ln in err.splitlines() if "backend" in ln], err
+    assert info["backend"] == "compiled" and "python" not in info, info
+    ref = runs["interpreted"][1]
+    assert metrics.keys() == ref.keys()
+    for k, v in ref.items():
+        if v is None:                        # a window past the end of the shortened run
+            assert metrics[k] is None, k
+        else:
+            np.testing.assert_allclose(metrics[k], v, rtol=1e-10, atol=1e-10, err_msg=k)
