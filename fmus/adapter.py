@@ -44,7 +44,7 @@ from fmuloop.errors import FMUError, TerminationRequested
 
 from .description import binary_platforms, check_supported, kinds_offered, read_description
 from .fmi_types import TypedValues, start_value
-from .sources import compiled_library, source_files
+from .sources import compiled_library, missing_sources, source_files
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 KINDS = ("me", "cs")
@@ -175,10 +175,15 @@ class FMUInstance:
         have = binary_platforms(self.path, self.model_identifier)
         built = None
         if plat not in have:
-            if not source_files(self.md, self.model_identifier):
+            files = source_files(self.md, self.model_identifier)
+            missing = missing_sources(self.path, files)
+            if not files or missing:
+                why = (f"lists C sources the archive does not hold ("
+                       f"{', '.join('sources/' + f for f in missing)})" if files else
+                       "has no C sources to build one")
                 raise self.error(f"has no binary for this platform ({plat}: expected binaries/"
-                                 f"{plat}/{lib.name}) and no C sources to build one; it has "
-                                 f"binaries for: {', '.join(have) or 'none'}")
+                                 f"{plat}/{lib.name}) and {why}; it has binaries for: "
+                                 f"{', '.join(have) or 'none'}")
             built = compiled_library(self.path, self.md, self.model_identifier, plat, self.name)
         try:   # every file but the other platforms' binaries
             extract(str(self.path), self.unzip_dir, include=lambda n: not n.startswith(

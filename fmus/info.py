@@ -23,7 +23,7 @@ from .adapter import resolve_kind
 from .description import (binary_platforms, description_problems, kinds_offered, read_description,
                           settable_before_init, state_names, validation_warning, variable_unit)
 from .fmi_types import PORT_TYPES, TYPES, enum_items
-from .sources import source_files
+from .sources import missing_sources, source_files
 from .yaml_text import yaml_text
 
 
@@ -93,7 +93,11 @@ def describe(path: str | os.PathLike, validate: bool = True) -> str:
     plats = sorted({pl for i in set(ids.values()) for pl in binary_platforms(p, i)})
     lines.append("  binaries    : " + (", ".join(plats) or "none"))
     files = source_files(md)
-    if files:
+    missing = missing_sources(p, files)
+    if files and missing:
+        lines.append(f"  sources     : {len(files)} C file(s) listed, {len(missing)} not in the "
+                     f"archive ({', '.join(missing)}): nothing to compile")
+    elif files:
         lines.append(f"  sources     : {len(files)} C file(s) (compiled with this machine's C "
                      "compiler when no binary fits)")
     if md.generationTool:

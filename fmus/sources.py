@@ -39,6 +39,14 @@ def source_files(md, model_identifier: str | None = None) -> list[str]:
     return []
 
 
+def missing_sources(path: str | os.PathLike, files: list[str]) -> list[str]:
+    """Those of ``files`` (``source_files``) that the archive does not hold under ``sources/``:
+    binary exports often keep a ``<SourceFiles>`` list without shipping the files."""
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+    return [f for f in files if f"sources/{f.lstrip('/')}" not in names]
+
+
 def _key(path: Path, platform: str) -> str:
     import fmpy
     h = hashlib.sha256()
@@ -85,6 +93,10 @@ def compiled_library(path: str | os.PathLike, md, model_identifier: str, platfor
     files = source_files(md, model_identifier)
     if not files:
         raise FMUError(name, f"{p.name}: ships no C sources for {model_identifier}")
+    missing = missing_sources(p, files)
+    if missing:
+        raise FMUError(name, f"{p.name}: its model description lists C sources that the "
+                             f"archive does not hold: {', '.join('sources/' + f for f in missing)}")
     root = cache_root() / "fmu-binaries"
     entry = root / _key(p, platform)
     lib = entry / (model_identifier + sharedLibraryExtension)

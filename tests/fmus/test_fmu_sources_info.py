@@ -140,6 +140,33 @@ def test_sources_that_do_not_compile_are_one_error(exporter_fmus, tmp_path, caps
     assert "broken on purpose" in err
 
 
+@pytest.mark.parametrize("stem", ["counter_src", "counter_src_fmi3"])
+def test_sources_listed_but_not_shipped_are_refused_with_the_platforms(
+        exporter_fmus, tmp_path, capsys, stem):
+    """Binary exports often keep the model description's ``<SourceFiles>`` (or a
+    buildDescription.xml) without shipping ``sources/``: with no binary for this platform the
+    FMU is refused with the platforms it has and the files it lacks (as fmpy refuses it), not
+    with CMake's error; ``fmu info`` says there is nothing to compile."""
+    from fmpy import simulate_fmu
+    from fmuloop.fmus.info import describe
+    src = exporter_fmus[stem]
+    other = "win64" if stem == "counter_src" else "x86_64-windows"
+    bad = tmp_path / f"{stem}_win.fmu"
+    with zipfile.ZipFile(src) as zi, zipfile.ZipFile(bad, "w") as zo:
+        for item in zi.infolist():     # FMI 3 keeps its buildDescription.xml, FMI 2 its list
+            if not item.filename.endswith((".c", ".h")):
+                zo.writestr(item, zi.read(item.filename))
+        zo.writestr(f"binaries/{other}/counter_src.dll", b"a library for another platform")
+    code, err = run_cli(tmp_path, COUNTER.format(path=bad, kind="cs"), capsys, tmp_path / "o")
+    assert code == 1 and "Traceback" not in err and "CMake" not in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert "has no binary for this platform" in err and "sources/counter.c" in err
+    assert f"it has binaries for: {other}" in err
+    assert "not in the archive (counter.c, harness_core.c" in describe(bad)
+    with pytest.raises(Exception, match="cannot be simulated on the current platform"):
+        simulate_fmu(str(bad))
+
+
 # ---------------------------------------------------------------- fmu info of every FMU
 def _block(text: str) -> str:
     return text.split("drive the FMU):\n", 1)[1]
