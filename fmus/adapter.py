@@ -169,6 +169,10 @@ class FMUInstance:
 
     def _open(self) -> None:
         from fmpy import extract, sharedLibraryExtension
+        if not self.md.guid:    # fmpy would fail inside instantiate on None
+            raise self.error(f"its modelDescription.xml has no "
+                             f"{'guid' if self.fmi_version == '2.0' else 'instantiationToken'}, "
+                             "which instantiation hands to the FMU")
         plat = self._platform()
         self.unzip_dir = tempfile.mkdtemp(prefix="fmuloop_")
         lib = Path(self.unzip_dir, "binaries", plat, self.model_identifier + sharedLibraryExtension)

@@ -58,8 +58,15 @@ def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool 
     try:
         md = _read(p, validate)
     except _validation_error() as err:
+        if validate:
+            raise FMUError(name, f"{p.name}: modelDescription.xml breaks {len(err.problems)} "
+                                 f"rule(s) that fmpy checks: {_joined(err.problems)}; "
+                                 f"{OVERRIDE}") from err
         raise FMUError(name, f"{p.name}: modelDescription.xml breaks {len(err.problems)} rule(s) "
-                             f"that fmpy checks: {_joined(err.problems)}; {OVERRIDE}") from err
+                             f"that fmpy checks even with validate: false, so it cannot be "
+                             f"read: {_joined(err.problems)}") from err
+    except (IndexError, KeyError, TypeError, AttributeError, ValueError) as err:
+        raise FMUError(name, _unreadable(p, err, validate)) from err
     except Exception as err:  # fmpy raises bare Exception / lxml errors
         raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
                              f"{' '.join(str(err).split())}") from err
@@ -67,6 +74,19 @@ def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool 
         raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
                              "FMI 2.0 and 3.0")
     return md
+
+
+def _unreadable(p: Path, err: Exception, validate: bool) -> str:
+    """The refusal of a model description fmpy fails on with a bare Python error: the
+    references that point nowhere (``md_references``), else the rules its validation finds."""
+    from .md_references import dangling_references
+    with zipfile.ZipFile(p) as zf:
+        found = dangling_references(zf.read("modelDescription.xml"))
+    if not found and not validate:
+        found = description_problems(p)
+    said = " ".join(f"{type(err).__name__}: {err}".split())
+    return (f"{p.name}: fmpy cannot read its modelDescription.xml ({said})"
+            + (f": {_joined(found)}" if found else ""))
 
 
 def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str]:
