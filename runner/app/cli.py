@@ -262,8 +262,9 @@ def _fmu(a) -> int:
         print(describe(a.file, validate=a.validate))
         return 0
     from fmuloop.fmus.build import build, build_pythonfmu
-    if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):
-        paths = [build_pythonfmu(a.out)]
+    if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):   # e.g. crashing_robot_pythonfmu
+        model = "two_link_robot" if a.name == "pythonfmu" else a.name.removesuffix("_pythonfmu")
+        paths = [build_pythonfmu(a.out, model)]
     else:
         paths = build(a.name, a.out, fmi_version=a.fmi)
     for p in paths:

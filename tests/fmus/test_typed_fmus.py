@@ -420,6 +420,22 @@ def test_fmu_build_o_writes_the_named_file(tmp_path, capsys):
         "two_link_robot builds FMI 2.0 and 3.0; add --fmi 2 or --fmi 3, or give -o a folder\n")
 
 
+def test_fmu_build_of_a_named_pythonfmu_model_builds_that_model(tmp_path, capsys):
+    """`fmu build crashing_robot_pythonfmu` (as the FMU page says) builds the crashing robot,
+    not the plain one; an unknown *_pythonfmu name is one error listing the known ones."""
+    pytest.importorskip("pythonfmu")
+    target = tmp_path / "crash.fmu"
+    assert main(["fmu", "build", "crashing_robot_pythonfmu", "-o", str(target)]) == 0
+    assert capsys.readouterr().out == f"built {target}\n"
+    with zipfile.ZipFile(target) as zf:
+        md = zf.read("modelDescription.xml").decode()
+    assert 'name="crash_time"' in md and 'name="crash_mode"' in md
+    assert main(["fmu", "build", "robot_pythonfmu", "-o", str(tmp_path)]) == 1
+    assert capsys.readouterr().err == (
+        "fmuloop: error: FMU 'robot_pythonfmu': unknown PythonFMU model; known: "
+        "two_link_robot_pythonfmu, crashing_robot_pythonfmu\n")
+
+
 @pytest.mark.parametrize("kind", ["me", "cs"])
 def test_validate_runs_the_initialization_and_refuses_a_bad_input_at_t0(test_fmus, tmp_path,
                                                                        capsys, kind):
