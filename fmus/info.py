@@ -3,7 +3,9 @@
 The listing gives every input, output, parameter and state with its FMI type (an enumeration
 with its items), unit, start value, value reference and variability. The YAML block at the end
 runs as it is once pasted under ``blocks:`` (absolute path; every numeric output on one port
-``y``); its ``inputs`` lines are commented out because unwired inputs are refused: uncomment
+``y``; the start values of the parameters, at most ``MAX_LISTED_STARTS`` values, so that the
+block of an FMU with thousands of parameters still loads); its ``inputs`` lines are commented
+out because unwired inputs are refused: uncomment
 them and wire the ports. Continuous and discrete inputs go to separate ports (``u``, ``d``), as
 a model-exchange FMU requires. The block is emitted by a YAML emitter (``yaml_text``), so every
 name is quoted where YAML needs it (``p_Crane.e[1]``, ``der(x)``, ``x y``, ``yes``, ...); an FMU
@@ -171,17 +173,43 @@ def _snippet(p: Path, md, groups, kinds, problems) -> str:
         out += ["    # " + ln[4:] for ln in _indented(
             {"inputs": {k: [v.name for v in vs] for k, vs in in_ports.items()}}, 4)]
     if outs:
-        out.append(f"    # y: {_types(outs)}")
-        out += _indented({"outputs": {"y": [v.name for v in outs]}}, 4)
+        listed = _within(outs, MAX_LISTED_OUTPUTS)
+        out.append(f"    # y: {_types(listed)}")
+        if len(listed) < len(outs):
+            out.append(f"    # ({len(outs) - len(listed)} more outputs, listed above: map them "
+                       "to ports as you need them)")
+        out += _indented({"outputs": {"y": [v.name for v in listed]}}, 4)
     params = [v for v in groups["parameters"] if settable_before_init(v) and v.start is not None
               and v.causality != "structuralParameter"]
-    if params:
-        out += _indented({"start": {v.name: _start_value(v, version) for v in params}}, 4)
+    shown = _within(params, MAX_LISTED_STARTS)
+    if len(shown) < len(params):
+        out.append(f"    # ({len(params) - len(shown)} more parameters, listed above, keep their "
+                   "start values unless you add them here)")
+    if shown:
+        out += _indented({"start": {v.name: _start_value(v, version) for v in shown}}, 4)
     if "cs" in kinds:
         step = md.defaultExperiment.stepSize if md.defaultExperiment is not None else None
         out.append(f"    # step: {float(step) if step else 1.0e-3!r}   # kind cs only; default "
                    "simulation.step")
     return "\n".join(out)
+
+
+#: how many values the block lists at most (an FMU from a Modelica tool may have thousands of
+#: parameters; a diagram file takes a few thousand values, safe_yaml.MAX_NODES): the others are
+#: in the listing above the block and keep their start values
+MAX_LISTED_STARTS = 100
+MAX_LISTED_OUTPUTS = 1000
+
+
+def _within(vs, budget: int) -> list:
+    """The first of ``vs`` whose values (array elements counted) fit in ``budget``."""
+    out, n = [], 0
+    for v in vs:
+        n += int(np.prod(v.shape)) if v.shape else 1
+        if n > budget:
+            break
+        out.append(v)
+    return out
 
 
 def _indented(data: dict, n: int) -> list[str]:

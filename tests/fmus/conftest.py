@@ -61,6 +61,15 @@ def ssp_kit():
     return ssp_systems()
 
 
+@pytest.fixture(scope="session")
+def fmu_kits():
+    """``typed_fmus.py`` and ``exporter_fmus.py`` as modules (``.typed``, ``.exporter``), for
+    tests that build an FMU of their own."""
+    from types import SimpleNamespace
+    return SimpleNamespace(typed=typed_fmus_module(),
+                           exporter=_load("fmuloop_tests_exporter_fmus", "exporter_fmus.py"))
+
+
 def _load(name: str, filename: str):
     import importlib.util
     import sys

@@ -82,6 +82,15 @@ PARAMS_ONLY = {"name": "params_only", "source": "params_only.c", "naming": "flat
 SCHEDULED = {"name": "scheduled", "source": "params_only.c", "interfaces": ("se",),
              "variables": [_io("y", "Float64", "output", "continuous", depends=[])]}
 
+#: Modelica tools (Dymola, OpenModelica) export every parameter of the model: thousands of
+#: them, with record names; the counter model of typed_fmus underneath (built by the test)
+def dymola_sized(counter: dict, n: int = 6000) -> dict:
+    src = {k: v for k, v in counter.items() if k != "extra_binaries"}
+    return {**src, "name": "counter_big", "variables": src["variables"] + [
+        _io(f"body{i // 10}.p[{i % 10 + 1}]", "Float64", "parameter", "fixed", start=0.5 * i)
+        for i in range(n)]}
+
+
 SPECS = ((CRANE, ("2.0",)), (NAMES, ("2.0", "3.0")), (STAIR, ("2.0", "3.0")),
          (FMIKIT, ("2.0",)), (FIXED, ("2.0", "3.0")), (TOLERANCE, ("2.0", "3.0")),
          (PARAMS_ONLY, ("2.0",)), (SCHEDULED, ("3.0",)))

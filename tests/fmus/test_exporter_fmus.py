@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+import yaml
 
 from fmuloop.runner.app.cli import main
 
@@ -93,6 +94,29 @@ def test_start_value_set_after_setup_experiment_reaches_a_20sim_like_fmu(exporte
     assert np.all(ref["mt0"] == 69.0)
     compare(ref, ["mt0", "x"], y, f"crane_20sim {kind} (start after setupExperiment)")
     assert y[-1, 1] == pytest.approx(69 * (1 - math.exp(-2.0)), rel=2e-3)   # Euler at 1 ms
+
+
+# ---------------------------------------------------------------- thousands of parameters
+def test_the_info_block_of_an_fmu_with_thousands_of_parameters_loads_and_runs(fmu_kits, tmp_path,
+                                                                            capsys):
+    """A Modelica-sized FMU (6000 parameters): the block lists the first start values and says
+    how many more there are (all are in the listing), so it stays within what a diagram file
+    may hold; pasted as it is it validates and runs, equal to fmpy."""
+    from fmuloop.fmus.info import MAX_LISTED_STARTS, describe
+    spec = fmu_kits.exporter.dymola_sized(fmu_kits.typed.COUNTER)
+    path = fmu_kits.typed.build_test_fmu(spec, "2.0", tmp_path)
+    text = describe(path)
+    assert "body599.p[10] : Real = 2999.5" in text                     # the listing has all
+    block = text.split("drive the FMU):\n", 1)[1]
+    body = yaml.safe_load(block)["counter_big"]
+    assert len(body["start"]) == MAX_LISTED_STARTS
+    assert f"# ({6003 - MAX_LISTED_STARTS} more parameters, listed above, keep" in block
+    code, _, err, out = run_cli(tmp_path, "simulation: {stop_time: 0.35, step: 1.0e-3, solver: "
+                                "euler, format: npz}\nblocks:\n" + block + "log: [counter_big.y]\n",
+                                capsys)
+    assert code == 0, err
+    ref = fmpy_run(path, "me", 0.35, ["count", "x"])
+    compare(ref, ["count", "x"], signals(out)["counter_big.y"], "counter_big me (6000 parameters)")
 
 
 # ---------------------------------------------------------------- names YAML must quote

@@ -209,7 +209,8 @@ def build_test_fmu(spec: dict, version: str, out: Path) -> Path:
         (work / "vars.h").write_text(_header(spec, V, token))
         lib = work / f"{spec['name']}{suffix}"
         if "se" not in spec.get("interfaces", ()):
-            cmd = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-Werror",
+            opt = "-O0" if len(V) > 1000 else "-O1"    # gcc -O1 takes seconds on 6000 starts
+            cmd = [cc, "-shared", "-fPIC", opt, "-std=c99", "-Wall", "-Wextra", "-Werror",
                    "-Wno-unused-parameter", "-D_POSIX_C_SOURCE=200809L", f"-I{work}",
                    f"-I{CSRC}", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
                    str(CSRC / spec["source"]), str(CSRC / "harness_core.c"), str(wrapper), "-o",
