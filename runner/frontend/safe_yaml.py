@@ -29,7 +29,9 @@ from fmuloop.errors import DiagramError
 MAX_CHARS = 1_000_000        #: characters of one document (a diagram is a few thousand)
 MAX_DEPTH = 64               #: nesting of mappings and lists (also through aliases)
 MAX_ALIASES = 1_000          #: alias uses ``*name`` in one document
-MAX_NODES = 10_000           #: values after expanding aliases and merge keys (a diagram: ~500)
+#: values after expanding aliases and merge keys: a hand-written diagram has ~500, the start
+#: values of an imported SSP system or of a Modelica FMU's parameters can be tens of thousands
+MAX_NODES = 100_000
 MAX_NUMBER_CHARS = 100       #: characters of one number (digits, sign, exponent)
 
 _INT, _FLOAT = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
@@ -104,7 +106,8 @@ class _Limited(yaml.SafeLoader):
             return super().compose_node(parent, index)
         self.nodes += 1
         if self.nodes > MAX_NODES:
-            self._fail(f"more than {MAX_NODES} values; a diagram has a few hundred")
+            self._fail(f"more than {MAX_NODES} values; a diagram has a few hundred, the start "
+                       "values of an imported system some thousands")
         if self.check_event(yaml.ScalarEvent):
             return super().compose_node(parent, index)
         self.depth += 1                       # a mapping or a list: one level deeper

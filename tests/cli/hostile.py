@@ -57,16 +57,16 @@ log: [g.y]
 
 #: name -> (what is fed: "diagram" | "sweep" | "set", the text, a substring of the error)
 CASES = {
-    "billion_laughs": ("diagram", laughs(), "more than 10000 values after expanding aliases"),
-    "billion_laughs_wide": ("diagram", laughs(30, 6), "more than 10000 values"),
-    "mapping_laughs": ("diagram", mapping_laughs(), "more than 10000 values"),
-    "merge_laughs": ("diagram", merge_laughs(), "more than 10000 values"),
+    "billion_laughs": ("diagram", laughs(), "more than 100000 values after expanding aliases"),
+    "billion_laughs_wide": ("diagram", laughs(30, 6), "more than 100000 values"),
+    "mapping_laughs": ("diagram", mapping_laughs(), "more than 100000 values"),
+    "merge_laughs": ("diagram", merge_laughs(), "more than 100000 values"),
     "laughs_in_sweep_file": ("sweep", laughs() + "grid: {simulation.seed: *a8}\n",
-                             "more than 10000 values"),
+                             "more than 100000 values"),
     "laughs_in_set_value": ("set", "[" + laughs().replace("\n", ", ").rstrip(", ") + "]",
-                            "is refused: more than 10000 values"),
+                            "is refused: more than 100000 values"),
     "parameter_laughs": ("diagram", parameter_laughs(),
-                         "the $name parameters expand to more than 10000 values"),
+                         "the $name parameters expand to more than 100000 values"),
     "deep_flow": ("diagram", "a: " + "[" * 100_000 + "]" * 100_000 + "\n",
                   "nested more than 64 levels deep"),
     "deep_block": ("diagram", "".join(f"{'  ' * k}k{k}:\n" for k in range(200)) + "  " * 200
@@ -98,7 +98,7 @@ CASES = {
                       "characters, more than 1000000"),
     "huge_file": ("diagram", DIAGRAM.replace("KVALUE", "2") + "#" * 5_000_000 + "\n",
                   "the file is larger than 4000000 bytes"),
-    "many_values": ("diagram", "x: [" + "1," * 490_000 + "1]\n", "more than 10000 values"),
+    "many_values": ("diagram", "x: [" + "1," * 490_000 + "1]\n", "more than 100000 values"),
     "long_texts": ("diagram", "x: [" + ", ".join(["a" * 9_000] * 110) + "]\n",
                    "simulation"),
     "date_value": ("diagram", DIAGRAM.replace("KVALUE", "2020-01-01"),

@@ -345,3 +345,29 @@ def test_no_validate_imports_an_fmu_that_breaks_fmpys_rules(exporter_fmus, ssp_k
     sig = run(diagram, tmp_path / "run")
     capsys.readouterr()
     assert np.all(sig["kit.y"] == 6.0)                  # y = gain u = 3 * 2 (fmikit_enum.c)
+
+
+def test_a_system_with_thousands_of_parameter_values_imports_and_runs(fmu_kits, ssp_kit, tmp_path,
+                                                                       capsys):
+    """A parameter set of 6000 values (a Modelica FMU's parameters, as a parameter database
+    exports them) becomes 6000 start values that the diagram loader takes (it refused more than
+    10000 YAML values); the run equals fmpy's simulate_fmu given the same start values."""
+    from fmpy import simulate_fmu
+    K = ssp_kit
+    fmu = fmu_kits.typed.build_test_fmu(fmu_kits.exporter.dymola_sized(fmu_kits.typed.COUNTER),
+                                        "2.0", tmp_path)
+    params = [(f"c.body{i // 10}.p[{i % 10 + 1}]", 1.0 + i) for i in range(6000)]
+    root = K.system("root", K.component("c", "counter_big", K.connectors(("x", "output"))),
+                    body=K.binding("resources/all.ssv"))
+    ssp = K.zip_ssp(tmp_path / "big.ssp", K.ssd(root), {"counter_big": fmu},
+                    {"resources/all.ssv": K.ssv_file(*params, ("c.x0", 0.25))})
+    diagram = tmp_path / "imp" / "big.yaml"
+    assert do_import(ssp, diagram, "--step", "0.001", capsys=capsys) == (0, "")
+    start = yaml.safe_load(diagram.read_text())["blocks"]["c"]["start"]
+    assert len(start) == 6001 and start["body599.p[10]"] == 6000.0 and start["x0"] == 0.25
+    sig = run(diagram, tmp_path / "run")
+    ref = simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=0.5, output_interval=0.001,
+                       start_values={n.removeprefix("c."): v for n, v in params} | {"x0": 0.25},
+                       output=["x"])
+    n = min(len(ref), len(sig["t"]))
+    assert n >= 400 and np.max(np.abs(ref["x"][:n] - sig["c.x"][:n])) <= 1e-12
