@@ -74,7 +74,17 @@ class FMUPortBlock(Block, abstract=True):
         block's ``tolerance``, else the default experiment's, else none (undefined)."""
         if tolerance is None:
             de = self.md.defaultExperiment
-            return None if de is None or de.tolerance is None else float(de.tolerance)
+            if de is None or de.tolerance is None:
+                return None
+            tol = float(de.tolerance)
+            if not 0 < tol < 1:     # exporters write 0 or -1 for "none"; NaN reaches CVODE
+                self.param_warning("tolerance", f"{self.path.name}'s DefaultExperiment "
+                                                f"tolerance {de.tolerance} is not a relative "
+                                                "tolerance in (0, 1): none is handed to the FMU "
+                                                "(toleranceDefined false); set `tolerance:` to "
+                                                "give one")
+                return None
+            return tol
         try:
             tol = float(tolerance)
         except (TypeError, ValueError):

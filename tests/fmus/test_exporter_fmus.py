@@ -318,3 +318,21 @@ def test_tolerance_key_is_checked(exporter_fmus, tmp_path, capsys):
                    block_extra="    tolerance: 2\n")
     code, _, err, _ = run_cli(tmp_path, text, capsys)
     assert code == 1 and "d.yaml:8: block 'f' parameter 'tolerance': must be a relative" in err
+
+
+@pytest.mark.parametrize("written", ["0", "-1", "NaN"])
+def test_a_default_experiment_tolerance_that_is_no_tolerance_is_not_handed_on(
+        fmu_kits, tmp_path, capsys, written):
+    """Exporters write tolerance="0" or "-1" for "none" (and NaN reaches CVODE as NaN): the
+    FMU gets toleranceDefined = false, with one warning naming the value and the override
+    (fmpy hands such a value to a co-simulation FMU as it is)."""
+    spec = {**fmu_kits.exporter.TOLERANCE, "name": "tolerance_none",
+            "experiment": {"tolerance": written}}
+    path = fmu_kits.typed.build_test_fmu(spec, "2.0", tmp_path)
+    code, _, err, out = run_cli(tmp_path, diagram(path, "cs", outputs="{y: [tol_seen]}",
+                                                  stop=0.1), capsys)
+    assert code == 0, err
+    assert np.all(signals(out)["f.y"][:, 0] == -1.0)            # toleranceDefined false
+    warn = [ln for ln in err.splitlines() if "warning" in ln]
+    assert len(warn) == 1 and f"DefaultExperiment tolerance {written} is not a relative " \
+        "tolerance in (0, 1): none is handed to the FMU" in warn[0], err
