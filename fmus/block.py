@@ -57,6 +57,9 @@ class FMUBlock(FMUPortBlock):
         tolerance, else none (toleranceDefined false).
     validate : bool, default true: a model description that breaks a rule fmpy checks is
         refused, naming the problems; false runs it with one warning that lists them.
+    interpolate_inputs : bool, kind ``cs``: the inputs move linearly over each communication
+        step instead of being held (needs FMI 2 ``canInterpolateInputs`` or FMI 3
+        ``providesIntermediateUpdate``, and Real/Float64 scalar inputs).
     direct_feedthrough : bool or None; None reads it from the ModelStructure.
 
     Choices
@@ -83,12 +86,18 @@ class FMUBlock(FMUPortBlock):
     ends the run at that time with a last row: ME at the event time, CS at the communication
     point after the doStep that asked (the FMU's time is in the message). FMI errors raise
     ``FMUError`` naming the FMU, the function and t, and free the instance at once; ``stop`` is
-    idempotent.
+    idempotent. Inputs between communication points (``interpolate_inputs``): with the default
+    one-step coupling the slope is the backward difference of the inputs at the last two
+    communication points (extrapolated over the step, zero at the first); with
+    ``simulation.coupling: iterative`` it is the slope to the inputs at the end of the step,
+    iterated (interpolation). ``simulation.coupling: iterative`` saves and restores the FMU's
+    state (``canGetAndSetFMUstate``) to repeat a step.
     """
 
     type_name = "fmu"
     #: block-level YAML keys the runner passes to the constructor (beside type/params)
-    yaml_keys = ("path", "kind", "inputs", "outputs", "start", "step", "tolerance", "validate")
+    yaml_keys = ("path", "kind", "inputs", "outputs", "start", "step", "tolerance", "validate",
+                 "interpolate_inputs")
     #: it runs the FMU's native code: a diagram with an fmu block runs supervised
     #: (runner/app/supervise.py), and a crash names the block and its FMU file
     foreign_code = True
@@ -101,10 +110,14 @@ class FMUBlock(FMUPortBlock):
                  outputs: dict | None = None, start: dict | None = None,
                  step: float | None = None, tolerance: float | None = None,
                  validate: bool = True, direct_feedthrough: bool | None = None,
-                 base_dir: str = "", name: str = "fmu"):
+                 interpolate_inputs: bool = False, base_dir: str = "", name: str = "fmu"):
         self.name = name
         self._map_fmu(path, kind, inputs, outputs, start, direct_feedthrough, base_dir,
                       tolerance, validate)
+        if interpolate_inputs and self.kind != "cs":
+            raise self.param_error("interpolate_inputs", "applies to kind cs (a model-exchange "
+                                                         "FMU sees its inputs at every stage)")
+        self.interpolate_inputs = bool(interpolate_inputs)
         self.__class__ = FMUBlockME if self.kind == "me" else FMUBlockCS
         self._setup_kind(step)
 

@@ -25,10 +25,15 @@ compiled loop), the logged indices. The code is generated from the plan's own ob
 functions, their import names and, for generated time functions, their checked source), never
 from user text.
 
+An algebraic loop (``plan.loops``, all its blocks continuous) is solved where its span of
+visits is, in the outputs at t_n and in every stage: ``loop_start``, then its kernels and
+``loop_step`` (``loop_newton.py``) until the loop is solved; ``loops[k]`` is its data.
+
 ``chunk`` returns ``(n, rows, status, which, t)``: DONE (the last grid point was recorded),
 MORE (``n_end`` reached), NONFINITE (at grid point ``n``, nothing of it recorded), SERVICE
 (accepting block ``which`` returned a status at ``n``: Python runs its method, then resumes
-with ``resume = which + 1``), FAILED (call site ``which`` returned a status at time ``t``).
+with ``resume = which + 1``), FAILED (call site ``which`` returned a status at time ``t``),
+LOOPFAIL (algebraic loop ``which`` did not converge at time ``t``).
 """
 from __future__ import annotations
 
@@ -41,12 +46,13 @@ from fmuloop.blocks.kernels import KERNEL_VIEWS, kernel_functions
 from fmuloop.runner.engine import step
 from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
 
-DONE, NONFINITE, MORE, SERVICE, FAILED = 0, 1, 2, 3, 4
+DONE, NONFINITE, MORE, SERVICE, FAILED, LOOPFAIL = 0, 1, 2, 3, 4, 5
 
 #: the generated loop function's name (numba names its library after it,
 #: numba_internals.light_passes)
 FUNCTION = "chunk"
-_SIG = "n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, C"
+_SIG = ("n, n_end, resume, t0, h, N, data, values, DX, zeros, X, x0, K, idx, buf, periods, A, B, "
+        "C, loops")
 
 
 @dataclass
@@ -105,6 +111,10 @@ class _Source:
                      "from numba import njit", "",
                      "from fmuloop.runner.engine.compiled.jit import failed, jitable", ""]
         self.defs: list[str] = []
+        if plan.loops:
+            self.head[-1:] = ["from fmuloop.runner.engine.compiled.loop_newton import "
+                              "loop_start, loop_step", ""]
+            self.defs += ["jitable(loop_start)", "jitable(loop_step)", ""]
         self.lines: list[str] = []
         self.depth = 0
         self.view_names: dict[str, str] = {}            # "values[a:b], ..." -> its name
@@ -194,12 +204,13 @@ def generate(plan) -> LoopSource:
     w = _Source(plan)
     w.out.accepting = [index[id(s)] for s in step.accepting_slots(
         plan, lambda blk: bool(kernel_functions(blk, "accept")))]
-    phases = {step.OUTPUTS: lambda: _outputs(w, [index[id(s)] for s in step.output_visits(plan)]),
+    phases = {step.OUTPUTS: lambda: _outputs(w, _visit_items(plan, index,
+                                                             step.output_visits(plan))),
               step.CHECK: lambda: _check(w),
               step.RECORD: lambda: _record(w),
               step.ACCEPT: lambda: _accept(w),
               step.UPDATES: lambda: _updates(w, [index[id(s)] for s in step.sampled_slots(plan)]),
-              step.SOLVE: lambda: _solve(w, [index[id(s)] for s in step.stage_visits(plan)],
+              step.SOLVE: lambda: _solve(w, _visit_items(plan, index, step.stage_visits(plan)),
                                          [index[id(s)] for s in step.derivative_slots(plan)])}
     resumable = step.GRID_STEP.index(step.ACCEPT)
 
@@ -233,7 +244,7 @@ def generate(plan) -> LoopSource:
     w("return n, r, MORE, -1, t")
     consts = [f"{k} = {v}" for k, v in (("DONE", DONE), ("NONFINITE", NONFINITE),
                                          ("MORE", MORE), ("SERVICE", SERVICE),
-                                         ("FAILED", FAILED),
+                                         ("FAILED", FAILED), ("LOOPFAIL", LOOPFAIL),
                                          ("EXPONENT", "0x7FF0000000000000"))]
     w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
@@ -241,10 +252,48 @@ def generate(plan) -> LoopSource:
 
 
 # ------------------------------------------------------------------ the phases (step.py)
-def _outputs(w: _Source, visits: list[int]) -> None:
+def _outputs(w: _Source, items: list) -> None:
     w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
-    for i in visits:
-        w.call(i, "output", "t", None)
+    _output_items(w, items, "t", None)
+
+
+def _visit_items(plan, index: dict, selected) -> list:
+    """The ``selected`` visits (a selector of ``step.py``) as slot indices in visit order,
+    each algebraic loop's span as ``(k, [slot indices])``."""
+    keep = {id(s) for s in selected}
+    starts = {lp.start: (k, lp) for k, lp in enumerate(plan.loops)}
+    visits = list(plan.visits or plan.slots)
+    items, pos = [], 0
+    while pos < len(visits):
+        if pos in starts:
+            k, lp = starts[pos]
+            items.append((k, [index[id(s)] for s in visits[lp.start:lp.stop] if id(s) in keep]))
+            pos = lp.stop
+            continue
+        if id(visits[pos]) in keep:
+            items.append(index[id(visits[pos])])
+        pos += 1
+    return items
+
+
+def _output_items(w: _Source, items: list, t: str, stage: int | None) -> None:
+    """The output calls of ``items`` (``_visit_items``); loop k solved (``loop_newton.py``)."""
+    for item in items:
+        if isinstance(item, int):
+            w.call(item, "output", t, stage)
+            continue
+        k, members = item
+        w(f"loop_start(loops[{k}])")
+        w("while True:")
+        w.depth += 1
+        for i in members:
+            w.call(i, "output", t, stage)
+        w(f"ls = loop_step(values, loops[{k}])")
+        w("if ls == 0:")
+        w("    break")
+        w("if ls == 2:")
+        w(f"    return n, r, LOOPFAIL, {k}, {t}")
+        w.depth -= 1
 
 
 def _check(w: _Source) -> None:
@@ -279,12 +328,12 @@ def _updates(w: _Source, sampled: list[int]) -> None:
         w.call(i, "update", "t", None)
 
 
-def _solve(w: _Source, cont: list[int], derivs: list[int]) -> None:
+def _solve(w: _Source, cont: list, derivs: list[int]) -> None:
     if w.plan.X.size:
         _solver_step(w, cont, derivs)
 
 
-def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
+def _solver_step(w: _Source, cont: list, derivs: list[int]) -> None:
     """One step of the explicit RK tableau (A, B, C) in place on X, as ExplicitRK does it:
     stage 0 reuses the outputs at t, stage s evaluates the continuous outputs at
     t + C[s] h on X = x0 + h sum_j A[s, j] K[j]."""
@@ -298,8 +347,7 @@ def _solver_step(w: _Source, cont: list[int], derivs: list[int]) -> None:
     w.depth += 1
     w("ts = t + C[s] * h")
     _combine(w, "A[s, j] * h", "s", skip_zero=True)
-    for i in cont:
-        w.call(i, "output", "ts", 1)
+    _output_items(w, cont, "ts", 1)
     for i in derivs:
         w.call(i, "derivative", "ts", 1)
     w("for i in range(nx):")
