@@ -289,22 +289,23 @@ def _one_start(v, fmi_version: str, e):
                 raise ValueError(f"{e!r} is not an item of the enumeration (items: "
                                  f"{', '.join(items)})")
             return items[e]
+    art = "an" if kind[0] in "AEIO" else "a"     # an Integer, an Enumeration, a UInt8
     if isinstance(e, bool) or isinstance(e, str):
-        raise ValueError(f"a {kind} takes a number, got {e!r}")
+        raise ValueError(f"{art} {kind} takes a number, got {e!r}")
     if not t.integral:
         try:
             f = float(e)
         except (TypeError, ValueError):
-            raise ValueError(f"a {kind} takes a number, got {e!r}") from None
+            raise ValueError(f"{art} {kind} takes a number, got {e!r}") from None
         if t.lo is not None and math.isfinite(f) and not (t.lo <= f <= t.hi):
             raise ValueError(f"{f!r} is outside the range of {kind}")
         return f
     if isinstance(e, float) and not e.is_integer():
-        raise ValueError(f"a {kind} takes a whole number, got {e!r}")
+        raise ValueError(f"{art} {kind} takes a whole number, got {e!r}")
     try:
         i = int(e)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"a {kind} takes a whole number, got {e!r}") from None
+        raise ValueError(f"{art} {kind} takes a whole number, got {e!r}") from None
     bits = np.iinfo(t.dtype) if kind != "Enumeration" else np.iinfo(np.int64 if fmi_version ==
                                                                     "3.0" else np.int32)
     if not bits.min <= i <= bits.max:

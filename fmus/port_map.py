@@ -163,12 +163,16 @@ class FMUPortBlock(Block, abstract=True):
                                                 "it needs FMI 3 configuration mode, which fmuloop "
                                                 "does not support")
             if not settable_before_init(v):
+                initial = f", initial {v.initial}" if v.initial else ""
+                why = ("; it is the independent variable (time): set simulation.start_time"
+                       if v.causality == "independent" else
+                       "; it is a constant" if v.variability == "constant" else
+                       "; the FMU calculates it: set the parameters it is computed from"
+                       if v.initial == "calculated" or v.causality == "calculatedParameter"
+                       else "")
                 raise self.param_error("start", f"{vname!r} (causality {v.causality}, variability "
-                                                f"{v.variability}, initial {v.initial}) cannot be "
-                                                "given a start value" + (
-                                                    "; the FMU calculates it: set the parameters "
-                                                    "it is computed from" if v.initial ==
-                                                    "calculated" else ""))
+                                                f"{v.variability}{initial}) cannot be given a "
+                                                f"start value{why}")
             n = int(np.prod(v.shape)) if v.shape else 1
             flat = np.ravel(np.asarray(value, dtype=object))
             if flat.size != n:

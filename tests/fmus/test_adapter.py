@@ -373,7 +373,7 @@ def test_no_binary_for_this_platform(built_fmus, tmp_path, monkeypatch):
         return edit
     none = _rezip(src, tmp_path / "nobin.fmu", binary_only(lambda n: not n.startswith("bin")))
     blk = FMUBlock(path=str(none), kind="cs", step=1e-3)      # loads: only start() needs it
-    with pytest.raises(FMUError, match=r"no binary for this platform.*and no C sources to "
+    with pytest.raises(FMUError, match=r"no binary for this platform.*and has no C sources to "
                                        r"build one; it has binaries for: none"):
         blk.start(0.0, None)
     other = _rezip(src, tmp_path / "winonly.fmu", binary_only(lambda n: True))
@@ -662,3 +662,44 @@ def test_fmi3_array_ports(array_fmu):
     with pytest.raises(ParameterError, match=r"'der\(x\)'.*cannot be given a start value"):
         FMUBlock(path=str(array_fmu), start={"der(x)": [1, 2, 3]})
     assert "x[3] : Float64 (m)" in describe(array_fmu) and "A[3x3]" in describe(array_fmu)
+
+
+def test_start_values_for_every_kind_of_variable(fmu_kits, tmp_path):
+    """Parameters (fixed and tunable), a local with initial="exact" and an input take start
+    values (equal to fmpy's reading of them after initialization); a calculatedParameter, a
+    constant and the independent time are refused, each with its reason."""
+    from fmpy import simulate_fmu
+    from fmuloop.errors import ParameterError
+    typed = fmu_kits.typed
+    io = typed._io
+    spec = {**{k: v for k, v in typed.COUNTER.items() if k != "extra_binaries"},
+            "name": "kinds", "variables": typed.COUNTER["variables"] + [
+                io("tuned", "Float64", "parameter", "tunable", start=1.5),
+                io("derived", "Float64", "calculatedParameter", "fixed"),
+                io("held", "Float64", "local", "discrete", start=4.0),
+                io("ext", "Int32", "input", "discrete", start=0),
+                io("g0", "Float64", "local", "constant", start=9.81)]}
+    for version in ("2.0", "3.0"):
+        path = typed.build_test_fmu(spec, version, tmp_path)
+        values = {"period": 0.2, "tuned": 2.5, "held": -3.0, "ext": 7}
+        blk = FMUBlock(path=str(path), kind="cs", name="k", start=values, step=0.01,
+                       outputs={"y": ["count"]})
+        started(blk)
+        try:
+            got = {n: blk._fmu.get_value(n) for n in values}
+        finally:
+            blk.stop()
+        ref = simulate_fmu(str(path), fmi_type="CoSimulation", stop_time=0.01, output_interval=
+                           0.01, start_values=values, output=list(values))
+        assert got == values == {n: ref[n][0] for n in values}, (version, got)
+        for name, why in (("derived", "the FMU calculates it"), ("g0", "it is a constant"),
+                          ("time" if version == "3.0" else None, "it is the independent variable "
+                                                                 "(time)")):
+            if name is None:
+                continue
+            with pytest.raises(ParameterError, match=rf"'{name}' \(causality .*\) cannot be "
+                                                     rf"given a start value; {re.escape(why)}"):
+                FMUBlock(path=str(path), start={name: 1.0})
+    with pytest.raises(ParameterError, match=r"'ext' \(Integer\) cannot take 2.5: an Integer "
+                                             r"takes a whole number"):
+        FMUBlock(path=str(path.with_name("kinds.fmu")), start={"ext": 2.5})

@@ -324,7 +324,7 @@ def test_typed_start_values_are_checked(test_fmus):
     for path, start, msg in (
             (p3, {"u8_in": 300}, r"'u8_in' \(UInt8\) cannot take 300: 300 is outside the range "
                                  r"\[0, 255\] of UInt8"),
-            (p2, {"i_in": 1.5}, r"'i_in' \(Integer\) cannot take 1.5: a Integer takes a whole "
+            (p2, {"i_in": 1.5}, r"'i_in' \(Integer\) cannot take 1.5: an Integer takes a whole "
                                 r"number, got 1.5"),
             (p2, {"e_in": "faster"}, r"'faster' is not an item of the enumeration \(items: slow, "
                                      r"medium, fast\)"),

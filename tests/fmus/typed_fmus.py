@@ -68,7 +68,9 @@ def _header(spec: dict, V: list[dict], token: str) -> str:
         types.append(_CODE[v["type"]])
         counts.append(v["n"])
         kinds.append({"input": "K_INPUT", "parameter": "K_FIXED" if v["variability"] == "fixed"
-                      else "K_TUNABLE"}.get(v["causality"], "K_NONE"))
+                      else "K_TUNABLE"}.get(v["causality"], "K_FIXED" if "start" in v else
+                                                             "K_NONE"))   # initial exact: until
+                                                                          # initialization
     starts = []
     for v, s in zip(V, slots[1:]):
         if "start" not in v:
