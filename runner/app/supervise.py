@@ -135,6 +135,14 @@ def foreign_blocks(c) -> list[str]:
 
 
 # ------------------------------------------------------------------ the parent
+def uri_verbatim(folder: Path) -> bool:
+    """Whether the file: URI of ``folder`` is its path unchanged (no %-escape, RFC 3986). FMI 2
+    gives the FMUs extracted below it their resources as that URI (fmuResourceLocation, FMI 2
+    section 2.1.7); exporters that do not decode escapes (PythonFMU's) fail to start or crash
+    under a folder named "results (v2)", so the child's folder is the system's then."""
+    return folder.as_uri() == "file://" + folder.as_posix()
+
+
 class Supervisor:
     """Runs a compiled diagram in a child process (see the module docstring)."""
 
@@ -163,7 +171,8 @@ class Supervisor:
             return self.s.run_compiled(self.c)
         _reap()
         out = None if self.s.out is None else self.s.out.resolve()
-        tmp = tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=out)   # the system's without a folder
+        tmp = tempfile.mkdtemp(prefix=TEMP_PREFIX,             # the system's without a folder
+                               dir=out if out is not None and uri_verbatim(out) else None)
         r, w = os.pipe()
         fr, fw = os.pipe()
         sys.stdout.flush()

@@ -233,3 +233,29 @@ def test_exit_code_survives_inherited_exit_handlers(built_fmus, tmp_path):
     with pytest.raises(RunCrashed, match="exited with code 3"):
         run_diagram(d, out_dir=tmp_path / "out", plots=False)
     assert json.loads((tmp_path / "out" / "run.json").read_text())["exit_code"] == 3
+
+
+def test_an_output_folder_whose_uri_needs_escapes(fmu_kits, tmp_path, private_tmp):
+    """FMI 2 gives an FMU its resources as a file: URI. An FMU that does not decode its
+    %-escapes (as PythonFMU's export; here a C FMU reading resources/gain.txt so) could not
+    start, or crashed, when the output folder (so the extracted FMU in it) was named like
+    "results (v2), 50%": it is extracted in the system's temporary folder then (removed after
+    the run), and runs as fmpy runs it."""
+    from fmpy import simulate_fmu
+    fmu = fmu_kits.typed.build_test_fmu(fmu_kits.typed.RESOURCE_LITERAL, "2.0", tmp_path)
+    f = tmp_path / "d.yaml"
+    f.write_text("simulation: {stop_time: 0.05, step: 0.01, solver: euler}\n"
+                 "blocks:\n  u: {type: constant, params: {value: 0.4}}\n"
+                 f"  p: {{type: fmu, path: {fmu}, kind: cs, inputs: {{u: [u]}}, "
+                 "outputs: {y: [y], g: [gain_read]}}\n"
+                 "connections: [u.y -> p.u]\nlog: [p.y, p.g]\n")
+    for name in ("plain", "results (v2), 50%"):
+        out = tmp_path / name
+        rc, _, err = fmuloop("run", f, "--out", out, "--no-plots", "--no-progress")
+        assert rc == 0, err
+        _, data = read_rows(out / "signals.csv")
+        ref = simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=0.05,
+                           output_interval=0.01, start_values={"u": 0.4}, output=["y"])
+        assert np.array_equal(data[:, 1], ref["y"]) and data[0, 1] == 0.4 * 2.5, (name, data)
+        assert set(os.listdir(out)) == RESULT_FILES
+    assert os.listdir(private_tmp) == []

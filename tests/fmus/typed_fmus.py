@@ -312,6 +312,8 @@ RESOURCE = {"name": "resource_gain", "source": "resource_gain.c", "variables": [
     _io("y", "Float64", "output", "continuous", depends=["u"]),
     _io("gain_read", "Float64", "output", "discrete", depends=[]),
 ], "resources": {"gain.txt": "2.5\n"}}
+# the same, reading fmuResourceLocation without decoding %-escapes (PythonFMU does so)
+RESOURCE_LITERAL = {**RESOURCE, "name": "resource_literal", "source": "resource_literal.c"}
 
 ARRAYS = {"name": "arrays", "source": "arrays.c", "variables": [
     _io("offset", "Int16", "parameter", "fixed", start=100),

@@ -50,6 +50,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     m->is_cs = type == fmi2CoSimulation;
     if (guid && strcmp(guid, GUID) != 0) { h_log(m, 3, "wrong GUID %s", guid); free(m); return NULL; }
     uri_to_path(res, m->resources, sizeof m->resources);
+    strncpy(m->resource_uri, res ? res : "", sizeof m->resource_uri - 1);
     h_reset(m);
     if (!model_setup(m)) { free(m); return NULL; }
     return m;

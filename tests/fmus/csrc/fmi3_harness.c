@@ -27,6 +27,7 @@ static Inst *make(fmi3String name, fmi3String token, fmi3String res, int cs, voi
     m->is_cs = cs;
     if (token && strcmp(token, GUID) != 0) { h_log(m, 3, "wrong token %s", token); free(m); return NULL; }
     strncpy(m->resources, res ? res : "", sizeof m->resources - 1);
+    strncpy(m->resource_uri, res ? res : "", sizeof m->resource_uri - 1);
     h_reset(m);
     if (!model_setup(m)) { free(m); return NULL; }
     return m;

@@ -36,7 +36,8 @@ typedef struct Inst {
     double tolerance, stop_time, fixed_h;          /* as setupExperiment / enterInit gave them */
     int tol_defined, stop_defined;
     long indicator_calls;                          /* getEventIndicators with nz = 0 */
-    char resources[1024];
+    char resources[1024];                          /* the resources folder, a path */
+    char resource_uri[1024];                       /* as the importer gave it (FMI 2: a URI) */
     char name[128];
     void (*log)(struct Inst *, int status, const char *msg);
     void *env;
