@@ -4,9 +4,13 @@
 #include <string.h>
 #include "harness.h"
 
+#ifndef RESOURCE_DIR                /* the resources folder, ending in '/' */
+#define RESOURCE_DIR(m) ((m)->resources)
+#endif
+
 int model_setup(Inst *m) {
     char path[1200];
-    snprintf(path, sizeof path, "%sgain.txt", m->resources);
+    snprintf(path, sizeof path, "%sgain.txt", RESOURCE_DIR(m));
     FILE *f = fopen(path, "r");
     double g;
     if (!f || fscanf(f, "%lf", &g) != 1) {

@@ -5,24 +5,15 @@
 #include <string.h>
 #include "harness.h"
 
-int model_setup(Inst *m) {
+static char literal[1100];
+
+static const char *literal_dir(Inst *m) {
     const char *p = m->resource_uri;
     if (strncmp(p, "file://", 7) == 0) p += 7;
-    char path[1200];
     size_t n = strlen(p);
-    snprintf(path, sizeof path, "%s%sgain.txt", p, n && p[n - 1] == '/' ? "" : "/");
-    FILE *f = fopen(path, "r");
-    double g;
-    if (!f || fscanf(f, "%lf", &g) != 1) {
-        h_log(m, 3, "cannot read the resource %s", path);
-        if (f) fclose(f);
-        return 0;
-    }
-    fclose(f);
-    D(gain) = g;
-    return 1;
+    snprintf(literal, sizeof literal, "%s%s", p, n && p[n - 1] == '/' ? "" : "/");
+    return literal;
 }
-void model_init(Inst *m) { (void)m; }
-void model_outputs(Inst *m) { D(y) = D(gain) * D(u); D(gain_read) = D(gain); }
-void model_derivatives(Inst *m, const double *x, double *dx) { (void)m; (void)x; (void)dx; }
-void model_event(Inst *m) { (void)m; }
+
+#define RESOURCE_DIR literal_dir
+#include "resource_gain.c"
