@@ -7,7 +7,8 @@ Part 1 runs diagrams/ch3_identifier_rise_fmu.yaml to ``--stop`` s (and to 3 s, t
 tests/fmus/test_swap.py) with the plant as model exchange (the reference) and as
 co-simulation in four ways: one-step (inputs held), one-step with extrapolated input slopes,
 iterative (inputs held), iterative with interpolated inputs; it prints max |q - q_ME| (rad),
-the iterations per step and the steps whose iteration stalled. Part 2 times a step of each CS variant and of the ME run
+the iterations per step and the steps whose iteration stalled; then the reference's own spread
+(ME at 1 and 0.5 ms, and the CS runs, against ME at 0.25 ms). Part 2 times a step of each CS variant and of the ME run
 (``Master.run`` alone over ``--steps`` steps, the FMU instantiated before), in interleaved
 rounds, best of ``--rounds``.
 """
@@ -59,6 +60,22 @@ def accuracy(fmu: Path, stop: float) -> None:
         print(f"{name:28s} {e[three].max():10.3e} {e.max():10.3e} {it}")
 
 
+def spread(fmu: Path, stop: float) -> None:
+    """How well a fixed step defines the reference: ME at 1 and 0.5 ms, one-step and iterated CS
+    at 1 ms, each against ME at 0.25 ms (the finest run)."""
+    ref = _run(fmu, stop, VARIANTS["ME (reference)"] + ["simulation.step=2.5e-4"])
+    print(f"\nmax |q - q_ME(0.25 ms)| (rad), the reference's own spread")
+    runs = {"ME at 1 ms": VARIANTS["ME (reference)"],
+            "ME at 0.5 ms": VARIANTS["ME (reference)"] + ["simulation.step=5e-4"],
+            "CS one-step, held, 1 ms": VARIANTS["CS one-step, held"],
+            "CS iterative, interp., 1 ms": VARIANTS["CS iterative, interpolated"]}
+    for name, extra in runs.items():
+        r = _run(fmu, stop, extra)
+        idx = np.searchsorted(ref.t, r.t - 1e-12)
+        e = np.abs(ref.signals["plant.q"][idx] - r.signals["plant.q"]).max(axis=1)
+        print(f"{name:28s} {e[r.t <= 3.0 + 1e-9].max():10.3e} {e.max():10.3e}")
+
+
 def cost(fmu: Path, steps: int, rounds: int) -> None:
     from fmuloop.runner.app.api import compile_diagram, load_diagram
 
@@ -92,6 +109,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     fmu = _fmu(a.fmu)
     accuracy(fmu, a.stop)
+    spread(fmu, a.stop)
     cost(fmu, a.steps, a.rounds)
     return 0
 
