@@ -2,6 +2,8 @@
 [2] (the DNN observer they are compared with is in ``observers.py``)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array, as_gain_vector, as_int, require_positive
@@ -9,11 +11,20 @@ from .kernelops import copy_into, sgn
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
+class TwoStateObserverParams(NamedTuple):
+    """xhat' = z + l1 xtilde, z' = k_sgn sgn(xtilde) + k_lin xtilde; ``use_state``: the
+    velocity output is z itself (else xhat')."""
+    l1: Any
+    use_state: int
+    k_sgn: Any
+    k_lin: Any
+
+
 def two_state_observer_output(t, x, u, y, p, w):
-    """Outputs [xhat, dxhat, z] with dxhat = z (``p[1]``: use the state) or z + l1 xtilde;
-    p = (l1, use_state, ...) with l1 the gain of xtilde in xhat' (K0 of [1], alpha1/eps1 of
+    """Outputs [xhat, dxhat, z] with dxhat = z (``p.use_state``) or z + l1 xtilde;
+    p: ``TwoStateObserverParams``, l1 the gain of xtilde in xhat' (K0 of [1], alpha1/eps1 of
     [2]), z the second state (p of [1], z of [2])."""
-    l1, use_state = p[0], p[1]
+    l1, use_state = p.l1, p.use_state
     xh, z = x
     yxh, ydx, yz = y
     yy = u[0]
@@ -27,9 +38,9 @@ def two_state_observer_output(t, x, u, y, p, w):
 
 
 def two_state_observer_derivative(t, x, u, dx, p, w):
-    """xhat' = z + l1 xtilde, z' = k_sgn sgn(xtilde) + k_lin xtilde. p = (l1, use_state,
-    k_sgn, k_lin): [1] is (K0, ., K1, K2), [2] (alpha1/eps1, ., 0, alpha2/eps2)."""
-    l1, k_sgn, k_lin = p[0], p[2], p[3]
+    """xhat' = z + l1 xtilde, z' = k_sgn sgn(xtilde) + k_lin xtilde. p:
+    ``TwoStateObserverParams``, [1] (K0, ., K1, K2), [2] (alpha1/eps1, ., 0, alpha2/eps2)."""
+    l1, k_sgn, k_lin = p.l1, p.k_sgn, p.k_lin
     xh, z = x
     dxh, dz = dx
     yy = u[0]
@@ -88,7 +99,8 @@ class XianObserver(Block):
         self._use_p = velocity == "p"
         self.xhat0 = as_array(self, "xhat0", xhat0, (self.n,))
         self.p0 = as_array(self, "p0", p0, (self.n,))
-        self.kernel_params = (self.K0, int(self._use_p), self.K1, self.K2)
+        self.kernel_params = TwoStateObserverParams(self.K0, int(self._use_p), self.K1,
+                                                    self.K2)
 
     def start(self, t0, rng):
         return {"xhat": self.xhat0.copy(), "p": self.p0.copy()}
@@ -149,7 +161,8 @@ class HighGainObserver(Block):
         self._use_z = velocity == "z"
         self.xhat0 = as_array(self, "xhat0", xhat0, (self.n,))
         self.z0 = as_array(self, "z0", z0, (self.n,))
-        self.kernel_params = (self._l1, int(self._use_z), np.zeros(self.n), self._l2)
+        self.kernel_params = TwoStateObserverParams(self._l1, int(self._use_z), np.zeros(self.n),
+                                                    self._l2)
 
     def start(self, t0, rng):
         return {"xhat": self.xhat0.copy(), "z": self.z0.copy()}

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -18,14 +19,30 @@ TAU_OUT_OF_BOUNDS, SHORTER_THAN_STEP, HISTORY_TOO_SHORT, GROW = 1, 2, 3, 4
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
+class DelayLineParams(NamedTuple):
+    """t0, the grid step h, the bound on |tau'|, then the numbers of the generated time
+    kernels of ``output`` and ``accept`` (read by them as p[3] and p[4])."""
+    t0: float
+    h: float
+    max_rate: float
+    tau_output: Any
+    tau_accept: Any
+
+
+class DelayLineWork(NamedTuple):
+    """The history ring (row k at k % capacity), [grid points stored], [tau_ms, dtau_ms]
+    (written by the generated time kernels as w[2])."""
+    hist: Any
+    count: Any
+    tau_ms: Any
+
+
 def delay_line_output(t, x, u, y, p, w):
     """u_tau(t) = u(t - tau(t)), linear between stored grid points, 0 before the start, and
-    the tau port. p = (t0, step, max_rate, the numbers of the two time kernels); w =
-    (history ring, [count], [tau_ms, dtau_ms]),
-    tau_ms filled by the generated time function before this kernel (a subclass may append
-    to w)."""
-    hist, count, tau_ms = w[0], w[1], w[2]
-    t0, h = p[0], p[1]
+    the tau port. p: ``DelayLineParams``; w: ``DelayLineWork`` (or a subclass's work with
+    these fields first), tau_ms filled by the generated time function before this kernel."""
+    hist, count, tau_ms = w.hist, w.count, w.tau_ms
+    t0, h = p.t0, p.h
     out = y[0]
     tau = 1e-3 * tau_ms[0]
     y[1][0] = 1e3 * tau
@@ -59,8 +76,8 @@ def delay_line_output(t, x, u, y, p, w):
 def delay_line_accept(t, x, u, p, w):
     """Store u(t) at grid point t after checking tau > 0, |tau'| < max_rate and the ring's
     capacity (GROW: Python reallocates it)."""
-    hist, count, tau_ms = w[0], w[1], w[2]
-    h, max_rate = p[1], p[2]
+    hist, count, tau_ms = w.hist, w.count, w.tau_ms
+    h, max_rate = p.h, p.max_rate
     tau, dtau = 1e-3 * tau_ms[0], 1e-3 * tau_ms[1]
     if not tau > 0.0 or not abs(dtau) < max_rate:
         return TAU_OUT_OF_BOUNDS
@@ -154,7 +171,7 @@ class DelayLine(_Compiled):
 
     def _set_history(self, hist: np.ndarray) -> None:
         self._hist = hist
-        self.kernel_work = (hist, self._stored, self._tau_ms)
+        self.kernel_work = DelayLineWork(hist, self._stored, self._tau_ms)
 
     def set_grid(self, step: float, t0: float, t1: float) -> None:
         """Called by the runner when it builds the diagram: the simulation step, and the check
@@ -198,8 +215,8 @@ class DelayLine(_Compiled):
         cap = 16 + 2 * int(math.ceil(max(tau0, self.grid_step) / self.grid_step))
         self._set_history(np.zeros((cap, self.n)))
         self._stored[0] = 0
-        self.kernel_params = (self._t0, float(self.grid_step), self.max_rate,
-                              *self._tau_numbers)
+        self.kernel_params = DelayLineParams(self._t0, float(self.grid_step), self.max_rate,
+                                             *self._tau_numbers)
         return None
 
     def _tau(self, t: float) -> tuple[float, float]:

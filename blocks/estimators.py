@@ -2,6 +2,8 @@
 of section 4.6 and the central difference that Table 4-1 compares against the observers."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_sample_period, require_sample_period
@@ -9,22 +11,33 @@ from .kernelops import copy_into
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
+class DifferenceParams(NamedTuple):
+    """1 / (depth T)."""
+    gain: float
+
+
+class DifferenceWork(NamedTuple):
+    """history[j] = u_{k-1-j}; [samples seen]."""
+    hist: Any
+    count: Any
+
+
 def sampled_difference_output(t, x, u, y, p, w):
-    """y_k = (u_k - u_{k-depth}) / (depth T); 0 before the first update. p = (gain,),
-    w = (history, count): history[j] = u_{k-1-j}, count = samples seen."""
-    hist, count = w
+    """y_k = (u_k - u_{k-depth}) / (depth T); 0 before the first update. p:
+    ``DifferenceParams``, w: ``DifferenceWork``."""
+    hist, count = w.hist, w.count
     out = y[0]
     if count[0] == 0:
         out[:] = 0.0                     # no history yet: derivative 0 at the first sample
         return
     np.subtract(u[0], hist[hist.shape[0] - 1], out)
-    np.multiply(out, p[0], out)
+    np.multiply(out, p.gain, out)
 
 
 def sampled_difference_update(t, x, u, p, w):
     """Shift the history by one sample; the first sample fills all of it (no start-up
     spike)."""
-    hist, count = w
+    hist, count = w.hist, w.count
     if count[0] == 0:
         for j in range(hist.shape[0]):
             copy_into(hist[j], u[0])
@@ -56,13 +69,13 @@ class _SampledDifference(Block, abstract=True):
         self.inherit_sample_period = self.sample_period is None
         self._hist = np.zeros((self._depth, self.n))   # _hist[0] = u_{k-1}, _hist[1] = u_{k-2}
         self._count = np.zeros(1, dtype=np.int64)      # samples seen
-        self.kernel_work = (self._hist, self._count)
+        self.kernel_work = DifferenceWork(self._hist, self._count)
 
     def start(self, t0, rng):
         require_sample_period(self)
         self._hist[:] = 0.0
         self._count[0] = 0
-        self.kernel_params = (1.0 / (self._depth * self.sample_period),)
+        self.kernel_params = DifferenceParams(1.0 / (self._depth * self.sample_period))
         return None
 
     def held_state(self):

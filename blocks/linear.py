@@ -1,6 +1,8 @@
 """Linear time-invariant blocks: continuous and discrete state space, zero-order hold."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array
@@ -8,8 +10,28 @@ from .kernelops import copy_into, dot_into
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
-# p = (A, B, C, D); w = (scratch n, scratch p) for state_space, (x[k], x[k+1], scratch p,
-# scratch n) for discrete_state_space
+class LTIParams(NamedTuple):
+    """The matrices of x' = A x + B u (or x[k+1] = ...), y = C x + D u."""
+    A: Any
+    B: Any
+    C: Any
+    D: Any
+
+
+class StateSpaceWork(NamedTuple):
+    """Scratch of the state's size and of the output's size."""
+    sx: Any
+    sy: Any
+
+
+class DiscreteWork(NamedTuple):
+    """x[k] (the held state), x[k+1], scratch of the output's and of the state's size."""
+    xk: Any
+    xnext: Any
+    sy: Any
+    sx: Any
+
+
 def affine_into(M, a, N, b, out, tmp):
     """out = M a + N b (``tmp`` a scratch of out's size; ``out`` must not be ``a``)."""
     dot_into(M, a, out)
@@ -19,33 +41,33 @@ def affine_into(M, a, N, b, out, tmp):
 
 def state_space_output(t, x, u, y, p, w):
     """y = C x (D = 0)."""
-    dot_into(p[2], x[0], y[0])
+    dot_into(p.C, x[0], y[0])
 
 
 def state_space_output_d(t, x, u, y, p, w):
     """y = C x + D u."""
-    affine_into(p[2], x[0], p[3], u[0], y[0], w[1])
+    affine_into(p.C, x[0], p.D, u[0], y[0], w.sy)
 
 
 def state_space_derivative(t, x, u, dx, p, w):
     """x' = A x + B u."""
-    affine_into(p[0], x[0], p[1], u[0], dx[0], w[0])
+    affine_into(p.A, x[0], p.B, u[0], dx[0], w.sx)
 
 
 def discrete_state_space_output(t, x, u, y, p, w):
     """y[k] = C x[k] (D = 0)."""
-    dot_into(p[2], w[0], y[0])
+    dot_into(p.C, w.xk, y[0])
 
 
 def discrete_state_space_output_d(t, x, u, y, p, w):
     """y[k] = C x[k] + D u[k]."""
-    affine_into(p[2], w[0], p[3], u[0], y[0], w[2])
+    affine_into(p.C, w.xk, p.D, u[0], y[0], w.sy)
 
 
 def discrete_state_space_update(t, x, u, p, w):
     """x[k+1] = A x[k] + B u[k]."""
-    affine_into(p[0], w[0], p[1], u[0], w[1], w[3])
-    copy_into(w[0], w[1])
+    affine_into(p.A, w.xk, p.B, u[0], w.xnext, w.sx)
+    copy_into(w.xk, w.xnext)
 
 
 def zero_order_hold_output(t, x, u, y, p, w):
@@ -111,8 +133,8 @@ class StateSpace(Block):
             self.feedthrough = {}
         self.kernels = Kernels(output=state_space_output_d if self.feedthrough
                                else state_space_output, derivative=state_space_derivative)
-        self.kernel_params = (self.A, self.B, self.C, self.D)
-        self.kernel_work = (np.empty(self.n), np.empty(self.p))
+        self.kernel_params = LTIParams(self.A, self.B, self.C, self.D)
+        self.kernel_work = StateSpaceWork(np.empty(self.n), np.empty(self.p))
 
     def start(self, t0, rng):
         return {"x": self.x0}
@@ -164,8 +186,9 @@ class DiscreteStateSpace(Block):
         self.kernels = Kernels(output=discrete_state_space_output_d if self.feedthrough
                                else discrete_state_space_output,
                                update=discrete_state_space_update)
-        self.kernel_params = (self.A, self.B, self.C, self.D)
-        self.kernel_work = (self.xk, np.empty(self.n), np.empty(self.p), np.empty(self.n))
+        self.kernel_params = LTIParams(self.A, self.B, self.C, self.D)
+        self.kernel_work = DiscreteWork(self.xk, np.empty(self.n), np.empty(self.p),
+                                        np.empty(self.n))
 
     def start(self, t0, rng):
         self.xk[:] = self.x0

@@ -6,6 +6,8 @@ call (~0.4 us) there; wider ones use ufuncs with ``out=``.
 """
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import Block, Kernels, Port, as_count, as_width
@@ -24,14 +26,19 @@ def gain_small(t, x, u, y, p, w):
         i += 1
 
 
+class GainParams(NamedTuple):
+    """The gain: a float, a vector or a matrix (the small form's p is the gains as a tuple)."""
+    k: Any
+
+
 def gain_vector(t, x, u, y, p, w):
     """y = k * u elementwise (k a float or an array)."""
-    np.multiply(u[0], p[0], y[0])
+    np.multiply(u[0], p.k, y[0])
 
 
 def gain_matrix(t, x, u, y, p, w):
     """y = K @ u."""
-    dot_into(p[0], u[0], y[0])
+    dot_into(p.k, u[0], y[0])
 
 
 def sum_add(t, x, u, y, p, w):
@@ -116,9 +123,15 @@ def saturation_small(t, x, u, y, p, w):
         i += 1
 
 
+class SaturationParams(NamedTuple):
+    """The limits, arrays of the width (the small form's p is a tuple of (lo, hi) pairs)."""
+    lower: Any
+    upper: Any
+
+
 def saturation_vector(t, x, u, y, p, w):
-    """y = min(max(u, lower), upper) with arrays, p = (lower, upper)."""
-    clip_into(u[0], p[0], p[1], y[0])
+    """y = min(max(u, lower), upper) with arrays, p: ``SaturationParams``."""
+    clip_into(u[0], p.lower, p.upper, y[0])
 
 
 def _pieces(widths: tuple[int, ...], pairs, slices) -> tuple[Kernels, tuple]:
@@ -195,7 +208,7 @@ class Gain(Block):
             self.kernel_params = tuple(np.broadcast_to(K, (self.n,)).tolist())
         else:
             self.kernels = Kernels(output=gain_matrix if K.ndim == 2 else gain_vector)
-            self.kernel_params = (self.k,)
+            self.kernel_params = GainParams(self.k)
 
     def linear_model(self):
         """(A, B, C, D) with no state: D = k I, diag(k) or K (exact for linearize and for
@@ -418,7 +431,7 @@ class Saturation(Block):
             self.kernel_params = tuple(zip(self.lower.tolist(), self.upper.tolist()))
         else:
             self.kernels = Kernels(output=saturation_vector)
-            self.kernel_params = (self.lower, self.upper)
+            self.kernel_params = SaturationParams(self.lower, self.upper)
 
     def _limit(self, name, v, n) -> np.ndarray:
         a = np.array(v, dtype=float)

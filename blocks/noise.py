@@ -1,6 +1,8 @@
 """Measurement noise: white Gaussian noise at a given SNR added to a sampled signal (4.6)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from .base import (Block, Kernels, Port, as_gain_vector, as_sample_period, require_positive,
@@ -8,16 +10,27 @@ from .base import (Block, Kernels, Port, as_gain_vector, as_sample_period, requi
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
+class NoiseParams(NamedTuple):
+    """The standard deviation of each channel."""
+    sigma: Any
+
+
+class NoiseWork(NamedTuple):
+    """The generator and the noise sample n_k held for the next hit."""
+    rng: Any
+    nk: Any
+
+
 def measurement_noise_output(t, x, u, y, p, w):
-    """y_k = x(t_k) + n_k (w = (rng, n_k))."""
-    np.add(u[0], w[1], y[0])
+    """y_k = x(t_k) + n_k (w: ``NoiseWork``)."""
+    np.add(u[0], w.nk, y[0])
 
 
 def measurement_noise_update(t, x, u, p, w):
-    """Draw the next sample n_{k+1} = sigma * N(0, 1) per channel (p = (sigma,)), one
+    """Draw the next sample n_{k+1} = sigma * N(0, 1) per channel (p: ``NoiseParams``), one
     ``standard_normal()`` per channel in order (the numbers of ``standard_normal(n)``)."""
-    rng, nk = w
-    sigma = p[0]
+    rng, nk = w.rng, w.nk
+    sigma = p.sigma
     for i in range(nk.size):
         nk[i] = rng.standard_normal() * sigma[i]
 
@@ -82,12 +95,12 @@ class MeasurementNoise(Block):
         self.sample_period = as_sample_period(self, sample_period)
         self.inherit_sample_period = self.sample_period is None
         self._w = np.zeros(self.n)        # the noise sample for the next hit
-        self.kernel_params = (self.sigma,)
+        self.kernel_params = NoiseParams(self.sigma)
 
     def start(self, t0, rng):
         require_sample_period(self)
         self._rng = rng
-        self.kernel_work = (rng, self._w)
+        self.kernel_work = NoiseWork(rng, self._w)
         measurement_noise_update(t0, (), (), self.kernel_params, self.kernel_work)
         return None
 

@@ -2,6 +2,8 @@
 seconds, from the input history a delay line keeps (6-7)."""
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 from fmuloop.timefunc import TimeFunction
@@ -12,12 +14,21 @@ from .kernelops import copy_into
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
+class PredictorWork(NamedTuple):
+    """The delay line's work (``DelayLineWork``'s fields first: its kernels read them), the
+    running integral C at the grid points (rows as the history's) and a scratch row."""
+    hist: Any
+    count: Any
+    tau_ms: Any
+    cum: Any
+    scratch: Any
+
+
 def predictor_past(t, tau, out, p, w):
     """Fill ``out`` with ez_past(t) = C(t_last) - C(t - tau) + w u(t_last); return the weight
-    w = (t - t_last) / 2 of u(t). p = (t0, step, ...); w = (history, [count], [tau_ms, .],
-    running integral C at the grid points, scratch)."""
-    t0, h = p[0], p[1]
-    hist, count, cum, ca = w[0], w[1], w[3], w[4]
+    w = (t - t_last) / 2 of u(t). p: ``DelayLineParams``; w: ``PredictorWork``."""
+    t0, h = p.t0, p.h
+    hist, count, cum, ca = w.hist, w.count, w.cum, w.scratch
     last = count[0] - 1
     n = out.shape[0]
     if last < 0:                                 # t = t0, nothing stored yet
@@ -58,17 +69,17 @@ def predictor_integral_output(t, x, u, y, p, w):
     status = delay_line_output(t, x, u, y, p, w)
     if status != 0:
         return status
-    y[3][0] = predictor_past(t, 1e-3 * w[2][0], y[2], p, w)
+    y[3][0] = predictor_past(t, 1e-3 * w.tau_ms[0], y[2], p, w)
     return 0
 
 
 def predictor_integral_accept(t, x, u, p, w):
     """Store u(t) (``delay_line_accept``) and the running trapezoidal integral C(t)."""
-    k = w[1][0]
+    k = w.count[0]
     status = delay_line_accept(t, x, u, p, w)
     if status != 0:
         return status
-    hist, cum = w[0], w[3]
+    hist, cum = w.hist, w.cum
     cap = hist.shape[0]
     c = cum[k % cap]
     if k == 0:
@@ -76,7 +87,7 @@ def predictor_integral_accept(t, x, u, p, w):
         return 0
     q = (k - 1) % cap
     hp, hk, cp = hist[q], hist[k % cap], cum[q]
-    half = 0.5 * p[1]
+    half = 0.5 * p.h
     for i in range(c.shape[0]):
         c[i] = (hp[i] + hk[i]) * half + cp[i]
     return 0
@@ -158,7 +169,7 @@ class PredictorIntegral(DelayLine):
 
     def kernel_args(self) -> tuple[tuple, tuple]:
         """The delay line's (p, w) with the running integral and a scratch row in w."""
-        return self.kernel_params, (*self.kernel_work, self._cum, self._ca)
+        return self.kernel_params, PredictorWork(*self.kernel_work, self._cum, self._ca)
 
     def _grow(self, cap: int) -> None:
         self._cum = regrow_ring(self._cum, self._count, cap)

@@ -8,6 +8,7 @@ plain-math function fills every output in place.
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -31,25 +32,42 @@ def time_param(block: Block, param: str, fn) -> TimeFunction:
 
 
 # ------------------------------------------------------------------ kernels (see blocks.base)
+class ConstantParams(NamedTuple):
+    """The value (a vector, or a matrix for a matrix constant)."""
+    value: Any
+
+
+class StepParams(NamedTuple):
+    """The step time and the values before and after it."""
+    time: float
+    before: Any
+    after: Any
+
+
 def constant_output(t, x, u, y, p, w):
     """y = value."""
-    copy_into(y[0], p[0])
+    copy_into(y[0], p.value)
 
 
 def step_output(t, x, u, y, p, w):
     """y = after for t >= time, else before."""
-    time, before, after = p
+    time, before, after = p.time, p.before, p.after
     if t >= time:
         copy_into(y[0], after)
     else:
         copy_into(y[0], before)
 
 
+class SineParams(NamedTuple):
+    """(amplitude, frequency, phase, bias) per channel, a tuple of float 4-tuples."""
+    channels: Any
+
+
 def sine_output(t, x, u, y, p, w):
     """y_i = bias_i + amplitude_i sin(frequency_i t + phase_i)."""
     yy = y[0]
     i = 0
-    for a, f, ph, b in p[0]:
+    for a, f, ph, b in p.channels:
         yy[i] = b + a * math.sin(f * t + ph)
         i += 1
 
@@ -123,7 +141,7 @@ class Constant(Block):
         if a.ndim == 2:
             self.rows, self.cols = a.shape
             self.out_ports = {"y": Port(("rows", "cols"))}
-        self.kernel_params = (self.value,)
+        self.kernel_params = ConstantParams(self.value)
 
 
 class Trajectory(_Compiled):
@@ -253,7 +271,7 @@ class Step(Block):
             raise self.param_error("time", "must be finite")
         self.before = as_gain_vector(self, "before", before, self.n)
         self.after = as_gain_vector(self, "after", after, self.n)
-        self.kernel_params = (self.time, self.before, self.after)
+        self.kernel_params = StepParams(self.time, self.before, self.after)
 
 
 class Sine(Block):
@@ -293,5 +311,5 @@ class Sine(Block):
         self.frequency = as_gain_vector(self, "frequency", frequency, n)
         self.phase = as_gain_vector(self, "phase", phase, n)
         self.bias = as_gain_vector(self, "bias", bias, n)
-        self.kernel_params = (tuple(zip(*(a.tolist() for a in (
-            self.amplitude, self.frequency, self.phase, self.bias)))),)
+        self.kernel_params = SineParams(tuple(zip(*(a.tolist() for a in (
+            self.amplitude, self.frequency, self.phase, self.bias)))))
