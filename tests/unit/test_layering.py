@@ -207,3 +207,15 @@ def test_a_new_metric_kind_is_one_table_entry(monkeypatch):
     assert "mean_square" in kind["anyOf"][0]["enum"]
     m = run_diagram(load_text(MEAN_SQUARE), plots=False).metrics
     np.testing.assert_allclose(m["ms"], np.square(m["rms"]), rtol=1e-14)
+
+
+def test_no_python_file_is_over_500_lines():
+    """A module (code, tests, benchmarks, studies) that grows past 500 lines mixes concerns:
+    split it."""
+    folders = [*PACKAGES, "tests", "bench", "studies"]
+    files = [f for d in folders for f in (ROOT / d).rglob("*.py")
+             if not {"src", "pythonfmu", ".venv", "build"} & set(f.relative_to(ROOT).parts)]
+    assert len(files) > 100
+    long = {str(f.relative_to(ROOT)): n for f in files
+            if (n := len(f.read_text().splitlines())) > 500}
+    assert not long, f"over 500 lines: {long}"
