@@ -31,7 +31,9 @@ from fmuloop.errors import DiagramError
 MAX_CHARS = 1_000_000        #: characters of one document (a diagram is a few thousand)
 MAX_DEPTH = 64               #: nesting of mappings and lists (also through aliases)
 MAX_ALIASES = 1_000          #: alias uses ``*name`` in one document
-MAX_NODES = 10_000           #: values after expanding aliases and merge keys (a diagram: ~500)
+#: values after expanding aliases and merge keys: a hand-written diagram has ~500, the start
+#: values of an imported SSP system or of a Modelica FMU's parameters can be tens of thousands
+MAX_NODES = 100_000
 PER_BLOCK = 100              #: more values for each declared block (a block has 5 to 50)
 MAX_NUMBER_CHARS = 100       #: characters of one number (digits, sign, exponent)
 
@@ -117,7 +119,8 @@ class _Limited(yaml.SafeLoader):
             self.blocks += 1
         if self.nodes > node_limit(self.blocks):
             self._fail(f"more than {node_limit(self.blocks)} values; a diagram has a few "
-                       f"hundred ({PER_BLOCK} per block)")
+                       "hundred, the start values of an imported system some thousands "
+                       f"({PER_BLOCK} more per block)")
         if self.check_event(yaml.ScalarEvent):
             return super().compose_node(parent, index)
         self.depth += 1                       # a mapping or a list: one level deeper

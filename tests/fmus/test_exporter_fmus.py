@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+import yaml
 
 from fmuloop.runner.app.cli import main
 
@@ -93,6 +94,29 @@ def test_start_value_set_after_setup_experiment_reaches_a_20sim_like_fmu(exporte
     assert np.all(ref["mt0"] == 69.0)
     compare(ref, ["mt0", "x"], y, f"crane_20sim {kind} (start after setupExperiment)")
     assert y[-1, 1] == pytest.approx(69 * (1 - math.exp(-2.0)), rel=2e-3)   # Euler at 1 ms
+
+
+# ---------------------------------------------------------------- thousands of parameters
+def test_the_info_block_of_an_fmu_with_thousands_of_parameters_loads_and_runs(fmu_kits, tmp_path,
+                                                                            capsys):
+    """A Modelica-sized FMU (6000 parameters): the block lists the first start values and says
+    how many more there are (all are in the listing), so it stays within what a diagram file
+    may hold; pasted as it is it validates and runs, equal to fmpy."""
+    from fmuloop.fmus.info import MAX_LISTED_STARTS, describe
+    spec = fmu_kits.exporter.dymola_sized(fmu_kits.typed.COUNTER)
+    path = fmu_kits.typed.build_test_fmu(spec, "2.0", tmp_path)
+    text = describe(path)
+    assert "body599.p[10] : Real = 2999.5" in text                     # the listing has all
+    block = text.split("drive the FMU):\n", 1)[1]
+    body = yaml.safe_load(block)["counter_big"]
+    assert len(body["start"]) == MAX_LISTED_STARTS
+    assert f"# ({6003 - MAX_LISTED_STARTS} more parameters, listed above, keep" in block
+    code, _, err, out = run_cli(tmp_path, "simulation: {stop_time: 0.35, step: 1.0e-3, solver: "
+                                "euler, format: npz}\nblocks:\n" + block + "log: [counter_big.y]\n",
+                                capsys)
+    assert code == 0, err
+    ref = fmpy_run(path, "me", 0.35, ["count", "x"])
+    compare(ref, ["count", "x"], signals(out)["counter_big.y"], "counter_big me (6000 parameters)")
 
 
 # ---------------------------------------------------------------- names YAML must quote
@@ -294,3 +318,21 @@ def test_tolerance_key_is_checked(exporter_fmus, tmp_path, capsys):
                    block_extra="    tolerance: 2\n")
     code, _, err, _ = run_cli(tmp_path, text, capsys)
     assert code == 1 and "d.yaml:8: block 'f' parameter 'tolerance': must be a relative" in err
+
+
+@pytest.mark.parametrize("written", ["0", "-1", "NaN"])
+def test_a_default_experiment_tolerance_that_is_no_tolerance_is_not_handed_on(
+        fmu_kits, tmp_path, capsys, written):
+    """Exporters write tolerance="0" or "-1" for "none" (and NaN reaches CVODE as NaN): the
+    FMU gets toleranceDefined = false, with one warning naming the value and the override
+    (fmpy hands such a value to a co-simulation FMU as it is)."""
+    spec = {**fmu_kits.exporter.TOLERANCE, "name": "tolerance_none",
+            "experiment": {"tolerance": written}}
+    path = fmu_kits.typed.build_test_fmu(spec, "2.0", tmp_path)
+    code, _, err, out = run_cli(tmp_path, diagram(path, "cs", outputs="{y: [tol_seen]}",
+                                                  stop=0.1), capsys)
+    assert code == 0, err
+    assert np.all(signals(out)["f.y"][:, 0] == -1.0)            # toleranceDefined false
+    warn = [ln for ln in err.splitlines() if "warning" in ln]
+    assert len(warn) == 1 and f"DefaultExperiment tolerance {written} is not a relative " \
+        "tolerance in (0, 1): none is handed to the FMU" in warn[0], err

@@ -324,7 +324,7 @@ def test_typed_start_values_are_checked(test_fmus):
     for path, start, msg in (
             (p3, {"u8_in": 300}, r"'u8_in' \(UInt8\) cannot take 300: 300 is outside the range "
                                  r"\[0, 255\] of UInt8"),
-            (p2, {"i_in": 1.5}, r"'i_in' \(Integer\) cannot take 1.5: a Integer takes a whole "
+            (p2, {"i_in": 1.5}, r"'i_in' \(Integer\) cannot take 1.5: an Integer takes a whole "
                                 r"number, got 1.5"),
             (p2, {"e_in": "faster"}, r"'faster' is not an item of the enumeration \(items: slow, "
                                      r"medium, fast\)"),
@@ -418,6 +418,22 @@ def test_fmu_build_o_writes_the_named_file(tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"fmuloop: error: FMU 'two_link_robot': -o {tmp_path / 'both.fmu'} names one file, but "
         "two_link_robot builds FMI 2.0 and 3.0; add --fmi 2 or --fmi 3, or give -o a folder\n")
+
+
+def test_fmu_build_of_a_named_pythonfmu_model_builds_that_model(tmp_path, capsys):
+    """`fmu build crashing_robot_pythonfmu` (as the FMU page says) builds the crashing robot,
+    not the plain one; an unknown *_pythonfmu name is one error listing the known ones."""
+    pytest.importorskip("pythonfmu")
+    target = tmp_path / "crash.fmu"
+    assert main(["fmu", "build", "crashing_robot_pythonfmu", "-o", str(target)]) == 0
+    assert capsys.readouterr().out == f"built {target}\n"
+    with zipfile.ZipFile(target) as zf:
+        md = zf.read("modelDescription.xml").decode()
+    assert 'name="crash_time"' in md and 'name="crash_mode"' in md
+    assert main(["fmu", "build", "robot_pythonfmu", "-o", str(tmp_path)]) == 1
+    assert capsys.readouterr().err == (
+        "fmuloop: error: FMU 'robot_pythonfmu': unknown PythonFMU model; known: "
+        "two_link_robot_pythonfmu, crashing_robot_pythonfmu\n")
 
 
 @pytest.mark.parametrize("kind", ["me", "cs"])

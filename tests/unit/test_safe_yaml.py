@@ -164,14 +164,15 @@ def _chain(n: int) -> str:
 
 
 def test_the_value_limits_grow_with_the_blocks_a_document_declares():
-    """A 1000-block diagram (some 25000 values) loads; the same values without blocks, or a
-    billion laughs beside the 1000 blocks, are refused at the limit those blocks allow."""
+    """A 1000-block diagram (some 25000 values) loads; more values than MAX_NODES without
+    blocks, or a billion laughs beside the 1000 blocks, are refused at the limit the blocks
+    allow."""
     text = _chain(1000)
     data, lm = load_yaml(text, "chain.yaml")
     assert len(data["blocks"]) == 1000 and lm.line(("blocks", "b1000", "params", "A")) == 1002
     assert safe_yaml.node_limit(1000) == safe_yaml.MAX_NODES + 1000 * safe_yaml.PER_BLOCK
     with pytest.raises(DiagramError, match=f"more than {safe_yaml.MAX_NODES} values"):
-        load_yaml("x: [" + "1, " * 30_000 + "1]\n", "flat.yaml")
+        load_yaml("x: [" + "1, " * safe_yaml.MAX_NODES + "1]\n", "flat.yaml")
     lol = ["a0: &a0 [" + ", ".join(["lol"] * 9) + "]"]
     lol += [f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 9) + "]" for k in range(1, 9)]
     with pytest.raises(DiagramError, match=f"more than {safe_yaml.node_limit(1000)} values "
