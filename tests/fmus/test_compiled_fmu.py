@@ -17,6 +17,7 @@ messages, results and run.json of the interpreted backend.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -35,17 +36,21 @@ TOL = 1e-10
 
 
 # ---------------------------------------------------------------- the bundled studies
-STUDIES = [("ch3_identifier_rise", "0.3"), ("ch4_observer", "0.3"), ("ch5_ofb", "0.3"),
-           ("ch6_delay", "0.3")]
+#: 0.3 s of each study; FMULOOP_FULL_RUNS=1 runs them to their own stop times (8 to 20 s, some
+#: minutes: the figures in the issue's report)
+SHORT = None if os.environ.get("FMULOOP_FULL_RUNS") else "0.3"
+STUDIES = [(name, SHORT) for name in ("ch3_identifier_rise", "ch4_observer", "ch5_ofb",
+                                      "ch6_delay")]
 
 
 @pytest.mark.parametrize("kind", ["me", "cs"])
 @pytest.mark.parametrize("name,stop", STUDIES, ids=[s[0] for s in STUDIES])
 def test_every_bundled_fmu_study_runs_compiled_as_interpreted(built_fmus, name, stop, kind):
     sets = [f"blocks.plant.path={built_fmus['two_link_robot']}", f"blocks.plant.kind={kind}",
-            f"simulation.stop_time={stop}", "plots=[]"]
+            "plots=[]"] + ([f"simulation.stop_time={stop}"] if stop else [])
     a, c = both(lambda ov: load_diagram(ROOT / "diagrams" / f"{name}_fmu.yaml", sets + ov))
-    assert len(a.t) == round(float(stop) / 1e-3) + 1
+    if stop:
+        assert len(a.t) == round(float(stop) / 1e-3) + 1
     assert "python" not in c.backend                # the FMU runs in machine code
     assert_same(a, c)
 
