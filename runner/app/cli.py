@@ -123,7 +123,7 @@ def _export(a) -> int:
 
 def _run(a) -> int:
     from fmuloop.runner.app.api import load
-    from fmuloop.runner.results.metrics import format_metrics_table, format_tables
+    from fmuloop.runner.results.metric_tables import format_metrics_table, format_tables
 
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name

@@ -33,7 +33,8 @@ from fmuloop.runner.engine.master import Master, stop_blocks
 from fmuloop.runner.engine.memory import budget_text, mb, memory_ceiling, plan_estimate
 from fmuloop.runner.frontend.diagram import Diagram
 from fmuloop.runner.frontend.ports import PortRef, parse_connection, parse_ref
-from fmuloop.runner.results.metrics import MetricSpec, check_tables, window_notes, window_pair
+from fmuloop.runner.results.metric_tables import check_tables
+from fmuloop.runner.results.metrics import MetricSpec, window_notes, window_pair
 from fmuloop.runner.results.plots import check_plots
 
 __all__ = ["Compiled", "build", "check_diagram", "compile_diagram", "parse_wires",

@@ -1,5 +1,6 @@
-"""What is published when the process of a supervised run died: the flushed signals and
-metrics, what ``run.json`` says (signal or exit code, the stack at the fault), and the leftovers
+"""What is published when the process of a supervised run died: every step it completed
+(the flushed signals and the rows still in its shared chunk, the metrics over exactly those
+steps), what ``run.json`` says (signal or exit code, the stack at the fault), and the leftovers
 of a run whose supervisor died too."""
 from __future__ import annotations
 
@@ -10,9 +11,12 @@ import shutil
 import signal
 from pathlib import Path
 
+import numpy as np
+
 from fmuloop.runner.results.atomic import remove_temp_files, write_json_atomic
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.results.recorder import publish_partial
+from fmuloop.runner.results.step_rows import StepRows, logged_mask
 
 __all__ = ["TEMP_PREFIX", "amend_status", "crash_details", "describe_exit", "fault_frame",
            "publish_flushed", "publish_orphan", "remove_leftovers"]
@@ -50,16 +54,38 @@ def publish_orphan(out_dir: str | os.PathLike, message: str) -> None:
                                          "t_end": last, "rows": rows})
 
 
-def publish_flushed(out: Path, c, metrics: dict | None, t: float) -> dict:
-    """Publish what the dead child of the compiled diagram ``c`` flushed into ``out``: the
-    signals (complete rows), ``metrics.json`` of its last heartbeat at ``t`` (``metrics``;
-    all null without one). Return what ``run.json`` says of them."""
-    fmt = c.diagram.spec.simulation.format
-    _, rows, last = publish_partial(out, c.columns, (fmt,) if isinstance(fmt, str) else fmt)
-    write_json_atomic(out / "metrics.json", metrics if metrics is not None
-                      else Metrics(c.metric_specs).results())
-    return {"t_end": max(t, last) if last is not None else t, "rows": rows,
-            "metrics_partial": True, "metrics_up_to_t": t if metrics is not None else None}
+def publish_flushed(out: Path, c, rows: StepRows, flushed: dict | None) -> dict:
+    """Publish every step that the dead child of the compiled diagram ``c`` completed into
+    ``out``: the signals it flushed (complete rows) and then the logged rows still in its
+    chunk ``rows``; ``metrics.json`` from the metrics state of its last heartbeat
+    (``flushed``: ``steps``, ``last_step``, ``t``, ``rows``, ``metrics``; None before its first
+    flush) continued over the steps in the chunk. The signals, the metrics and the returned
+    ``t_end`` / ``steps`` (for ``run.json``) end at the same step."""
+    sim = c.diagram.spec.simulation
+    ncol = len(c.columns)
+    extra = rows.after(flushed["t"] if flushed else None)
+    metrics = Metrics(c.metric_specs)
+    if flushed:
+        metrics.restore(flushed["metrics"])
+    if len(extra):
+        metrics.record_rows(extra[:, 0], extra[:, 1 + ncol:])
+    first = flushed["last_step"] + 1 if flushed else 0
+    steps = first + np.arange(len(extra))
+    logged = extra[logged_mask(steps, sim.log_interval), :1 + ncol]
+    fmt = sim.format
+    _, nrows, _ = publish_partial(out, c.columns, (fmt,) if isinstance(fmt, str) else tuple(fmt),
+                                  extra=logged, first_row=flushed["rows"] if flushed else 0)
+    write_json_atomic(out / "metrics.json", metrics.results())
+    if len(extra):
+        t_end, last = float(extra[-1, 0]), int(steps[-1])
+    elif flushed:
+        t_end, last = flushed["t"], flushed["last_step"]
+    else:
+        t_end, last = sim.start_time, 0
+    done = bool(len(extra)) or flushed is not None
+    return {"t_end": t_end, "steps": last if done else 0, "rows": nrows,
+            "metrics_partial": True, "metrics_up_to_t": t_end if done else None}
+
 
 def crash_details(msg: str, code: int, fault: str, fmus: list[str]) -> dict:
     """What ``run.json`` says of a child that died: message, signal or exit code, FMU blocks,

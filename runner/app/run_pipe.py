@@ -56,8 +56,12 @@ class Heartbeat:
     def __init__(self, fd: int):
         self.fd = fd
 
-    def flushed(self, rec, master, metrics, block) -> None:
-        send(self.fd, ("flush", rec.rows_written, master.n, master.t, metrics.results()))
+    def flushed(self, rec, metrics) -> None:
+        """After a flush of ``rec``: what reached the file, and the state of ``metrics``
+        (from which the parent continues over the rows it finds after the child died)."""
+        send(self.fd, ("flush", {"steps": rec.steps, "last_step": rec.last_step,
+                                 "t": rec.last_t, "rows": rec.rows_written,
+                                 "metrics": metrics.state()}))
 
     def published(self, files) -> None:
         send(self.fd, ("published", [str(f) for f in files]))

@@ -20,6 +20,7 @@ exactly what ``fmuloop validate`` refuses.
 from __future__ import annotations
 
 import functools
+import json
 import platform
 import time
 from importlib import metadata
@@ -34,6 +35,8 @@ from fmuloop.runner.engine.progress import Progress
 from fmuloop.runner.frontend.diagram import Diagram
 from fmuloop.runner.frontend.loader import dump_text
 from fmuloop.runner.results.metrics import Metrics
+from fmuloop.runner.app.stop_signals import how_interrupted, stop_signals
+from fmuloop.runner.results.atomic import sigint_deferred
 from fmuloop.runner.results.recorder import Recorder, write_json_atomic, write_text_atomic
 
 
@@ -60,22 +63,23 @@ def _termination(master) -> dict | None:
     return None if req is None else {"t": req.t, "block": req.block, "message": req.message}
 
 
+def end_of(rec: Recorder, master) -> tuple[float, int]:
+    """(time, step index) of the last step whose row was published: where the files end."""
+    if rec.last_t is None:
+        return master.t0, 0
+    return rec.last_t, rec.last_step
+
+
+def interrupted(err: BaseException, t_end: float) -> Interrupted:
+    """The ``Interrupted`` error of a run stopped by Ctrl-C or a stop signal at ``t_end``."""
+    failure = Interrupted(f"interrupted{how_interrupted(err)} at t = {t_end:.6g} s; results up "
+                          "to there were written")
+    failure.__cause__ = err
+    return failure
+
+
 def _output_error(out, err: OSError) -> OutputError:
     return OutputError(f"cannot write results to {out}: {err.strerror or err}")
-
-
-def _fan_out(rec: Recorder, metrics: Metrics):
-    """One callable per grid point for the recorder and the metrics (the recorder's own bound
-    method when there are no metrics). The metrics go first, so at every flush of the recorder
-    they cover exactly the steps up to its last row."""
-    record, metric = rec.record, metrics.record
-    if not metrics.specs:
-        return record
-
-    def on_record(n, t):
-        metric(t)
-        record(n, t)
-    return on_record
 
 
 def run_diagram(d: Diagram, out_dir: str | Path | None = None, progress: bool = False,
@@ -111,8 +115,8 @@ class RunSession:
 
     # -------------------------------------------------------------- run
     def run(self) -> RunResult:
-        with compile_diagram(self.d, plots=self.plots and self.out is not None,
-                             profile=self.profile) as c:
+        with stop_signals(), compile_diagram(self.d, plots=self.plots and self.out is not None,
+                                             profile=self.profile) as c:
             self.notes += c.notes
             self._prepare_outputs()
             supervise = self.supervise
@@ -122,40 +126,61 @@ class RunSession:
                 return Supervisor(self, c).run()
             return self.run_compiled(c)
 
-    def run_compiled(self, c: Compiled, heartbeat=None) -> RunResult:
+    def run_compiled(self, c: Compiled, heartbeat=None, rows=None) -> RunResult:
         """Record, integrate and publish the compiled diagram ``c`` in this process.
         ``heartbeat`` (supervise.py) hears of every flush of the signals and of the published
-        files."""
+        files; ``rows`` is the recorder's chunk (``StepRows``, shared with the supervisor)."""
         metrics = Metrics(c.metric_specs)
-        rec = self._recorder(c, metrics, heartbeat)
+        with sigint_deferred():          # a recorder whose files exist is closed in finally
+            rec = self._recorder(c, metrics, heartbeat, rows)
         try:
             master = c.master
-            master.on_record = _fan_out(rec, metrics)
-            master.recorder, master.metrics = rec, metrics   # the compiled loop's sinks
+            master.on_record = rec.record        # every step's row: the log and the metrics
+            master.recorder = rec                # the compiled loop's sink
             failure, wall = self._integrate(c)
             if getattr(master, "fallback", None):
                 self.notes.append(f"backend compiled: {master.fallback}; ran interpreted")
-            files = self._publish(rec, metrics, master, failure, wall)
+            with sigint_deferred():
+                failure, files = self._publish(rec, metrics, master, failure, wall)
             if heartbeat is not None:
                 heartbeat.published(files)
             if failure is not None:
                 if isinstance(failure, FmuloopError) and self.out is not None:
                     failure.args = (str(failure) + f" [partial results in {self.out}]",)
                 raise failure
+            t_end, steps = end_of(rec, master)
             result = RunResult(rec.arrays, metrics.results(), self.out, files, wall,
-                               master.n, master.t, master.events, self.notes,
+                               steps, t_end, master.events, self.notes,
                                terminated=_termination(master),
                                backend=_backend_info(master),
                                profile=getattr(master, "profile", None),
                                columns=list(c.columns), plots=self._figure_plots(c))
-            if result.profile is not None and self.out is not None:
-                from fmuloop.runner.results.profile_report import draw_profile
-                files.append(draw_profile(result.profile, self.out / "profile.png"))
-            files += self._plots(c, result)
+            try:
+                if result.profile is not None and self.out is not None:
+                    from fmuloop.runner.results.profile_report import draw_profile
+                    files.append(draw_profile(result.profile, self.out / "profile.png"))
+                files += self._plots(c, result)
+            except KeyboardInterrupt as err:   # signals, metrics and run.json are complete
+                self._interrupted_drawing(err, t_end)
             return result
         finally:
             if not rec.closed:
                 rec.close(ok=False)
+
+    def _interrupted_drawing(self, err: BaseException, t_end: float) -> None:
+        """Ctrl-C or a stop signal while the plots were drawn: run.json says ``interrupted``
+        (the plots drawn so far are complete files); raise ``Interrupted``."""
+        failure = Interrupted(f"interrupted{how_interrupted(err)} while drawing the plots; "
+                              f"signals and metrics up to t = {t_end:.6g} s were written")
+        with sigint_deferred():
+            path = self.out / "run.json"
+            try:
+                info = json.loads(path.read_text(encoding="utf-8"))
+                info.update(status="interrupted", message=str(failure))
+                write_json_atomic(path, info)
+            except (OSError, ValueError):
+                pass
+        raise failure from err
 
     def _figure_plots(self, c: Compiled) -> list[dict] | DiagramError | None:
         """The checked ``plots:`` for ``RunResult.figures()``: those of the compile step when
@@ -192,15 +217,18 @@ class RunSession:
         except OSError as err:
             raise _output_error(self.out, err) from err
 
-    def _recorder(self, c: Compiled, metrics: Metrics, heartbeat) -> Recorder:
-        """The recorder of the log columns; ``heartbeat`` hears of its flushes."""
+    def _recorder(self, c: Compiled, metrics: Metrics, heartbeat, rows) -> Recorder:
+        """The recorder of the log columns and the metric samples (it feeds ``metrics``);
+        ``heartbeat`` hears of its flushes."""
         sim = self.d.spec.simulation
 
-        def on_flush(block):
-            heartbeat.flushed(rec, c.master, metrics, block)
+        def on_flush(rec):
+            heartbeat.flushed(rec, metrics)
         try:
             rec = Recorder(self.out, c.columns, c.views, log_interval=sim.log_interval,
-                           fmt=sim.format, on_flush=None if heartbeat is None else on_flush)
+                           fmt=sim.format, on_flush=None if heartbeat is None else on_flush,
+                           samples=metrics.sample_views(), on_samples=metrics.record_rows,
+                           rows=rows)
         except OutputError:
             raise
         except OSError as err:
@@ -220,9 +248,7 @@ class RunSession:
             if master.N > 0:
                 master.run()
         except KeyboardInterrupt as err:
-            failure = Interrupted(f"interrupted at t = {master.t:.6g} s; results up to there "
-                                  "were written")
-            failure.__cause__ = err
+            failure = err                   # Interrupted once the last step is known
         except OSError as err:
             failure = err if isinstance(err, FmuloopError) else OutputError(
                 f"writing results to {self.out} failed at t = {master.t:.6g} s: {err}")
@@ -238,29 +264,41 @@ class RunSession:
                 failure = failure or err
         return failure, wall
 
-    def _publish(self, rec, metrics, master, failure, wall) -> list[Path]:
+    def _publish(self, rec, metrics, master, failure, wall
+                 ) -> tuple[BaseException | None, list[Path]]:
         """Close the signal file and write metrics.json and run.json (also after a failure:
-        everything up to the last good step)."""
+        everything up to the last step whose row reached the file; the metrics, run.json's
+        end time and the signals agree on it). Return the failure (an interrupt becomes
+        ``Interrupted``, naming that step) and the files."""
         files = []
         try:
-            rec.close(ok=failure is None)
+            try:
+                rec.close(ok=failure is None)
+            except OSError as err:
+                if failure is None:
+                    raise
+            t_end, steps = end_of(rec, master)
+            if isinstance(failure, KeyboardInterrupt):
+                failure = interrupted(failure, t_end)
             if self.out is None:
-                return files
+                return failure, files
             files.append(write_json_atomic(self.out / "metrics.json", metrics.results()))
             term = _termination(master)
             status, more = ("terminated", {"terminated": term}) if term else ("ok", {})
             if failure is not None:         # the metrics cover the run up to its last step
-                status, more = f"failed: {failure}", {"metrics_partial": True,
-                                                       "metrics_up_to_t": master.t}
-            files.append(self.write_run_info(status, master.t, master.n, wall, master.events,
+                status = "interrupted" if isinstance(failure, Interrupted) else \
+                    f"failed: {failure}"
+                more = {"message": str(failure), "metrics_partial": True,
+                        "metrics_up_to_t": t_end}
+            files.append(self.write_run_info(status, t_end, steps, wall, master.events,
                                              backend=_backend_info(master), **more))
         except OSError as err:
             if failure is not None:         # report the first problem, the run's own
-                return files
+                return failure, files
             if isinstance(err, OutputError):
                 raise
             raise _output_error(self.out, err) from err
-        return files
+        return failure, files
 
     def write_run_info(self, status: str, t_end: float, steps: int, wall: float,
                        events=(), **extra) -> Path:

@@ -1,36 +1,46 @@
 """Supervised runs: the time loop in a forked child process that the parent watches.
 
 The parent has compiled the diagram (every refusal happens before anything is forked) and
-prepared the output folder; then it forks. The child records, starts the blocks (FMU instances
-exist only in the child), runs whatever master the compiled diagram holds, stops the blocks and
-publishes exactly as an unsupervised run does (``RunSession.run_compiled``); it reports to the
-parent through a pipe: a heartbeat per flush of the signals (rows, steps, time and the metrics
-over exactly those rows), ``published`` when its files are written, then ``done`` (the result)
-or ``failed`` (the exception, which keeps its type). The parent
+prepared the output folder; then it maps the recorder's chunk of step rows into memory it
+shares with the child (``step_rows.StepRows.shared``) and forks. The child records into that
+chunk, starts the blocks (FMU instances exist only in the child), runs whatever master the
+compiled diagram holds, stops the blocks and publishes exactly as an unsupervised run does
+(``RunSession.run_compiled``). Each completed step's row is in the shared chunk as soon as it is
+made; the child reports to the parent through a pipe: a heartbeat per flush of the chunk (the
+steps and rows that reached the file, and the state of the metrics over exactly those steps),
+``published`` when its files are written, then ``done`` (the result) or ``failed`` (the
+exception, which keeps its type). The parent
 
-* forwards Ctrl-C (the child stops and publishes; a second Ctrl-C kills it),
+* forwards Ctrl-C, SIGTERM and SIGHUP (the child stops and publishes, status
+  ``interrupted``; a second one kills it),
 * stops a run that exceeds its wall-clock limit: SIGTERM (the child stops at its next Python
   bytecode and publishes), then SIGKILL after ``TERM_GRACE_S`` (an FMU call that never
   returns),
 * and when the child dies without reporting (a signal such as SIGSEGV, ``exit()`` inside an
-  FMU, the out-of-memory killer, SIGKILL on a hang) publishes what it had flushed: signals cut
-  to complete rows, the metrics of its last heartbeat, ``run.json`` with the status
-  (``crashed`` / ``timeout``), the signal or exit code, the last completed time, the FMU blocks
-  and the Python stack at the fault (faulthandler, through a second pipe). Nothing temporary
+  FMU, the out-of-memory killer, SIGKILL on a hang) publishes every step it completed: the
+  flushed signals cut to complete rows followed by the rows still in the shared chunk, the
+  metrics of its last heartbeat continued over those rows, ``run.json`` with the status
+  (``crashed`` / ``timeout``), the signal or exit code, the time of the last completed step
+  (where the signals and the metrics end), the FMU blocks and the Python stack at the fault
+  (faulthandler, through a second pipe). The compiled backend hands its rows on per chunk of
+  its loop (``compiled/loop.py``: 2000 steps, a few ms): a child killed inside a chunk loses
+  that chunk's steps. Nothing temporary
   is left: the child's temporary files (extracted FMUs) live in one folder the parent removes,
   inside the output folder (``.fmuloop-tmp-*``, so whoever finds a run whose supervisor died
   too can remove it: ``crash_report.publish_orphan``). The pipe's protocol is in run_pipe.py,
   what a dead child's run publishes in crash_report.py.
 
 Why fork the loop and not run the FMUs out of process: one fork per run costs tens of ms of
-start-up and nothing per step (the loop is the same code in the same kind of process, talking
-to the parent only per flush), whereas an FMU server would cost an IPC round trip per FMU call
+start-up and nothing per step (the loop is the same code in the same kind of process, writing
+its rows where it always does, into memory that happens to be shared; it talks to the parent
+only per flush), whereas an FMU server would cost an IPC round trip per FMU call
 (several per step) and would not cover other native code (a compiled backend, a library).
 """
 from __future__ import annotations
 
 import faulthandler
 import gc
+import json
 import os
 import pickle
 import select
@@ -47,9 +57,12 @@ from fmuloop.runner.app.crash_report import (TEMP_PREFIX, amend_status, crash_de
                                              publish_orphan, remove_leftovers)
 from fmuloop.runner.app.result import RunResult
 from fmuloop.runner.app.run_pipe import Heartbeat, frames, packed, read_rest, send
+from fmuloop.runner.app.stop_signals import StopSignal, how_interrupted
 from fmuloop.runner.engine.master import Interrupted
 from fmuloop.runner.results.atomic import remove_temp_files
-from fmuloop.runner.results.recorder import read_back
+from fmuloop.runner.results.metrics import Metrics
+from fmuloop.runner.results.recorder import CHUNK_STEPS, read_back
+from fmuloop.runner.results.step_rows import StepRows
 
 __all__ = ["Supervisor", "TEMP_PREFIX", "TERM_GRACE_S", "Terminated", "foreign_blocks",
            "publish_orphan", "remove_leftovers"]
@@ -66,13 +79,13 @@ class Terminated(FmuloopError):
 _SIGNALLED = set()
 
 
-def _once(exc: type[BaseException], text: str):
-    """A handler raising ``exc`` at the first signal and ignoring later ones (so the stop
-    that follows, publishing the results, is not cut short)."""
+def _once(make):
+    """A handler raising ``make(signum)`` at the first signal and ignoring later ones (so the
+    stop that follows, publishing the results, is not cut short)."""
     def handler(signum, frame):
         if signum not in _SIGNALLED:
             _SIGNALLED.add(signum)
-            raise exc(text) if text else exc()
+            raise make(signum)
     return handler
 
 
@@ -144,14 +157,14 @@ class Supervisor:
         self.t0_sim, self.h = sim.start_time, sim.step
         self.timeout = session.timeout
         self.fmus = foreign_blocks(c)
-        self.rows = self.steps = 0
         self.t = sim.start_time
-        self.metrics: dict | None = None
+        self.flushed: dict | None = None     # the last heartbeat: what reached the file
         self.done: dict | None = None
         self.failed: tuple | None = None
         self.published = False
         self.timed_out = False
         self.interrupts = 0
+        self.stop: BaseException | None = None   # the first interrupt (Ctrl-C, StopSignal)
         self.killed = False              # the parent sent SIGKILL
         self.start = time.monotonic()    # set again right after the fork
 
@@ -164,6 +177,7 @@ class Supervisor:
         _reap()
         out = None if self.s.out is None else self.s.out.resolve()
         tmp = tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=out)   # the system's without a folder
+        self.rows = StepRows.shared(CHUNK_STEPS, step_width(self.c))
         r, w = os.pipe()
         fr, fw = os.pipe()
         sys.stdout.flush()
@@ -177,6 +191,7 @@ class Supervisor:
             for fd in (r, w, fr, fw):
                 os.close(fd)
             shutil.rmtree(tmp, ignore_errors=True)
+            self.rows.close()
             raise FmuloopError(f"cannot start the process of a supervised run: {err}") from err
         if pid == 0:                     # the child: never returns
             os.close(r)
@@ -193,25 +208,31 @@ class Supervisor:
             os.close(r)
             os.close(fr)
             shutil.rmtree(tmp, ignore_errors=True)
-        if status is None:               # done: its exit is collected later
-            _UNREAPED.append(pid)
-            return self._result()
-        return self._outcome(os.waitstatus_to_exitcode(status), fault)
+        try:
+            if status is None:           # done: its exit is collected later
+                _UNREAPED.append(pid)
+                return self._result()
+            return self._outcome(os.waitstatus_to_exitcode(status), fault)
+        finally:
+            self.rows.close()
 
     def _child(self, w: int, fw: int, tmp: str, parent: int) -> None:
         code = 1
         try:
             _die_with_parent(parent)
             _exit_as_asked()
-            signal.signal(signal.SIGINT, _once(KeyboardInterrupt, ""))
-            signal.signal(signal.SIGTERM, _once(Terminated, "stopped by its supervisor "
-                                                            "(SIGTERM)"))
+            signal.signal(signal.SIGINT, _once(lambda sig: KeyboardInterrupt()))
+            signal.signal(signal.SIGTERM, _once(lambda sig: Terminated(
+                "stopped by its supervisor (SIGTERM)")))
+            if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not \
+                    signal.SIG_IGN:
+                signal.signal(signal.SIGHUP, _once(StopSignal))
             os.set_blocking(fw, False)   # a full fault pipe loses text, never hangs the child
             faulthandler.enable(file=fw, all_threads=False)
             tempfile.tempdir = tmp
             hb = Heartbeat(w)
             try:
-                res = self.s.run_compiled(self.c, hb)
+                res = self.s.run_compiled(self.c, hb, self.rows)
                 data = (res.t, res.signals) if self.s.out is None else None
                 send(w, ("done", {"metrics": res.metrics, "files": [str(f) for f in res.files],
                                    "wall": res.wall_time, "steps": res.steps, "t_end": res.t_end,
@@ -267,8 +288,9 @@ class Supervisor:
                 done, status = os.waitpid(pid, 0 if eof else os.WNOHANG)
                 if done:
                     return status
-            except KeyboardInterrupt:
+            except KeyboardInterrupt as err:    # Ctrl-C, SIGTERM, SIGHUP: forwarded as Ctrl-C
                 self.interrupts += 1
+                self.stop = self.stop or err
                 if self.interrupts > 1:
                     self.killed = True
                 _kill(pid, signal.SIGKILL if self.interrupts > 1 else signal.SIGINT)
@@ -277,7 +299,8 @@ class Supervisor:
         """Update what is known from one message; True for ``published``."""
         kind = msg[0]
         if kind == "flush":
-            _, self.rows, self.steps, self.t, self.metrics = msg
+            self.flushed = msg[1]
+            self.t = self.flushed["t"]
         elif kind == "published":
             self.published = True
             return True
@@ -293,15 +316,15 @@ class Supervisor:
             return self._result()
         if self.failed is not None:
             return self._reraise()
-        # the child died without reporting: publish what it flushed
+        # the child died without reporting: publish every step it completed
         out = self.s.out
-        info = publish_flushed(out, self.c, self.metrics, self.t) \
+        info = publish_flushed(out, self.c, self.rows, self.flushed) \
             if out is not None and not self.published else {}
         t = info.get("t_end", self.t)
-        rows = info.get("rows", self.rows)
-        where, frame = self._where(t, rows), fault_frame(fault)
-        when = f"after t = {t:.6g} s (its last flushed row)" if rows else \
-            "before its first flush of rows"
+        steps = info.get("steps", 1 if self.flushed else 0)
+        where, frame = self._where(t, steps), fault_frame(fault)
+        when = f"after t = {t:.6g} s (its last completed step)" if steps else \
+            "before its first step"
         if self.timed_out:
             how = (f" (killed: still inside a call {TERM_GRACE_S:g} s after SIGTERM)"
                    if self.killed else "")
@@ -311,20 +334,20 @@ class Supervisor:
             self._write_status("timeout", msg, code, fault, info)
             raise RunTimeout(msg)
         if self.interrupts:
-            msg = (f"interrupted {when} (a second Ctrl-C killed the run); results up to "
-                   f"there were written")
-            self._write_status(f"failed: {msg}", msg, code, fault, info)
+            msg = (f"interrupted{how_interrupted(self.stop)} {when} (a second interrupt "
+                   f"killed the run); results up to there were written")
+            self._write_status("interrupted", msg, code, fault, info)
             raise Interrupted(msg)
         how = describe_exit(code, self.killed) + (f" in {frame}" if frame else "")
         msg = f"crashed: the process running the time loop {how} {when}; {where}"
         self._write_status("crashed", msg, code, fault, info)
         raise RunCrashed(msg)
 
-    def _where(self, t: float, rows: int = 1) -> str:
+    def _where(self, t: float, steps: int = 1) -> str:
         fmus = f"FMU blocks: {', '.join(self.fmus) or 'none'}"
         if self.s.out is None:
             return f"{fmus}; no output folder, nothing was kept"
-        if not rows:
+        if not steps:
             return f"{fmus}; the (empty) results are in {self.s.out}"
         return f"{fmus}; results up to t = {t:.6g} s in {self.s.out}"
 
@@ -353,22 +376,32 @@ class Supervisor:
     def _reraise(self):
         blob, name, text, tb = self.failed
         err = pickle.loads(blob) if blob is not None else None
-        where = self._where(self.t)
         if self.timed_out:
+            t = self._t_published()
             msg = (f"timeout: the run exceeded its wall-clock limit of {self.timeout:g} s "
-                   f"(simulation.wall_timeout / --timeout) and was stopped at t = {self.t:.6g} "
-                   f"s; {where}")
+                   f"(simulation.wall_timeout / --timeout) and was stopped at t = {t:.6g} "
+                   f"s; {self._where(t)}")
             self._amend("timeout", msg)
             raise RunTimeout(msg)
-        if self.interrupts and not isinstance(err, (Interrupted, KeyboardInterrupt)):
-            msg = f"interrupted at t = {self.t:.6g} s; results up to there were written"
-            self._amend(f"failed: {msg}", msg)
-            raise Interrupted(msg)
+        if self.interrupts:
+            t = self._t_published()
+            msg = (f"interrupted{how_interrupted(self.stop)} at t = {t:.6g} s; results up to "
+                   "there were written" + (f" [partial results in {self.s.out}]"
+                                           if self.s.out is not None else ""))
+            self._amend("interrupted", msg)
+            raise Interrupted(msg) from err
         if err is None:
             raise RuntimeError(f"{name}: {text}") from _ChildTraceback(tb)
         if not isinstance(err, FmuloopError):
             err.__cause__ = _ChildTraceback(tb)
         raise err
+
+    def _t_published(self) -> float:
+        """The end time of the run.json the child published (else of its last flush)."""
+        try:
+            return float(json.loads((self.s.out / "run.json").read_text("utf-8"))["t_end"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return self.t
 
     def _write_status(self, status: str, msg: str, code: int, fault: str, info: dict) -> None:
         """``run.json`` of a child that died: amended if it had published, else new."""
@@ -378,15 +411,20 @@ class Supervisor:
         if self.published:               # the child had written its files: amend them
             self._amend(status, msg, **extra)
             return
-        t = info["t_end"]
-        steps = int(round((t - self.t0_sim) / self.h))
         extra.update({k: info[k] for k in ("rows", "metrics_partial", "metrics_up_to_t")})
-        self.s.write_run_info(status, t, steps, time.monotonic() - self.start, (), **extra)
+        self.s.write_run_info(status, info["t_end"], info["steps"],
+                              time.monotonic() - self.start, (), **extra)
         remove_temp_files(self.s.out)
 
     def _amend(self, status: str, msg: str, **extra) -> None:
         if self.s.out is not None:
             amend_status(self.s.out, status, msg, self.fmus, self.t, **extra)
+
+
+def step_width(c) -> int:
+    """Values in a step row of the compiled diagram ``c``: the time, the logged columns and
+    the metric samples (the layout of the session's recorder)."""
+    return 1 + len(c.columns) + sum(v.size for v in Metrics(c.metric_specs).sample_views())
 
 
 class _ChildTraceback(Exception):

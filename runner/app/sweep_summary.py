@@ -10,7 +10,7 @@ from typing import Any
 from fmuloop.runner.results.atomic import write_json_atomic, write_text_atomic
 from fmuloop.runner.frontend.loader import yaml_text
 from fmuloop.runner.app.sweep_file import TableSpec
-from fmuloop.runner.results.metrics import format_value
+from fmuloop.runner.results.metric_tables import format_value
 
 
 def summary_columns(rows: list[dict], metric_names: list[str]) -> list[tuple[str, str, int | None]]:

@@ -22,7 +22,12 @@ import numpy as np
 from fmuloop.errors import OutputError
 
 __all__ = ["write_atomic", "write_bytes_atomic", "write_text_atomic", "write_json_atomic",
-           "temp_next_to", "unlink_quiet", "sigint_deferred", "remove_temp_files"]
+           "temp_next_to", "unlink_quiet", "sigint_deferred", "remove_temp_files", "create_new",
+           "STOP_SIGNALS"]
+
+#: the signals that stop a run as Ctrl-C does (a batch scheduler, ``timeout``, a closed terminal)
+STOP_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                         if hasattr(signal, n))
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
@@ -37,6 +42,14 @@ def temp_next_to(path: Path, suffix: str = ".part") -> tuple[int, str]:
     except (AttributeError, OSError):
         pass
     return fd, tmp
+
+
+def create_new(path: Path) -> BinaryIO:
+    """A new, empty file at ``path`` open for binary writing: whatever was there is removed
+    first (a symbolic link is removed, never written through)."""
+    unlink_quiet(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    return os.fdopen(os.open(path, flags, 0o666), "wb")
 
 
 def unlink_quiet(p: str | os.PathLike) -> None:
@@ -127,14 +140,14 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> Pat
 
 @contextmanager
 def sigint_deferred():
-    """Defer SIGINT (Ctrl-C) and SIGTERM (a supervisor stopping a run) while a chunk is
-    written, so the bookkeeping of complete rows stays consistent; the exception is raised right
-    after. No-op where ``pthread_sigmask`` does not exist."""
+    """Defer SIGINT (Ctrl-C), SIGTERM (a supervisor or a batch scheduler stopping a run) and
+    SIGHUP while a chunk is written, so the bookkeeping of complete rows stays consistent; the
+    exception is raised right after. No-op where ``pthread_sigmask`` does not exist."""
     mask = getattr(signal, "pthread_sigmask", None)
     if mask is None:
         yield
         return
-    old = mask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    old = mask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         yield
     finally:

@@ -1,4 +1,5 @@
-"""Streaming metrics of a run (RMS over time windows, maxima, final values, drift) and their tables.
+"""Streaming metrics of a run (RMS over time windows, maxima, final values, drift); their tables
+as text are in metric_tables.py.
 
 The lead resolves each YAML entry ``{kind, signal, reference, window, scale}`` to a ``MetricSpec``
 holding flat numpy views into the live signal buffer. ``Metrics.record(t)`` is called every
@@ -25,6 +26,10 @@ __all__ = ["KINDS", "SCALAR_KINDS", "CELL", "parse_cell", "MetricSpec", "result_
            "Metrics", "check_window",
            "window_pair", "window_notes", "check_tables",
            "format_metrics_table", "format_tables", "format_value"]
+
+# the tables of metrics live in metric_tables.py; these names stay importable from here
+from fmuloop.runner.results.metric_tables import (check_tables, format_metrics_table,  # noqa: E402
+                                                  format_tables, format_value, text_table)
 
 #: kind -> meaning (the same text goes into the JSON schema / docs)
 KINDS = {
@@ -179,7 +184,7 @@ class Metrics:
             off += w
         n = self._n = off
         has_ref = any(s.reference is not None for s in self.specs)
-        from fmuloop.runner.results.recorder import merge_views     # adjacent views -> one copy each
+        from fmuloop.runner.results.step_rows import merge_views     # adjacent views -> one copy each
         views = merge_views([self.specs[i].signal for i in order])
         if has_ref:
             self._zeros = np.zeros(n)
@@ -338,6 +343,10 @@ class Metrics:
                 self._active[sl] = False
             self._ev_i += 1
         self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
+        self._refresh_ops()
+
+    def _refresh_ops(self) -> None:
+        """The accumulators of the open windows (``_ops`` per step, ``_ops_rows`` per chunk)."""
         ops, rows = [], []
         for g, (es, tmp, acc, act) in self._grp.items():
             if act.size == 0 or not act.any():
@@ -349,6 +358,30 @@ class Metrics:
         self._ops = tuple(ops)
         self._ops_rows = tuple(rows)           # the same for record_rows (column ranges)
         self._any_active = bool(self._active.any())
+
+    # ---------------------------------------------------------------- state
+    def state(self) -> dict:
+        """The accumulators and the window bookkeeping as plain data: ``restore`` continues
+        from there in another process (the parent of a supervised run whose child died)."""
+        return {"acc": [a.copy() for a in (self.acc_sq, self.acc_sum, self.acc_max,
+                                            self.first, self.last, self._active)],
+                "ev_i": self._ev_i, "step": self._step, "start": list(self._start),
+                "count": list(self._count), "open": list(self._open),
+                "pending": [(s.start, s.stop) for s in self._pending_first],
+                "t_last": self.t_last}
+
+    def restore(self, state: dict) -> None:
+        """Continue from ``state()`` of a ``Metrics`` of the same specs."""
+        for a, v in zip((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
+                         self._active), state["acc"]):
+            a[:] = v
+        self._ev_i, self._step, self.t_last = state["ev_i"], state["step"], state["t_last"]
+        self._start, self._count = list(state["start"]), list(state["count"])
+        self._open = list(state["open"])
+        self._pending_first = [slice(a, b) for a, b in state["pending"]]
+        ev = self._events
+        self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
+        self._refresh_ops()
 
     # ---------------------------------------------------------------- report
     def samples(self) -> dict[str, int]:
@@ -385,95 +418,3 @@ class Metrics:
             vals = [float(x) for x in v]
             out[s.name] = vals[0] if len(vals) == 1 else vals
         return out
-
-
-# ------------------------------------------------------------------------------ tables
-def format_value(v: Any, digits: int = 6) -> str:
-    """A metric value as text: ``%.{digits}g``; lists as ``a / b``; None as ``n/a``."""
-    if v is None:
-        return "n/a"
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return " / ".join(format_value(x, digits) for x in v)
-    return f"{float(v):.{digits}g}"
-
-
-def text_table(header: list[str], rows: list[list[str]], right: bool = True) -> str:
-    """An aligned text table: ``header``, a rule, ``rows`` (first column left-aligned, the
-    others right-aligned unless ``right`` is False)."""
-    cols = list(zip(header, *rows))
-    w = [max(len(c) for c in col) for col in cols]
-    def line(cells):
-        return " | ".join((c.ljust(w[0]) if j == 0 else (c.rjust(w[j]) if right else
-                           c.ljust(w[j]))) for j, c in enumerate(cells)).rstrip()
-    return "\n".join([line(header), "-+-".join("-" * x for x in w)] + [line(r) for r in rows])
-
-
-def format_metrics_table(metrics: Mapping[str, Any], digits: int = 6) -> str:
-    """The metrics as an aligned text table ``metric | value`` (or ``metric | [0] | [1] ...``
-    when some metric has several components, one column per component)."""
-    if not metrics:
-        return "(no metrics)"
-    width = max((len(v) if isinstance(v, (list, tuple)) else 1) for v in metrics.values())
-    header = ["metric"] + (["value"] if width == 1 else [f"[{j}]" for j in range(width)])
-    rows = []
-    for name, v in metrics.items():
-        vals = list(v) if isinstance(v, (list, tuple)) else [v]
-        cells = [format_value(x, digits) for x in vals] + [""] * (width - len(vals))
-        if v is None:
-            cells = ["n/a"] + [""] * (width - 1)
-        rows.append([name] + cells)
-    text = text_table(header, rows)
-    if any(v is None for v in metrics.values()):
-        text += "\nn/a: no sample in the metric's window (did the run stop early?)"
-    return text
-
-
-def _get(obj: Any, key: str, default: Any = None) -> Any:
-    if isinstance(obj, Mapping):
-        return obj.get(key, default)
-    return getattr(obj, key, default)
-
-
-def check_tables(tables_spec: Sequence[Any] | None, metric_names: Sequence[str]) -> None:
-    """Raise ``DiagramError`` if a table cell ``<row>.<col>`` names no metric."""
-    known = set(metric_names)
-    for i, tab in enumerate(tables_spec or []):
-        rows, cols = _get(tab, "rows") or {}, _get(tab, "columns") or {}
-        missing = [f"{r}.{c}" for r in rows.values() for c in cols.values()
-                   if f"{r}.{c}" not in known]
-        title = _get(tab, "title") or f"#{i}"
-        if missing:
-            raise DiagramError(
-                f"table {title!r}: cells need metrics named '<row>.<column>'; not defined in "
-                f"metrics: {', '.join(missing)}", where=f"tables[{i}]")
-        for label, vals in (_get(tab, "reference") or {}).items():
-            if label not in rows or len(vals) != len(cols):
-                raise DiagramError(
-                    f"table {title!r}: reference {label!r} must name a row ({', '.join(rows)}) "
-                    f"and give one number per column ({len(cols)}), got {len(vals)}",
-                    where=f"tables[{i}].reference")
-
-
-def format_tables(tables_spec: Sequence[Any] | None, metrics: Mapping[str, Any],
-                  digits: int = 4) -> str:
-    """The YAML ``tables:`` as text. Each table has ``title``, ``rows: {label: row_key}`` and
-    ``columns: {label: col_key}``; the cell (row, col) shows metric ``"<row_key>.<col_key>"``
-    (per-component values as ``a / b``; a missing metric as ``?``). A row with published
-    numbers in ``reference: {row label: [one per column]}`` is followed by a line named
-    ``reference_label`` (default ``paper``), as in the sweep tables."""
-    out = []
-    for tab in tables_spec or []:
-        rows, cols = _get(tab, "rows") or {}, _get(tab, "columns") or {}
-        refs = _get(tab, "reference") or {}
-        body = []
-        for rlabel, rkey in rows.items():
-            body.append([str(rlabel)] + [
-                format_value(metrics[f"{rkey}.{ckey}"], digits)
-                if f"{rkey}.{ckey}" in metrics else "?" for ckey in cols.values()])
-            if rlabel in refs:
-                body.append(["  " + (_get(tab, "reference_label") or "paper")]
-                            + [format_value(v, digits) for v in refs[rlabel]])
-        text = text_table([""] + [str(c) for c in cols], body)
-        title = _get(tab, "title")
-        out.append((f"{title}\n" if title else "") + text)
-    return "\n\n".join(out)

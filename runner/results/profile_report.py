@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fmuloop.runner.results.metrics import text_table
+from fmuloop.runner.results.metric_tables import text_table
 from fmuloop.runner.results.plots import save_figure_atomic
 
 SOLVER_STEP = "solver step (all stages)"

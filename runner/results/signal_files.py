@@ -10,16 +10,18 @@ from __future__ import annotations
 import functools
 import os
 import re
+import stat
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fmuloop.runner.results.atomic import unlink_quiet, write_atomic, write_text_atomic
+from fmuloop.runner.results.atomic import (create_new, unlink_quiet, write_atomic,
+                                           write_text_atomic)
 
 __all__ = ["format_rows", "group_columns", "split_rows", "read_signals_csv", "read_back",
-           "export_binary", "publish_partial", "cut_to_complete_rows"]
+           "export_binary", "publish_partial", "cut_to_complete_rows", "row_digits"]
 
 _COL = re.compile(r"^(?P<prefix>.+?)(\[(?P<index>[0-9]+)\])?$")
 
@@ -116,35 +118,79 @@ def export_binary(data: np.ndarray, path: Path, columns: list[str],
     return paths
 
 
+def row_digits(ncol: int, precision: int = 10) -> np.ndarray:
+    """Significant digits of each column of a signals CSV: ``precision + 2`` for the time,
+    ``precision`` for the ``ncol`` signal columns."""
+    digits = np.full(ncol + 1, precision, dtype=np.int64)
+    digits[0] = precision + 2
+    return digits
+
+
 def publish_partial(out_dir: Path, columns: list[str], formats: tuple[str, ...] = ("csv",),
-                    filename: str = "signals.csv") -> tuple[dict[str, Path], int, float | None]:
-    """Publish what a ``Recorder`` whose process died had flushed: ``signals.csv.part`` cut
-    to its last complete row and renamed (a header-only file if there is none), the NPZ/MAT
-    exports of the same rows from the binary spill, which is removed. Return the paths, the
-    number of rows and the time of the last row (None without rows)."""
+                    filename: str = "signals.csv", extra: np.ndarray | None = None,
+                    first_row: int = 0, precision: int = 10
+                    ) -> tuple[dict[str, Path], int, float | None]:
+    """Publish what a ``Recorder`` whose process died had written: ``signals.csv.part`` cut
+    to its last complete row, then the rows of ``extra`` (time first, the logged columns: the
+    completed steps it had not flushed, rows ``first_row, first_row + 1, ...`` of the file)
+    that the file does not hold yet, renamed (a header-only file if there is none); the
+    NPZ/MAT exports of the same rows from the binary spill, which is removed. Return the
+    paths, the number of rows and the time of the last row (None without rows)."""
     path = Path(out_dir) / filename
     part = path.with_name(path.name + ".part")
     raw = path.with_name(path.name + ".raw.part")
-    if part.exists():
+    ncol = len(columns) + 1
+    if _is_file(part):
         cut_to_complete_rows(part, os.path.getsize(part), exact=False)
         if os.path.getsize(part) == 0:          # died before its header reached the file
             unlink_quiet(part)
-        else:
-            os.replace(part, path)
-    if not path.exists():
+    if extra is not None and len(extra):
+        _append_rows(part, raw, columns, extra, first_row, precision)
+    if _is_file(part):
+        os.replace(part, path)
+    if not _is_file(path):
         write_text_atomic(path, ",".join(["t"] + list(columns)) + "\n")
     rows, last = _count_rows(path)
     paths = {"csv": path}
-    if raw.exists():
+    if _is_file(raw):
         try:
             if rows and ("npz" in formats or "mat" in formats):
                 data = np.fromfile(raw, dtype=np.float64)
-                ncol = len(columns) + 1
                 data = data[: (data.size // ncol) * ncol].reshape(-1, ncol)[:rows]
                 paths.update(export_binary(data, path, list(columns), formats))
         finally:
             unlink_quiet(raw)
     return paths, rows, last
+
+
+def _is_file(p: Path) -> bool:
+    """A regular file, not a symbolic link (whatever it points to)."""
+    try:
+        return stat.S_ISREG(os.lstat(p).st_mode)
+    except OSError:
+        return False
+
+
+def _append_rows(part: Path, raw: Path, columns: list[str], extra: np.ndarray,
+                 first_row: int, precision: int) -> None:
+    """Append the rows of ``extra`` (rows ``first_row, ...``) that ``part`` (created with its
+    header if missing) does not hold yet, and make the binary spill ``raw`` hold the same
+    rows."""
+    if not _is_file(part):
+        with create_new(part) as f:
+            f.write((",".join(["t"] + list(columns)) + "\n").encode("ascii"))
+    rows, _ = _count_rows(part)
+    new = extra[max(0, rows - first_row):]
+    if not len(new):
+        return
+    flags = os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0)
+    with os.fdopen(os.open(part, flags), "wb") as f:
+        f.write(format_rows(np.ascontiguousarray(new), row_digits(len(columns), precision)))
+    if _is_file(raw):
+        with os.fdopen(os.open(raw, os.O_WRONLY | getattr(os, "O_NOFOLLOW", 0)), "wb") as f:
+            f.truncate(8 * len(new[0]) * rows)
+            f.seek(0, os.SEEK_END)
+            np.ascontiguousarray(new).tofile(f)
 
 
 def _count_rows(path: Path) -> tuple[int, float | None]:
@@ -161,11 +207,12 @@ def _count_rows(path: Path) -> tuple[int, float | None]:
 
 def cut_to_complete_rows(path: Path, good: int, exact: bool = True) -> None:
     """Truncate ``path`` to at most ``good`` bytes, ending at a newline (complete rows only);
-    ``exact=False``: ``good`` is only the file size, the end is found from the last newline."""
+    ``exact=False``: ``good`` is only the file size, the end is found from the last newline.
+    A symbolic link at ``path`` is never followed."""
     size = os.path.getsize(path)
     cut = min(size, good)
     if cut < size or cut < good or not exact:
-        with open(path, "r+b") as f:
+        with os.fdopen(os.open(path, os.O_RDWR | getattr(os, "O_NOFOLLOW", 0)), "r+b") as f:
             if cut < good or not exact:             # cut back to the last newline
                 back = min(cut, 1 << 20)
                 f.seek(cut - back)

@@ -110,8 +110,10 @@ def test_interrupted_run_leaves_complete_files(tmp_path, backend, stop_time):
     assert np.all(np.diff(data[:, 0]) > 0)
     json.loads((out / "metrics.json").read_text())
     run = json.loads((out / "run.json").read_text())
-    assert run["status"].startswith("failed") and run["backend"]["backend"] == backend
-    assert run["steps"] in (data.shape[0] - 1, data.shape[0])       # rows of steps 0..n
+    assert run["status"] == "interrupted" and run["backend"]["backend"] == backend
+    # the signals, run.json and the metrics end at the same step (rows of steps 0..n)
+    assert run["steps"] == data.shape[0] - 1 and run["metrics_up_to_t"] == run["t_end"]
+    assert f"{run['t_end']:.12g}" == f"{data[-1, 0]:.12g}"
 
 
 def test_diverging_run_keeps_results_and_names_the_culprit(tmp_path):

@@ -189,7 +189,7 @@ def test_ctrl_c_keeps_the_summary_of_finished_variants(tmp_path):
     assert "Traceback" not in err and "interrupted" in err
     summary = json.loads((out / "summary.json").read_text())
     assert [s["status"] for s in summary] == ["interrupted", "cancelled", "cancelled"]
-    assert json.loads((out / "000" / "run.json").read_text())["status"].startswith("failed")
+    assert json.loads((out / "000" / "run.json").read_text())["status"] == "interrupted"
     assert not (out / "001").exists()
     _, rows = read_csv(out / "summary.csv")
     assert [r[-2] for r in rows] == ["interrupted", "cancelled", "cancelled"]

@@ -191,7 +191,9 @@ def test_ctrl_c_on_a_supervised_run_keeps_complete_files(built_fmus, tmp_path):
     assert "Traceback" not in err and err.startswith("fmuloop: interrupted at t = ")
     _, data = read_rows(out / "signals.csv")
     assert data.shape[0] > 10 and np.all(np.diff(data[:, 0]) > 0)
-    assert json.loads((out / "run.json").read_text())["status"].startswith("failed: interrupted")
+    run = json.loads((out / "run.json").read_text())
+    assert run["status"] == "interrupted" and run["message"] == err.strip()[len("fmuloop: "):]
+    assert f"{run['t_end']:.12g}" == f"{data[-1, 0]:.12g}" and run["steps"] == len(data) - 1
     assert set(os.listdir(out)) == RESULT_FILES
 
 
@@ -210,8 +212,9 @@ def test_wall_timeout_stops_a_slow_native_run_at_a_step(tmp_path):
     _, data = read_rows(out / "signals.csv")
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "timeout" and data.shape[0] > 10
-    # t_end: the step the loop was in when it stopped (as for Ctrl-C), at most one past the row
-    assert data[-1, 0] - 1e-12 <= run["t_end"] <= data[-1, 0] + 1e-3 + 1e-12
+    # t_end: the last step whose row was published (the signals and the metrics end there)
+    assert f"{run['t_end']:.12g}" == f"{data[-1, 0]:.12g}" and run["steps"] == len(data) - 1
+    assert run["metrics_up_to_t"] == run["t_end"]
     assert set(os.listdir(out)) == RESULT_FILES
 
 

@@ -191,5 +191,5 @@ def test_ctrl_c_reaches_the_supervised_variant(files):
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert [r["status"] for r in read_summary(out)] == ["interrupted", "cancelled", "cancelled"]
     run = json.loads((out / "000" / "run.json").read_text())
-    assert run["status"].startswith("failed: interrupted at t = ")
+    assert run["status"] == "interrupted" and run["message"].startswith("interrupted at t = ")
     assert set(os.listdir(out / "000")) == RESULT_FILES

@@ -253,7 +253,7 @@ def test_chunks_of_rows_after_the_flush_ticker_asked(tmp_path, pending, lowered)
     x = np.zeros(2)
     flushed = []
     rec = Recorder(tmp_path, ["x[0]", "x[1]"], [x], flush_every=16, flush_interval=None,
-                   on_flush=lambda block: flushed.append(len(block)))
+                   on_flush=lambda r: flushed.append(r.steps))   # steps flushed so far
     for n in range(pending):                      # rows the per-step path left pending
         x[:] = n, -n
         rec.record(n, n * 0.1)
@@ -264,7 +264,7 @@ def test_chunks_of_rows_after_the_flush_ticker_asked(tmp_path, pending, lowered)
     rows = np.column_stack([np.arange(n0, n0 + 40), -np.arange(n0, n0 + 40)]).astype(float)
     rec.record_rows(n0, t, rows)
     if lowered:                                   # flushed by the end of the chunk
-        assert flushed and sum(flushed) + rec._n == n0 + 40, (flushed, rec._n)
+        assert flushed and flushed[-1] + rec._n == n0 + 40, (flushed, rec._n)
     rec.close()
     t_file, sig = read_signals_csv(tmp_path / "signals.csv")
     np.testing.assert_array_equal(sig["x"][:, 0], np.arange(n0 + 40))

@@ -2,9 +2,9 @@
 
 Everything around the loop is the interpreted master's (master.py): ``start`` (blocks started,
 initial states), the ``initialize`` passes at t0, ``stop``, the names in a ``NonFiniteError``.
-The loop runs in chunks of grid steps; after each chunk the logged rows go to the recorder and
-the metric samples to the metrics (``record_rows``), so memory stays flat, a progress bar
-moves and Ctrl-C (seen between chunks) leaves complete files. A kernel that reports a status
+The loop runs in chunks of grid steps; after each chunk its step rows (logged values and metric
+samples) go to the recorder (``record_rows``), which feeds the metrics, so memory stays flat, a
+progress bar moves and Ctrl-C, SIGTERM and SIGHUP (seen between chunks) leave complete files. A kernel that reports a status
 is re-run as the block's Python method on the same values: an ``accept`` that needs Python
 (a growing history) resumes the loop after it, any other raises the block's own error.
 If numba cannot compile the diagram, the run continues interpreted and says why.
@@ -22,20 +22,21 @@ from fmuloop.runner.engine.compiled import codegen
 from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
 from fmuloop.runner.engine.solvers.registry import FIXED
+from fmuloop.runner.results.atomic import STOP_SIGNALS
 
 #: grid steps per call of the compiled loop (rows handed back at once)
 CHUNK = 2000
 
 
 class CompiledMaster(Master):
-    """``Master`` with the step loop compiled. ``recorder``/``metrics`` (set, like
-    ``on_record``, before ``run``) get the rows in chunks; ``on_record`` serves only a
-    fallback to the interpreted loop. The machine code is built or loaded at ``run`` (so
+    """``Master`` with the step loop compiled. ``recorder`` (set, like ``on_record``, before
+    ``run``) gets the step rows in chunks; ``on_record`` serves only a fallback to the
+    interpreted loop. The machine code is built or loaded at ``run`` (so
     ``validate``, which only starts the blocks, compiles nothing)."""
 
     def __init__(self, plan, **kwargs):
         super().__init__(plan, **kwargs)
-        self.recorder = self.metrics = None
+        self.recorder = None
         self._chunk = None
         self.fallback: str | None = None
         self.info: dict = {"backend": "compiled"}
@@ -66,11 +67,10 @@ class CompiledMaster(Master):
         for i, row in enumerate(solver.A):
             A[i, :len(row)] = row
         self._src = codegen.generate(plan)
-        rec_views = list(self.recorder.views) if self.recorder is not None else []
-        met_views = list(self.metrics.sample_views()) if self.metrics is not None else []
-        idx = np.array([value_offset(plan.values, v) + j for v in rec_views + met_views
+        rec = self.recorder
+        views = list(rec.views) + list(rec.samples) if rec is not None else []
+        idx = np.array([value_offset(plan.values, v) + j for v in views
                         for j in range(v.size)], dtype=np.int64)
-        self._nrec = sum(v.size for v in rec_views)
         nx = plan.X.size
         periods = np.array([max(1, s.period_steps) for s in plan.slots], dtype=np.int64)
         self._buf = np.zeros((CHUNK, 1 + idx.size))
@@ -146,13 +146,10 @@ class CompiledMaster(Master):
             self._failed(self._src.sites[which], t)
 
     def _emit(self, first: int, rows: int) -> None:
-        """Hand rows ``first ..`` of the chunk buffer to the recorder and the metrics."""
-        buf = self._buf[:rows]
-        t = buf[:, 0]
+        """Hand rows ``first ..`` of the chunk buffer to the recorder."""
         if self.recorder is not None:
-            self.recorder.record_rows(first, t, buf[:, 1:1 + self._nrec])
-        if self.metrics is not None:
-            self.metrics.record_rows(t, buf[:, 1 + self._nrec:])
+            buf = self._buf[:rows]
+            self.recorder.record_rows(first, buf[:, 0], buf[:, 1:])
 
     def _failed(self, site: codegen.Site, t: float) -> None:
         """Re-run the failed call as the block's Python method (it raises its error)."""
@@ -163,36 +160,42 @@ class CompiledMaster(Master):
 
 
 class _CtrlC:
-    """Ctrl-C during the compiled loop takes effect at the end of a chunk, after its rows were
-    handed on (a signal handler that only notes it; ``check`` then calls the handler that was
-    installed before, which raises ``KeyboardInterrupt`` or does what a sweep worker's does).
-    Off the main thread nothing is deferred."""
+    """Ctrl-C (and SIGTERM, SIGHUP where a handler stops the run) during the compiled loop
+    takes effect at the end of a chunk, after its rows were handed on (handlers that only note
+    the signal; ``check`` then calls the handler that was installed before, which raises
+    ``KeyboardInterrupt`` or does what a sweep worker's does). Off the main thread nothing is
+    deferred."""
 
     def __init__(self):
         self.pending = None
-        self.old = None
+        self.old: dict = {}
 
     def __enter__(self) -> "_CtrlC":
         if threading.current_thread() is threading.main_thread():
-            self.old = signal.signal(signal.SIGINT, self._note)
+            for sig in STOP_SIGNALS:
+                old = signal.getsignal(sig)
+                if callable(old) or sig == signal.SIGINT:
+                    self.old[sig] = signal.signal(sig, self._note)
         return self
 
     def _note(self, signum, frame) -> None:
-        self.pending = (signum, frame)
+        if self.pending is None:
+            self.pending = (signum, frame)
 
     def check(self) -> None:
         if self.pending is None:
             return
         signum, frame = self.pending
         self.pending = None
-        old = self.old
+        old = self.old.get(signum)
         if callable(old):
             old(signum, frame)
         elif old != signal.SIG_IGN:
             raise KeyboardInterrupt
 
     def __exit__(self, *exc) -> None:
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
+        for sig, old in self.old.items():
+            signal.signal(sig, old)
+        self.old = {}
         if exc[0] is None:
             self.check()
