@@ -220,7 +220,8 @@ def _fmu(a) -> int:
         return 0
     from fmuloop.fmus.build import build, build_pythonfmu
     if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):
-        paths = [build_pythonfmu(a.out)]
+        paths = [build_pythonfmu(a.out, a.name.removesuffix("_pythonfmu").removesuffix(
+            "pythonfmu") or "two_link_robot")]
     else:
         paths = build(a.name, a.out, fmi_version=a.fmi)
     for p in paths:
