@@ -24,6 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from fmuloop.archives import Archive
+from fmuloop.errors import InputFileError
+from fmuloop.input_files import open_input
+
 SUFFIXES = (".npz", ".mat")
 MAX_STATES = 5_000
 
@@ -38,15 +42,22 @@ def read_lti_file(path: Path) -> dict:
     if suffix not in SUFFIXES:
         raise LTIFileError(f"{path}: expected a .npz or .mat file, got {path.suffix or 'no'} "
                            "suffix")
-    if not path.is_file():
-        raise LTIFileError(f"{path}: no such file")
     try:
         if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        else:
-            from scipy.io import loadmat
-            data = {k: v for k, v in loadmat(path).items() if not k.startswith("__")}
+            with Archive(path, "an LTI data"):    # a regular file, its members within limits
+                pass
+        with open_input(path, "an LTI data") as f:
+            if suffix == ".npz":
+                with np.load(f, allow_pickle=False) as z:
+                    data = {k: z[k] for k in z.files}
+            else:
+                from scipy.io import loadmat
+                data = {k: v for k, v in loadmat(f).items() if not k.startswith("__")}
+    except InputFileError as err:
+        if err.problem.startswith("is not an LTI data file (not a zip"):
+            raise LTIFileError(f"{path}: cannot be read as a {suffix} file (not a zip "
+                               "archive)") from err
+        raise LTIFileError(str(err)) from err
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, NotImplementedError) as err:
         raise LTIFileError(f"{path}: cannot be read as a {suffix} file ({err})") from err
     return _system_arrays(path, data)

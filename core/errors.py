@@ -118,6 +118,17 @@ class OutputError(FmuloopError, OSError):
     """Results cannot be written (output folder not creatable, disk full, ...)."""
 
 
+class InputFileError(FmuloopError, ValueError):
+    """An input file that cannot be read as one: missing, not a regular file (a folder, a
+    FIFO, a device), larger than its cap, or an archive or XML document outside its limits or
+    malformed. ``where`` names the file (and member, line), ``problem`` says what is wrong;
+    the message is ``where: problem``."""
+
+    def __init__(self, where: str, problem: str):
+        self.where, self.problem = str(where), problem
+        super().__init__(f"{where}: {problem}")
+
+
 class LinearizationError(FmuloopError, ValueError):
     """A diagram that cannot be linearised as asked (a port that does not exist, a time off the
     grid, a sampled block in the loop, a jump at the operating point)."""

@@ -19,8 +19,10 @@ functions directly (our own untyped function objects) with value-reference array
 built once (``fmi_types.TypedValues``: float64 ``u``/``y`` in port order, typed C buffers per
 FMI type), so they do no name lookup, no allocation and no version branch. An FMU that asks to
 end the simulation raises ``TerminationRequested`` (``freeze`` then keeps its last outputs).
-fmpy changes the working directory while it loads the library; the adapter restores it. The
-binary is this platform's folder under ``binaries/``; ``resources/`` is passed as FMI expects
+fmpy changes the working directory while it loads the library; the adapter restores it. Only
+what running needs is extracted (this platform's ``binaries/`` folder, ``resources/``), within
+the archive limits of ``fmuloop.archives``. The binary is this platform's folder under
+``binaries/``; ``resources/`` is passed as FMI expects
 (fmpy: a file URI for FMI 2.0, a folder path for 3.0).
 """
 from __future__ import annotations
@@ -35,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fmuloop.errors import FMUError, TerminationRequested
+from fmuloop.archives import Archive
+from fmuloop.errors import FMUError, InputFileError, TerminationRequested
 
 from .description import binary_platforms, check_supported, kinds_offered, read_description
 from .fmi_types import TypedValues, start_value
@@ -168,7 +171,7 @@ class FMUInstance:
         return getattr(module, self._fmpy[1] if self.kind == "me" else self._fmpy[2])
 
     def _open(self) -> None:
-        from fmpy import extract, sharedLibraryExtension
+        from fmpy import sharedLibraryExtension
         plat = self._platform()
         self.unzip_dir = tempfile.mkdtemp(prefix="fmuloop_")
         lib = Path(self.unzip_dir, "binaries", plat, self.model_identifier + sharedLibraryExtension)
@@ -176,10 +179,11 @@ class FMUInstance:
         if plat not in have:
             raise self.error(f"has no binary for this platform ({plat}: expected binaries/{plat}/"
                              f"{lib.name}); it has binaries for: {', '.join(have) or 'none'}")
-        try:   # every file but the other platforms' binaries
-            extract(str(self.path), self.unzip_dir, include=lambda n: not n.startswith(
-                "binaries/") or n.startswith(f"binaries/{plat}/"))
-        except Exception as err:
+        try:   # what running it needs: this platform's binaries, resources/ (within limits)
+            with Archive(self.path, "an FMU") as zf:
+                zf.extract(self.unzip_dir, include=lambda n: n == "modelDescription.xml" or
+                           n.startswith((f"binaries/{plat}/", "resources/")))
+        except InputFileError as err:
             raise self.error(f"cannot extract: {err}") from err
         cwd = os.getcwd()
         try:

@@ -7,14 +7,18 @@ binary platforms, state order, units, states, settable variables). Used by the a
 """
 from __future__ import annotations
 
+import io
 import os
-import re
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from fmuloop.errors import FMUError
+from fmuloop.archives import Archive
+from fmuloop.errors import FMUError, InputFileError
+from fmuloop.input_files import exists_quiet, shown
+from fmuloop.limits import current
+from fmuloop.xml_check import check_xml
 
 __all__ = ["read_description", "kinds_offered", "binary_platforms", "state_order",
            "variable_unit", "state_names", "settable_before_init", "check_supported"]
@@ -42,38 +46,50 @@ def _builtin_hint(path: Path) -> str:
 def read_description(path: str | os.PathLike, name: str = "fmu"):
     """Read and check an FMU's modelDescription.xml; returns fmpy's ``ModelDescription``.
 
+    The archive and the XML are read within the limits (``fmuloop.archives``,
+    ``fmuloop.xml_check``: a regular file under its cap, members checked, no DTD or entity,
+    size, depth and the number of variables capped) before fmpy parses the checked text.
     Raises ``FMUError`` for a missing file (with the build command for a bundled FMU), a file
-    that is not a zip/FMU, a corrupt model description or an FMI version other than 2.0/3.0."""
+    that is not a zip/FMU, a corrupt or oversized model description or an FMI version other
+    than 2.0/3.0."""
     from fmpy import read_model_description
 
     p = Path(path)
-    if not p.exists():
-        raise FMUError(name, f"file {str(p)!r} does not exist{_builtin_hint(p)}")
-    if p.is_dir():
-        raise FMUError(name, f"{str(p)!r} is a folder, expected an .fmu file")
-    if not zipfile.is_zipfile(p):
-        raise FMUError(name, f"{p.name} is not an FMU (not a zip archive)")
+    if not exists_quiet(p) and not os.path.islink(p):
+        raise FMUError(name, f"file {shown(p)!r} does not exist{_builtin_hint(p)}")
     try:
-        with zipfile.ZipFile(p) as zf:
-            if "modelDescription.xml" not in zf.namelist():
-                raise FMUError(name, f"{p.name} is not an FMU: the zip has no modelDescription.xml "
-                                     "at its top level")
-            head = zf.read("modelDescription.xml")[:4096].decode("utf-8", "replace")
-    except zipfile.BadZipFile as err:
-        raise FMUError(name, f"{p.name} is a corrupt zip archive: {err}") from err
-    m = re.search(r"<fmiModelDescription\b[^>]*?\bfmiVersion\s*=\s*[\"']([^\"']*)", head)
-    if m and not (m.group(1).startswith("2.") or m.group(1).startswith("3.")):
-        raise FMUError(name, f"{p.name} is an FMI {m.group(1)} FMU; fmuloop supports FMI 2.0 "
+        with Archive(p, "an FMU") as zf:
+            if not zf.has("modelDescription.xml"):
+                raise FMUError(name, f"{p.name} is not an FMU: the zip has no "
+                                     "modelDescription.xml at its top level")
+            xml, counts = check_xml(zf.chunks("modelDescription.xml", current().bytes("xml_mb")),
+                                    f"{p.name}: modelDescription.xml", count_in="ModelVariables",
+                                    what="model variables")
+    except InputFileError as err:
+        raise FMUError(name, str(err)) from err
+    version = counts.root_attrs.get("fmiVersion", "")
+    if counts.root == "fmiModelDescription" and version and not (
+            version.startswith("2.") or version.startswith("3.")):
+        raise FMUError(name, f"{p.name} is an FMI {version} FMU; fmuloop supports FMI 2.0 "
                              "and 3.0")
     try:
-        md = read_model_description(str(p), validate=True)
+        md = read_model_description(_only_description(xml), validate=True)
     except Exception as err:  # fmpy raises bare Exception / ValidationError / lxml errors
         raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
-                             f"{' '.join(str(err).split())}") from err
+                             f"{' '.join(str(err).split())[:2000]}") from err
     if md.fmiVersion not in ("2.0", "3.0"):
         raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
                              "FMI 2.0 and 3.0")
     return md
+
+
+def _only_description(xml: bytes) -> io.BytesIO:
+    """An in-memory zip holding only the checked modelDescription.xml, for fmpy's reader."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        z.writestr("modelDescription.xml", xml)
+    buf.seek(0)
+    return buf
 
 
 def check_supported(md, kind: str, path: Path, name: str) -> None:
@@ -106,8 +122,8 @@ def kinds_offered(md) -> list[str]:
 def binary_platforms(path: str | os.PathLike, model_identifier: str) -> list[str]:
     """Platform folders under ``binaries/`` that hold ``<modelIdentifier>.{so,dll,dylib}``."""
     out = []
-    with zipfile.ZipFile(path) as zf:
-        for n in zf.namelist():
+    with Archive(path, "an FMU") as zf:
+        for n in zf.names():
             parts = n.split("/")
             if (len(parts) == 3 and parts[0] == "binaries"
                     and parts[2].rsplit(".", 1)[0] == model_identifier

@@ -24,7 +24,8 @@ from typing import Any
 
 import yaml
 
-from fmuloop.errors import DiagramError
+from fmuloop.errors import DiagramError, InputFileError
+from fmuloop.input_files import exists_quiet, read_input, shown
 
 MAX_CHARS = 1_000_000        #: characters of one document (a diagram is a few thousand)
 MAX_DEPTH = 64               #: nesting of mappings and lists (also through aliases)
@@ -228,23 +229,21 @@ def load_yaml(text: str, file: str | None = None) -> tuple[Any, LineMap]:
 
 
 def read_text(path: str | Path, what: str = "diagram") -> str:
-    """The UTF-8 text of ``path``, refusing a file larger than a document may be before
-    reading it whole."""
-    p = Path(path)
+    """The UTF-8 text of ``path``: a regular file (not a folder, FIFO or device) of at most
+    ``4 * MAX_CHARS`` bytes (``fmuloop.input_files``), refused before it is read whole."""
+    cap = 4 * MAX_CHARS
     try:
-        with open(p, "rb") as f:
-            data = f.read(4 * MAX_CHARS + 1)
-    except FileNotFoundError as err:
-        raise DiagramError(f"no such {what} file", str(path)) from err
-    except OSError as err:
-        raise DiagramError(f"cannot read the {what} file: {err.strerror or err}",
-                           str(path)) from err
-    if len(data) > 4 * MAX_CHARS:
-        raise DiagramError(f"the file is larger than {4 * MAX_CHARS} bytes; a {what} file is "
-                           "a few thousand", str(path))
+        if not exists_quiet(path) and len(str(path)) < 4096:
+            raise DiagramError(f"no such {what} file", shown(path))
+        data = read_input(path, f"a {what}", max_bytes=cap)
+    except InputFileError as err:
+        if err.problem.startswith("larger than") or " MB, larger than" in err.problem:
+            raise DiagramError(f"the file is larger than {cap} bytes; a {what} file is a few "
+                               "thousand", shown(path)) from err
+        raise DiagramError(err.problem, shown(path)) from err
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as err:
         line = data[:err.start].count(b"\n") + 1
         raise DiagramError(f"the file is not UTF-8 text (byte 0x{data[err.start]:02x})",
-                           str(path), line) from err
+                           shown(path), line) from err

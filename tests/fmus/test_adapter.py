@@ -329,7 +329,7 @@ def test_not_an_fmu(tmp_path):
     bad = tmp_path / "bad.fmu"
     with zipfile.ZipFile(bad, "w") as zf:
         zf.writestr("modelDescription.xml", "<fmiModelDescription fmiVersion='2.0'")
-    with pytest.raises(FMUError, match="modelDescription.xml is invalid"):
+    with pytest.raises(FMUError, match="modelDescription.xml:1: is not well-formed XML"):
         FMUBlock(path=str(bad))
 
 

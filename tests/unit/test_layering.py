@@ -54,7 +54,9 @@ MODULES = modules()
 
 
 def test_blocks_import_only_the_package_root():
-    allowed = ("fmuloop.errors", "fmuloop.timefunc", "fmuloop.blocks")
+    root = tuple(f"fmuloop.{f.stem}" for f in (ROOT / "core").glob("*.py")
+                 if f.stem != "__init__")        # errors, timefunc, limits, input_files, ...
+    allowed = root + ("fmuloop.blocks",)
     for name, path in MODULES.items():
         if name.startswith("fmuloop.blocks"):
             bad = [m for m in imports(name, path) if not m.startswith(allowed)]
