@@ -29,6 +29,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from fmuloop.errors import FMUError
+from fmuloop.output_folder import owned_temp
 
 from .model_xml import _UNITS, _to_bytes, model_description_fmi2, model_description_fmi3
 
@@ -210,7 +211,9 @@ def _source_files(spec: dict, version: str, work: Path) -> dict[str, bytes | Pat
 def _write_fmu(target: Path, files: dict[str, bytes | Path]) -> None:
     """Zip atomically: a failed build leaves no half-written .fmu."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.tmp{os.getpid()}")
+    fd, name = owned_temp(target)       # in the owned output folder's temporary folder
+    os.close(fd)
+    tmp = Path(name)
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             for arc, data in files.items():

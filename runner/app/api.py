@@ -47,14 +47,16 @@ class Diagram(_frontend.Diagram):
 
     def run(self, out_dir: str | Path | None = None, *, plots: bool = True,
             progress: bool = False, profile: bool = False,
-            timeout: float | None = None) -> RunResult:
+            timeout: float | None = None, existing: str = "replace") -> RunResult:
         """Run the diagram; with ``out_dir`` write what ``fmuloop run --out`` writes (signals,
         metrics, the resolved diagram, run.json, the plots), else nothing. ``plots=False``
         neither checks nor draws ``plots:`` (then ``figures()`` has none); ``profile=True``
         is ``--profile`` (``RunResult.profile``); ``timeout`` (s of wall time) is
-        ``--timeout``: the run is supervised and stopped there (status ``timeout``)."""
+        ``--timeout``: the run is supervised and stopped there (status ``timeout``);
+        ``existing`` is ``--existing`` (the results of an earlier run in ``out_dir`` are
+        replaced, or ``"refuse"``d)."""
         return run_diagram(self, out_dir, progress=progress, plots=plots, profile=profile,
-                           timeout=timeout)
+                           timeout=timeout, existing=existing)
 
     def validate(self) -> "Diagram":
         """What ``fmuloop validate`` checks (blocks, wires, schedule, log, metrics, tables,

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from fmuloop.errors import FmuloopError, one_line
+from fmuloop.output_folder import EXISTING, OutputFolder
 
 
 def positive_int(text: str) -> int:
@@ -102,6 +103,7 @@ def add_parsers(diagram_cmd) -> None:
     w.add_argument("--plots", action="store_true", help="also write each variant's plots")
     w.add_argument("--fresh", action="store_true", help="run every variant again (by default "
                    "a rerun into the same --out skips variants that finished there)")
+    existing_arg(w, "sweep")
     tn = diagram_cmd("tune", "choose parameters by optimisation over runs of the diagram")
     tn.add_argument("tune", help="tune YAML file (parameters: / objective: / optimizer:)")
     tn.add_argument("--out", "-o", help="output folder (default: results/<diagram name>-tune); "
@@ -109,6 +111,7 @@ def add_parsers(diagram_cmd) -> None:
     _pool_args(tn, "evaluation", "run the evaluations on the Dask cluster of this scheduler "
                "instead of local processes")
     tn.add_argument("--fresh", action="store_true", help="discard an earlier history in --out")
+    existing_arg(tn, "tune")
 
 
 def failure_text(status: str, message: str | None) -> str:
@@ -118,10 +121,29 @@ def failure_text(status: str, message: str | None) -> str:
     return text if text.startswith(status + ":") else f"{status}: {text}"
 
 
+#: the files a sweep writes besides its variants' folders
+SWEEP_RESULTS = ("summary.csv", "summary.json", "table.csv")
+#: the files a tune writes (kept when it starts: its history resumes)
+TUNE_RESULTS = ("history.csv", "best.yaml", "convergence.png", "tune.json")
+
+
+def existing_arg(c: argparse.ArgumentParser, what: str) -> None:
+    """``--existing replace|refuse`` on ``c`` (run, sweep, tune)."""
+    c.add_argument("--existing", choices=EXISTING, default="replace",
+                   help=f"what to do with the results of an earlier {what} in the output "
+                        "folder: replace them (default: they are removed before anything is "
+                        "written, so the folder never mixes two of them) or refuse to start")
+
+
+def _notes(folder) -> None:
+    """The notes of an output folder or file (a lock taken over) as ``fmuloop: note:`` lines."""
+    for note in folder.notes:
+        print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)
+
+
 def sweep(a) -> int:
     """``fmuloop sweep``."""
-    from fmuloop.runner.app.sweep import (check_variants, format_summary, format_table,
-                                          load_sweep, run_sweep, write_summary)
+    from fmuloop.runner.app.sweep import check_variants, load_sweep
 
     if a.scheduler is not None and a.workers is not None:
         raise FmuloopError("--workers is for local processes; with --scheduler the Dask "
@@ -130,6 +152,18 @@ def sweep(a) -> int:
     overrides = overrides_of(a)
     d, metric_names = check_variants(sweep, a.diagram, overrides, plots=a.plots)
     out = Path(a.out) if a.out else Path("results") / f"{d.name}-sweep"
+    names = {v.name for v in sweep.variants}
+    with OutputFolder(out, "sweep", existing=a.existing, results=SWEEP_RESULTS,
+                      keep=lambda n: n in names) as folder:
+        _notes(folder)
+        for v in sweep.variants:             # a link or a file where a variant's folder goes
+            folder.check_subfolder(v.name)
+        return _sweep_into(a, sweep, d, overrides, metric_names, out, folder)
+
+
+def _sweep_into(a, sweep, d, overrides, metric_names, out, folder) -> int:
+    from fmuloop.runner.app.sweep import format_summary, format_table, run_sweep, write_summary
+
     n, count = len(sweep.variants), [0]
     where = f"the Dask cluster at {a.scheduler}" if a.scheduler else \
         f"{min(n, a.workers or os.cpu_count() or 1)} local process(es)"
@@ -144,10 +178,21 @@ def sweep(a) -> int:
             state = f"{r['status']} (finished before in {out / v.name}; not run again)"
         print(f"fmuloop: sweep: [{count[0]}/{n}] {v.name} {state}", file=sys.stderr)
 
+    def retry(v, times):
+        if times:
+            print(f"fmuloop: sweep: {v.name}: the worker process running it died (killed "
+                  f"from outside or out of memory); running it again (retry {times} of "
+                  f"{a.retries})", file=sys.stderr)
+        else:
+            print(f"fmuloop: sweep: {v.name}: a worker process beside it died and took it "
+                  "down too; running it again alone", file=sys.stderr)
+
     rows, interrupted = run_sweep(sweep, a.diagram, overrides, out, workers=a.workers,
                                   scheduler=a.scheduler, plots=a.plots, on_result=report,
-                                  resume=not a.fresh, timeout=a.timeout, retries=a.retries)
+                                  resume=not a.fresh, timeout=a.timeout, retries=a.retries,
+                                  on_retry=retry)
     files = write_summary(out, rows, sweep.keys, metric_names, sweep.table)
+    folder.wrote(*files)
     print(format_table(rows, sweep.table) if sweep.table is not None
           else format_summary(rows, sweep.keys, metric_names))
     failed = [r["variant"] for r in rows if r["status"] != "ok"]
@@ -165,9 +210,7 @@ def sweep(a) -> int:
 
 def tune(a) -> int:
     """``fmuloop tune``."""
-    from fmuloop.runner.app.tune import fingerprint, run_tune
     from fmuloop.runner.app.tune_file import check_tune, load_tune
-    from fmuloop.runner.app.tune_output import finish
 
     if a.scheduler is not None and a.workers is not None:
         raise FmuloopError("--workers is for local processes; with --scheduler the Dask "
@@ -176,6 +219,18 @@ def tune(a) -> int:
     overrides = overrides_of(a)
     base = check_tune(tune, a.diagram, overrides)
     out = Path(a.out) if a.out else Path("results") / f"{base.name}-tune"
+    with OutputFolder(out, "tune", existing=a.existing, results=TUNE_RESULTS,
+                      keep=lambda n: True) as folder:
+        _notes(folder)
+        code, files = _tune_into(a, tune, base, overrides, out)
+        folder.wrote(*files)
+        return code
+
+
+def _tune_into(a, tune, base, overrides, out) -> tuple[int, list]:
+    from fmuloop.runner.app.tune import fingerprint, run_tune
+    from fmuloop.runner.app.tune_output import finish
+
     print(f"fmuloop: tune: {len(tune.params)} parameter(s), budget {tune.budget}, stages "
           f"{', '.join(s.method for s in tune.stages)}; backend {backend_line(base)}",
           file=sys.stderr)
@@ -198,18 +253,19 @@ def tune(a) -> int:
               file=sys.stderr)
     files, text = finish(tune, a.diagram, base, overrides, out, ev.visited, ev.best,
                          fingerprint(tune, base.data), interrupted)
+    files = [out / "history.csv", *files]
     print(text)
-    print("written: " + ", ".join(str(f) for f in [out / "history.csv"] + files))
+    print("written: " + ", ".join(str(f) for f in files))
     if interrupted:
         print("fmuloop: tune interrupted; rerun the same command to resume", file=sys.stderr)
-        return 130
+        return 130, files
     if ev.best is None or ev.best.status != "ok":
         print("fmuloop: error: no evaluation succeeded", file=sys.stderr)
-        return 1
+        return 1, files
     broken = [r for r in ev.visited if r.status in ("crashed", "timeout")]
     if broken:                 # penalised like a divergence, but a sign of a broken FMU
         print(f"fmuloop: error: {len(broken)} of {len(ev.visited)} evaluation(s) crashed or "
               f"timed out: {', '.join(f'#{r.number}' for r in broken)} (penalised; the "
               "results above are written)", file=sys.stderr)
-        return 1
-    return 0
+        return 1, files
+    return 0, files

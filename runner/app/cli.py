@@ -24,6 +24,7 @@ Exit codes: 0 ok, 1 a user error (one message, no traceback), 2 a usage error (o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import json
 import os
@@ -32,8 +33,11 @@ import warnings
 from pathlib import Path
 
 from fmuloop.errors import FmuloopError, FmuloopWarning, one_line
+from fmuloop.limits import Limits, current, parse_limit, use
+from fmuloop.output_folder import OutputFile, OutputFolder
 from fmuloop.runner.app import batch_cli
-from fmuloop.runner.app.batch_cli import add_backend_option, overrides_of
+from fmuloop.runner.app.batch_cli import _notes, add_backend_option, overrides_of
+from fmuloop.runner.app.stop_signals import stop_signals
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
                    "(interpreted backend): a table, and profile.png in the output folder")
     add_backend_option(r)
     batch_cli.timeout_arg(r, "the run")
+    batch_cli.existing_arg(r, "run")
     add_backend_option(diagram_cmd("validate", "check a diagram without running it"))
     # sweep and tune (their own module: runner/app/batch_cli.py)
     batch_cli.add_parsers(diagram_cmd)
@@ -109,13 +114,30 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--params", nargs="*", default=[], metavar="BLOCK.PARAM",
                    help="block parameters that become FMU parameters")
     e.add_argument("-o", "--output", required=True, help="the .fmu file to write")
+    _add_limits(sub)
     return p
+
+
+def _add_limits(sub) -> None:
+    """``--limit NAME=VALUE`` on every command (fmuloop.limits: file, archive, XML, sweep and
+    memory caps)."""
+    for c in sub.choices.values():
+        inner = [a for a in c._actions if isinstance(a, argparse._SubParsersAction)]
+        if inner:
+            _add_limits(inner[0])
+            continue
+        c.add_argument("--limit", dest="limits", action="append", default=[],
+                       metavar="NAME=VALUE", help="raise (or lower) a cap on what is read or "
+                       "allocated, e.g. --limit variables=1e6 (names: " + ", ".join(
+                           f.name for f in dataclasses.fields(Limits)) + "; see README)")
 
 
 def _export(a) -> int:
     from fmuloop.fmus.export import export_fmu
 
-    path = export_fmu(a.diagram, a.outputs, a.inputs, a.params, a.output, a.overrides)
+    with OutputFile(a.output) as owned:
+        _notes(owned)
+        path = export_fmu(a.diagram, a.outputs, a.inputs, a.params, a.output, a.overrides)
     print(f"wrote {path} (FMI 2.0 co-simulation, PythonFMU; needs a Python with fmuloop "
           "installed to run)")
     return 0
@@ -128,7 +150,7 @@ def _run(a) -> int:
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name
     res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
-                timeout=a.timeout)
+                timeout=a.timeout, existing=a.existing)
     b = res.backend
     how = "" if b.get("backend") != "compiled" else \
         f"; compiled, machine code {'built' if b['cache'] == 'built' else 'loaded'} in " \
@@ -218,12 +240,18 @@ def _fmu(a) -> int:
         from fmuloop.fmus.info import describe
         print(describe(a.file))
         return 0
-    from fmuloop.fmus.build import build, build_pythonfmu
-    if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):
-        paths = [build_pythonfmu(a.out, a.name.removesuffix("_pythonfmu").removesuffix(
-            "pythonfmu") or "two_link_robot")]
-    else:
-        paths = build(a.name, a.out, fmi_version=a.fmi)
+    from fmuloop.fmus.build import DEFAULT_OUT, build, build_pythonfmu
+    out = Path(a.out) if a.out is not None else DEFAULT_OUT
+    one_file = out.suffix.lower() == ".fmu" and not out.is_dir()
+    with OutputFile(out) if one_file else OutputFolder(out, "fmu build") as owned:
+        _notes(owned)
+        if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):
+            paths = [build_pythonfmu(a.out, a.name.removesuffix("_pythonfmu").removesuffix(
+                "pythonfmu") or "two_link_robot")]
+        else:
+            paths = build(a.name, a.out, fmi_version=a.fmi)
+        if not one_file:
+            owned.wrote(*paths)
     for p in paths:
         print(f"built {p}")
     return 0
@@ -282,7 +310,11 @@ def _main(argv: list[str] | None) -> int:
 
     a = _parser().parse_args(argv)
     try:
-        return COMMANDS[a.cmd](a)
+        limits = current()
+        for text in a.limits:
+            limits = parse_limit(text, limits)
+        with use(limits), stop_signals():
+            return COMMANDS[a.cmd](a)
     except Interrupted as err:
         print(f"fmuloop: {one_line(err)}", file=sys.stderr)
         return 130

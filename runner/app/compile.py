@@ -30,7 +30,8 @@ from fmuloop.runner.app.backends import make_master
 from fmuloop.runner.app.construct import make_block
 from fmuloop.runner.engine.graph import Plan, Wire, build_plan, check_sample_periods
 from fmuloop.runner.engine.master import Master, stop_blocks
-from fmuloop.runner.engine.memory import budget_text, mb, memory_ceiling, plan_estimate
+from fmuloop.runner.engine.memory import (budget_mb, budget_text, mb, memory_ceiling,
+                                          plan_estimate)
 from fmuloop.runner.frontend.diagram import Diagram
 from fmuloop.runner.frontend.ports import PortRef, parse_connection, parse_ref
 from fmuloop.runner.results.metric_tables import check_tables
@@ -64,7 +65,7 @@ class Compiled:
         failure names the block."""
         sim, lm = self.diagram.spec.simulation, self.diagram.lines
         try:
-            with memory_ceiling(sim.max_memory_mb * 1e6):
+            with memory_ceiling(budget_mb(sim.max_memory_mb) * 1e6):
                 self.master.start()
         except BlockError as err:
             if not isinstance(err.__cause__, MemoryError):
@@ -108,7 +109,7 @@ def parse_wires(d: Diagram) -> list[Wire]:
 def _build(d: Diagram) -> tuple[dict[str, Block], list[Wire], Plan]:
     blocks: dict[str, Block] = {}
     sim, lm = d.spec.simulation, d.lines
-    budget = sim.max_memory_mb * 1e6
+    budget = budget_mb(sim.max_memory_mb) * 1e6
     try:
         with memory_ceiling(budget):             # all blocks together within the budget
             for name in d.spec.blocks:

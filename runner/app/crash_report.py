@@ -7,51 +7,43 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import signal
 from pathlib import Path
 
 import numpy as np
 
-from fmuloop.runner.results.atomic import remove_temp_files, write_json_atomic
+from fmuloop.input_files import is_regular
+from fmuloop.runner.results.atomic import write_json_atomic
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.results.recorder import publish_partial
 from fmuloop.runner.results.step_rows import StepRows, logged_mask
 
-__all__ = ["TEMP_PREFIX", "amend_status", "crash_details", "describe_exit", "fault_frame",
-           "publish_flushed", "publish_orphan", "remove_leftovers"]
-
-#: a supervised run's temporary folder (FMUs are extracted there), in the output folder if any
-TEMP_PREFIX = ".fmuloop-tmp-"
-
-
-def remove_leftovers(out_dir: str | os.PathLike) -> None:
-    """Remove what a run killed together with its supervisor left in ``out_dir`` (its
-    temporary folder, half-written temporary files): run before a new run writes there."""
-    out = Path(out_dir)
-    for tmp in out.glob(TEMP_PREFIX + "*"):
-        shutil.rmtree(tmp, ignore_errors=True)
-    remove_temp_files(out)
-
+__all__ = ["amend_status", "crash_details", "describe_exit", "fault_frame",
+           "publish_flushed", "publish_orphan"]
 
 def publish_orphan(out_dir: str | os.PathLike, message: str) -> None:
     """Publish what a run whose supervisor died too (a sweep worker killed) left in
-    ``out_dir``: the signals cut to complete rows (columns from the ``.part`` header),
-    ``run.json`` with status ``crashed`` and ``message``; no temporary file is left."""
+    ``out_dir``: its output folder is taken over (``adopt``), the signals cut to complete
+    rows (columns from the ``.part`` header) and ``run.json`` with status ``crashed`` and
+    ``message`` are written, and the temporary files its manifest lists are removed."""
+    from fmuloop.runner.app.session import run_folder, wrote
+
     out = Path(out_dir)
-    if not out.is_dir():
+    if not out.is_dir() or out.is_symlink():
         return
-    remove_leftovers(out)
-    part, columns = out / "signals.csv.part", []
-    if part.exists():
-        with open(part, "rb") as fh:
-            head = fh.readline().decode("ascii", "replace").strip().split(",")
-        columns = head[1:] if head[:1] == ["t"] and len(head) > 1 else []
-    rows, last = 0, None
-    if part.exists() or (out / "signals.csv").exists():
-        _, rows, last = publish_partial(out, columns)
-    write_json_atomic(out / "run.json", {"status": "crashed", "message": message,
-                                         "t_end": last, "rows": rows})
+    with run_folder(out, adopt=True) as folder:
+        part, columns = out / "signals.csv.part", []
+        if is_regular(part):
+            with open(part, "rb") as fh:
+                head = fh.readline(1 << 20).decode("ascii", "replace").strip().split(",")
+            columns = head[1:] if head[:1] == ["t"] and len(head) > 1 else []
+        rows, last = 0, None
+        if is_regular(part) or is_regular(out / "signals.csv"):
+            paths, rows, last = publish_partial(out, columns)
+            wrote(*paths.values())
+        wrote(write_json_atomic(out / "run.json", {"status": "crashed", "message": message,
+                                                   "t_end": last, "rows": rows}))
+        folder.drop_adopted()
 
 
 def publish_flushed(out: Path, c, rows: StepRows, flushed: dict | None) -> dict:
@@ -104,7 +96,6 @@ def amend_status(out: Path, status: str, msg: str, fmus: list[str], t: float,
     info.update({"status": status, "message": msg, "fmu_blocks": fmus,
                  "metrics_partial": True, "metrics_up_to_t": info.get("t_end", t), **extra})
     write_json_atomic(path, info)
-    remove_temp_files(out)
 
 
 def describe_exit(code: int, killed: bool) -> str:

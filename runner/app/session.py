@@ -19,6 +19,7 @@ exactly what ``fmuloop validate`` refuses.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import platform
@@ -27,9 +28,10 @@ from importlib import metadata
 from pathlib import Path
 
 from fmuloop.errors import DiagramError, FmuloopError, OutputError
+from fmuloop.output_folder import OutputFolder, owner_of
 from fmuloop.runner.app.compile import Compiled, checked_plots, compile_diagram
 from fmuloop.runner.app.result import RunResult
-from fmuloop.runner.app.supervise import Supervisor, foreign_blocks, remove_leftovers
+from fmuloop.runner.app.supervise import Supervisor, foreign_blocks
 from fmuloop.runner.engine.master import Interrupted
 from fmuloop.runner.engine.progress import Progress
 from fmuloop.runner.frontend.diagram import Diagram
@@ -82,18 +84,42 @@ def _output_error(out, err: OSError) -> OutputError:
     return OutputError(f"cannot write results to {out}: {err.strerror or err}")
 
 
+#: the files a run writes whatever its diagram says (its plots come on top)
+RUN_RESULTS = ("signals.csv", "signals.npz", "signals.mat", "metrics.json", "run.json",
+               "diagram.resolved.yaml", "profile.png")
+#: the recorder's streaming files: temporary names of a run
+RUN_TEMP = ("signals.csv.part", "signals.csv.raw.part")
+
+
+def run_folder(out: Path, existing: str = "replace", adopt: bool = False) -> OutputFolder:
+    """The output folder of a run (``fmuloop.output_folder``): its results replace (or,
+    ``existing="refuse"``, refuse) those of an earlier run; ``adopt``: publish what a dead
+    run left first (a sweep's worker that died)."""
+    return OutputFolder(out, "run", existing=existing, results=RUN_RESULTS, temp=RUN_TEMP,
+                        adopt=adopt)
+
+
+def wrote(*paths) -> None:
+    """Record results in the manifest of the output folder this process owns around them."""
+    for p in paths:
+        owner = owner_of(Path(p).parent)
+        if owner is not None:
+            owner.wrote(p)
+
+
 def run_diagram(d: Diagram, out_dir: str | Path | None = None, progress: bool = False,
                 plots: bool = True, profile: bool = False, *, timeout: float | None = None,
-                supervise: bool | None = None) -> RunResult:
+                supervise: bool | None = None, existing: str = "replace") -> RunResult:
     """Compile and run ``d``; write results to ``out_dir`` (if given) and return them.
     ``plots`` checks the diagram's ``plots:`` and draws them into ``out_dir`` (without it,
     a problem with them is ``RunResult.figures()``'s, not the run's); ``plots=False`` leaves
     them unchecked. ``profile``: time every block and solver stage (interpreted), see
     ``RunResult.profile``. ``timeout`` (s of wall time) overrides ``simulation.wall_timeout``;
     ``supervise`` None supervises diagrams with FMU blocks and runs with a timeout (module
-    docstring)."""
+    docstring). The run owns ``out_dir`` while it runs (``run_folder``; ``existing``: what
+    to do with the results of an earlier run there, ``replace`` or ``refuse``)."""
     return RunSession(d, out_dir, progress=progress, plots=plots, profile=profile,
-                      timeout=timeout, supervise=supervise).run()
+                      timeout=timeout, supervise=supervise, existing=existing).run()
 
 
 def _backend_info(master) -> dict:
@@ -103,7 +129,7 @@ def _backend_info(master) -> dict:
 class RunSession:
     def __init__(self, d: Diagram, out_dir=None, progress: bool = False, plots: bool = True,
                  profile: bool = False, *, timeout: float | None = None,
-                 supervise: bool | None = None):
+                 supervise: bool | None = None, existing: str = "replace"):
         self.d = d
         self.out = Path(out_dir) if out_dir is not None else None
         self.progress = progress
@@ -112,19 +138,24 @@ class RunSession:
         self.notes: list[str] = []
         self.timeout = d.spec.simulation.wall_timeout if timeout is None else float(timeout)
         self.supervise = supervise
+        self.existing = existing
 
     # -------------------------------------------------------------- run
     def run(self) -> RunResult:
         with stop_signals(), compile_diagram(self.d, plots=self.plots and self.out is not None,
                                              profile=self.profile) as c:
             self.notes += c.notes
-            self._prepare_outputs()
-            supervise = self.supervise
-            if supervise is None:
-                supervise = bool(foreign_blocks(c)) or self.timeout is not None
-            if supervise:
-                return Supervisor(self, c).run()
-            return self.run_compiled(c)
+            folder = run_folder(self.out, self.existing) if self.out is not None else None
+            with folder or contextlib.nullcontext():
+                if folder is not None:
+                    self.notes += folder.notes
+                self._prepare_outputs()
+                supervise = self.supervise
+                if supervise is None:
+                    supervise = bool(foreign_blocks(c)) or self.timeout is not None
+                if supervise:
+                    return Supervisor(self, c).run()
+                return self.run_compiled(c)
 
     def run_compiled(self, c: Compiled, heartbeat=None, rows=None) -> RunResult:
         """Record, integrate and publish the compiled diagram ``c`` in this process.
@@ -142,6 +173,7 @@ class RunSession:
                 self.notes.append(f"backend compiled: {master.fallback}; ran interpreted")
             with sigint_deferred():
                 failure, files = self._publish(rec, metrics, master, failure, wall)
+                wrote(*files)
             if heartbeat is not None:
                 heartbeat.published(files)
             if failure is not None:
@@ -162,6 +194,8 @@ class RunSession:
                 files += self._plots(c, result)
             except KeyboardInterrupt as err:   # signals, metrics and run.json are complete
                 self._interrupted_drawing(err, t_end)
+            finally:
+                wrote(*files)
             return result
         finally:
             if not rec.closed:
@@ -205,12 +239,9 @@ class RunSession:
                           self.out)
 
     def _prepare_outputs(self) -> None:
-        """Create the output folder (removing what a killed run left in it) and write the
-        resolved diagram."""
+        """Write the resolved diagram into the output folder (made and owned by then)."""
         try:
             if self.out is not None:
-                self.out.mkdir(parents=True, exist_ok=True)
-                remove_leftovers(self.out)
                 self._write_resolved()
         except OutputError:
             raise
@@ -274,9 +305,11 @@ class RunSession:
         try:
             try:
                 rec.close(ok=failure is None)
-            except OSError as err:
+            except OSError:
                 if failure is None:
                     raise
+            finally:
+                wrote(*rec.paths.values())
             t_end, steps = end_of(rec, master)
             if isinstance(failure, KeyboardInterrupt):
                 failure = interrupted(failure, t_end)
@@ -313,4 +346,4 @@ class RunSession:
         d = self.d
         text = (f"# resolved diagram of {d.file or '<dict>'} (after --set overrides)\n"
                 + dump_text(d.data))
-        write_text_atomic(self.out / "diagram.resolved.yaml", text)
+        wrote(write_text_atomic(self.out / "diagram.resolved.yaml", text))

@@ -24,11 +24,11 @@ exception, which keeps its type). The parent
   (where the signals and the metrics end), the FMU blocks and the Python stack at the fault
   (faulthandler, through a second pipe). The compiled backend hands its rows on per chunk of
   its loop (``compiled/loop.py``: 2000 steps, a few ms): a child killed inside a chunk loses
-  that chunk's steps. Nothing temporary
-  is left: the child's temporary files (extracted FMUs) live in one folder the parent removes,
-  inside the output folder (``.fmuloop-tmp-*``, so whoever finds a run whose supervisor died
-  too can remove it: ``crash_report.publish_orphan``). The pipe's protocol is in run_pipe.py,
-  what a dead child's run publishes in crash_report.py.
+  that chunk's steps. Nothing temporary is left: the child's temporary files (extracted
+  FMUs) live in one folder the parent removes, inside the temporary folder of the output
+  folder the run owns (``fmuloop.output_folder``: its manifest lists it, so whoever finds a run
+  whose supervisor died too removes it: ``crash_report.publish_orphan``, the next run). The
+  pipe's protocol is in run_pipe.py, what a dead child's run publishes in crash_report.py.
 
 Why fork the loop and not run the FMUs out of process: one fork per run costs tens of ms of
 start-up and nothing per step (the loop is the same code in the same kind of process, writing
@@ -52,20 +52,18 @@ import time
 from pathlib import Path
 
 from fmuloop.errors import FmuloopError, RunCrashed, RunTimeout
-from fmuloop.runner.app.crash_report import (TEMP_PREFIX, amend_status, crash_details,
-                                             describe_exit, fault_frame, publish_flushed,
-                                             publish_orphan, remove_leftovers)
+from fmuloop.output_folder import owner_of
+from fmuloop.runner.app.crash_report import (amend_status, crash_details, describe_exit,
+                                             fault_frame, publish_flushed, publish_orphan)
 from fmuloop.runner.app.result import RunResult
 from fmuloop.runner.app.run_pipe import Heartbeat, frames, packed, read_rest, send
 from fmuloop.runner.app.stop_signals import StopSignal, how_interrupted
 from fmuloop.runner.engine.master import Interrupted
-from fmuloop.runner.results.atomic import remove_temp_files
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.results.recorder import CHUNK_STEPS, read_back
 from fmuloop.runner.results.step_rows import StepRows
 
-__all__ = ["Supervisor", "TEMP_PREFIX", "TERM_GRACE_S", "Terminated", "foreign_blocks",
-           "publish_orphan", "remove_leftovers"]
+__all__ = ["Supervisor", "TERM_GRACE_S", "Terminated", "foreign_blocks", "publish_orphan"]
 
 #: seconds between SIGTERM and SIGKILL for a run past its wall-clock limit
 TERM_GRACE_S = 2.0
@@ -175,8 +173,9 @@ class Supervisor:
                                 "crash protection, no wall_timeout)")
             return self.s.run_compiled(self.c)
         _reap()
-        out = None if self.s.out is None else self.s.out.resolve()
-        tmp = tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=out)   # the system's without a folder
+        owner = None if self.s.out is None else owner_of(self.s.out)
+        where = owner.temp_dir if owner is not None else None   # the system's without one
+        tmp = tempfile.mkdtemp(prefix="child-", dir=where)
         self.rows = StepRows.shared(CHUNK_STEPS, step_width(self.c))
         r, w = os.pipe()
         fr, fw = os.pipe()
@@ -414,7 +413,6 @@ class Supervisor:
         extra.update({k: info[k] for k in ("rows", "metrics_partial", "metrics_up_to_t")})
         self.s.write_run_info(status, info["t_end"], info["steps"],
                               time.monotonic() - self.start, (), **extra)
-        remove_temp_files(self.s.out)
 
     def _amend(self, status: str, msg: str, **extra) -> None:
         if self.s.out is not None:

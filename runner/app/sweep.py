@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from fmuloop.errors import DiagramError, FmuloopError
+from fmuloop.output_folder import owner_of
 from fmuloop.runner.frontend.loader import override_text, yaml_text
 from fmuloop.runner.app.sweep_file import (SWEEP_KEYS, TABLE_KEYS, VARIANT_KEYS, Sweep,
                                            TableSpec, Variant, describe_variant, load_sweep)
@@ -156,7 +157,8 @@ def _warm_compiled(diagram: str, overrides: list[str]) -> None:
 def run_sweep(sweep: Sweep, diagram: str, overrides: list[str], out: Path, *,
               workers: int | None = None, scheduler: str | None = None, plots: bool = False,
               on_result: Callable[[Variant, dict], None] | None = None, resume: bool = True,
-              timeout: float | None = None, retries: int = 1
+              timeout: float | None = None, retries: int = 1,
+              on_retry: Callable[[Variant, int], None] | None = None
               ) -> tuple[list[dict], bool]:
     """Run every variant (``overrides`` first, then its sweep values) into ``out/<name>/``.
     Return one row per variant (``variant, values, metrics, status, message``) and whether
@@ -165,7 +167,8 @@ def run_sweep(sweep: Sweep, diagram: str, overrides: list[str], out: Path, *,
     resolved diagram is not run again (its stored metrics are used; ``resumed`` is set): a
     variant that crashed or timed out has not finished and runs again. ``timeout`` limits each
     variant's wall time; a variant whose worker died runs again at most ``retries`` times
-    (sweep_workers.py)."""
+    (sweep_workers.py), ``on_retry(variant, times)`` saying so. Every variant folder is
+    recorded in the manifest of the output folder (``fmuloop.output_folder``) as it ends."""
     from fmuloop.runner.app.api import load_diagram
 
     remote = scheduler is not None
@@ -176,8 +179,15 @@ def run_sweep(sweep: Sweep, diagram: str, overrides: list[str], out: Path, *,
         return os.path.abspath(path) if remote else path
     results: dict[int, dict] = {}
 
+    folder = owner_of(out)
+
     def done(i: int, r: dict) -> None:
         results[i] = r
+        run_dir = out / sweep.variants[i].name
+        if folder is not None and run_dir.is_dir() and not run_dir.is_symlink():
+            folder.wrote(run_dir)
+        if on_retry is not None and r.get("retried"):       # on Dask: counted by the task
+            on_retry(sweep.variants[i], r["retried"])
         if on_result is not None:
             on_result(sweep.variants[i], r)
 
@@ -195,6 +205,8 @@ def run_sweep(sweep: Sweep, diagram: str, overrides: list[str], out: Path, *,
         if scheduler is None:
             _warm_compiled(*tasks[0][1][:2])
         with open_pool(workers, scheduler, len(tasks), retries) as pool:
+            if on_retry is not None:
+                pool.on_retry = lambda i, times: on_retry(sweep.variants[i], times)
             interrupted = pool.run(tasks, done)
     rows = []
     for v in sweep.variants:

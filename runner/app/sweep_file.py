@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from fmuloop.errors import DiagramError
+from fmuloop.limits import current, limit_hint
 from fmuloop.runner.frontend.loader import (LineMap, is_set_path, override_text,
                                             read_mapping_file, yaml_text)
 from fmuloop.runner.results.metrics import parse_cell
@@ -219,6 +220,13 @@ def load_sweep(path: str | Path) -> Sweep:
                 raise DiagramError(f"{k!r} is both in grid and in a variant; give it in one "
                                    "place", file, lines[k])
     grid_line = lm.line(("grid",))
+    runs = len(items) * math.prod(len(v) for _, v, _ in axes)
+    if runs > current().variants:
+        parts = [" x ".join(str(len(v)) for _, v, _ in axes) + " grid"] if axes else []
+        parts += [f"{len(items)} variants"] if "variants" in data else []
+        raise DiagramError(f"the sweep has {runs} runs ({' x '.join(parts)}), more than the "
+                           f"limit of {current().variants} ({limit_hint('variants')})", file,
+                           grid_line or lm.line(("variants",)) or 1)
     variants = []
     for values, lines, line, extra in items:
         for combo in itertools.product(*[range(len(v)) for _, v, _ in axes]):

@@ -29,6 +29,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
 from fmuloop.errors import FmuloopError, FmuloopWarning, RunCrashed, RunTimeout
+from fmuloop.limits import Limits, current, use
 from fmuloop.runner.app.worker_deaths import clear_attempts, count_attempt, died_text
 
 DASK_HINT = ("--scheduler needs Dask's distributed package; install it with: "
@@ -51,9 +52,15 @@ def _on_sigint(signum, frame):
 
 
 def _worker_init(stop_event) -> None:
-    """Initializer of the local pool: SIGINT via ``_on_sigint``; a thread turns the parent's
-    stop event into a SIGINT (the parent may get Ctrl-C alone, e.g. from ``kill -INT``)."""
+    """Initializer of the local pool: SIGINT and SIGHUP (a closed terminal reaches the whole
+    process group) via ``_on_sigint``; SIGTERM ends the worker (the pool's own way of ending
+    workers; a stop signal to the sweep reaches them from the parent, as Ctrl-C); a thread
+    turns the parent's stop event into a SIGINT (the parent may get Ctrl-C alone, e.g. from
+    ``kill -INT``)."""
     signal.signal(signal.SIGINT, _on_sigint)
+    if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, _on_sigint)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     def watch():
         stop_event.wait()
@@ -68,7 +75,8 @@ def _outcome(status: str, message: str | None = None, metrics: dict | None = Non
 
 
 def run_variant(diagram: str, overrides: list[str], out_dir: str | None, plots: bool,
-                timeout: float | None = None, attempts: tuple[str, int] | None = None) -> dict:
+                timeout: float | None = None, attempts: tuple[str, int] | None = None,
+                limits: Limits | None = None) -> dict:
     """Run one variant (in a worker); return ``{status, message, metrics, wall}``.
     ``status`` is ``ok`` (also a run a block ended early: ``message`` says so), ``failed`` (a
     ``FmuloopError``, e.g. divergence), ``crashed`` (its process died: a signal, an ``exit()``
@@ -76,18 +84,36 @@ def run_variant(diagram: str, overrides: list[str], out_dir: str | None, plots: 
     ``interrupted``, ``cancelled`` (asked to stop before it started) or ``error`` (a bug:
     ``message`` holds the traceback). ``attempts = (sweep id, retries)`` counts the starts of
     this variant in its folder and refuses a start past ``retries + 1`` (its workers died, see
-    the module docstring)."""
-    global _RUNNING
-    from fmuloop.runner.app.api import load_diagram, run_diagram
-    from fmuloop.runner.engine.master import Interrupted
-
+    the module docstring). ``limits`` are the caps of the command that started it (a Dask
+    worker does not inherit them; a local one does)."""
+    if limits is not None:
+        with use(limits):
+            return run_variant(diagram, overrides, out_dir, plots, timeout, attempts)
     if _STOP:
         return _outcome("cancelled", "not started (Ctrl-C)")
+    retried = 0
     if attempts is not None:
         n = count_attempt(out_dir, attempts[0])
         if n > attempts[1] + 1:
             clear_attempts(out_dir)
             return _orphan(out_dir, died_text(n - 1, attempts[1]))
+        retried = n - 1                     # starts after a worker died (said in the row)
+    try:
+        out = _run_one(diagram, overrides, out_dir, plots, timeout)
+    finally:
+        if attempts is not None:
+            clear_attempts(out_dir)
+    if retried:
+        out["retried"] = retried
+    return out
+
+
+def _run_one(diagram, overrides, out_dir, plots, timeout) -> dict:
+    """``run_variant``'s run and its outcome."""
+    global _RUNNING
+    from fmuloop.runner.app.api import load_diagram, run_diagram
+    from fmuloop.runner.engine.master import Interrupted
+
     _RUNNING = True
     try:
         with warnings.catch_warnings():     # check_variants already showed them, once
@@ -109,8 +135,6 @@ def run_variant(diagram: str, overrides: list[str], out_dir: str | None, plots: 
         return _outcome("error", traceback.format_exc())
     finally:
         _RUNNING = False
-        if attempts is not None:
-            clear_attempts(out_dir)
 
 
 def terminated_note(term: dict) -> str:
@@ -159,6 +183,13 @@ class LocalPool:
         self.stop = self.ctx.Event()
         self.ex = self._executor()
         self.hard = False
+        #: ``on_retry(index, deaths)`` when a task runs again after a worker died (deaths 0:
+        #: it ran beside the worker that died)
+        self.on_retry: Callable[[int, int], None] | None = None
+
+    def _retrying(self, i: int, deaths: int) -> None:
+        if self.on_retry is not None:
+            self.on_retry(i, deaths)
 
     def _executor(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=self.ctx,
@@ -212,12 +243,14 @@ class LocalPool:
         for i, args in running.values():
             if not alone:
                 suspects.append((i, args))
+                self._retrying(i, 0)
                 continue
             deaths[i] = deaths.get(i, 0) + 1
             if deaths[i] > self.retries:
                 done(i, _orphan(args[2], died_text(deaths[i], self.retries)))
             else:
                 suspects.insert(0, (i, args))
+                self._retrying(i, deaths[i])
         running.clear()
         self.ex.shutdown(wait=False, cancel_futures=True)
         self.ex = self._executor()
@@ -241,6 +274,7 @@ class DaskPool:
                                "expected the address a scheduler prints, e.g. "
                                "tcp://10.0.0.5:8786") from err
         self.attempts = (uuid.uuid4().hex, retries)
+        self.on_retry = None                 # a rescheduled task says so in its outcome
 
     def __enter__(self) -> "DaskPool":
         return self
@@ -255,7 +289,7 @@ class DaskPool:
         try:
             for i, args in tasks:
                 futs[self.client.submit(run_variant, *args, attempts=self.attempts,
-                                        pure=False)] = i
+                                        limits=current(), pure=False)] = i
             for f in as_completed(list(futs)):
                 done(futs.pop(f), _result_of(f))
             return False

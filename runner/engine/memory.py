@@ -1,4 +1,5 @@
-"""The memory budget of a diagram (``simulation.max_memory_mb``).
+"""The memory budget of a diagram (``simulation.max_memory_mb``, at most the command line's
+``memory_mb`` ceiling: an untrusted diagram cannot raise its own budget).
 
 Two checks keep a size typo (a hidden layer of 10^8 neurons, a gain of width 10^9, a delay of
 10^12 ms) from ending in a ``MemoryError`` traceback or a machine swapping to death:
@@ -15,6 +16,8 @@ from __future__ import annotations
 
 import math
 from contextlib import contextmanager
+
+from fmuloop.limits import current, limit_hint, memory_budget_mb
 
 try:
     import resource
@@ -90,8 +93,20 @@ def mb(nbytes: float) -> str:
     return ""  # pragma: no cover
 
 
-def budget_text(budget_mb: float) -> str:
-    return f"simulation.max_memory_mb = {budget_mb:g} MB"
+def budget_mb(diagram_mb: float) -> float:
+    """The budget of a diagram whose ``simulation.max_memory_mb`` is ``diagram_mb``: at most
+    the command line's ``memory_mb`` ceiling (``fmuloop.limits``; the diagram may only lower
+    it)."""
+    return memory_budget_mb(diagram_mb)
 
 
-__all__ = ["memory_ceiling", "plan_estimate", "mb", "budget_text", "STATE_COPIES"]
+def budget_text(diagram_mb: float) -> str:
+    """The budget in force, for a message: the diagram's, or the ceiling that capped it."""
+    ceiling = current().memory_mb
+    if diagram_mb <= ceiling:
+        return f"simulation.max_memory_mb = {diagram_mb:g} MB"
+    return (f"the memory ceiling of {ceiling:g} MB (simulation.max_memory_mb = {diagram_mb:g} "
+            f"MB asks for more; {limit_hint('memory_mb')})")
+
+
+__all__ = ["memory_ceiling", "plan_estimate", "mb", "budget_mb", "budget_text", "STATE_COPIES"]

@@ -1,4 +1,6 @@
-"""Atomic file writes: a temporary file in the target's folder, then ``os.replace``.
+"""Atomic file writes: a temporary file on the target's file system (in the temporary folder
+of the output folder that owns the target, ``fmuloop.output_folder``, else next to it), then
+``os.replace``.
 
 Readers see the old file or the complete new one, never a partial one. ``write_atomic`` is the
 one writer (``write_bytes_atomic``, ``write_text_atomic``, ``write_json_atomic``, the NPZ/MAT
@@ -8,40 +10,31 @@ bookkeeping-critical write runs.
 """
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
-import signal
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO, Callable
 
 import numpy as np
 
+from fmuloop.deferred import STOP_SIGNALS, sigint_deferred
 from fmuloop.errors import OutputError
+from fmuloop.input_files import shown
+from fmuloop.output_folder import owned_temp
 
 __all__ = ["write_atomic", "write_bytes_atomic", "write_text_atomic", "write_json_atomic",
-           "temp_next_to", "unlink_quiet", "sigint_deferred", "remove_temp_files", "create_new",
+           "temp_next_to", "unlink_quiet", "sigint_deferred", "create_new",
            "STOP_SIGNALS"]
-
-#: the signals that stop a run as Ctrl-C does (a batch scheduler, ``timeout``, a closed terminal)
-STOP_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
-                         if hasattr(signal, n))
-
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 def temp_next_to(path: Path, suffix: str = ".part") -> tuple[int, str]:
-    """``mkstemp`` in the folder of ``path`` (same file system, so ``os.replace`` is atomic),
-    with the usual permissions (0666 & ~umask, not mkstemp's 0600)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)
-    except (AttributeError, OSError):
-        pass
-    return fd, tmp
+    """``mkstemp`` for a file that will replace ``path`` (same file system, so ``os.replace``
+    is atomic): in the temporary folder of the output folder this process owns
+    (``fmuloop.output_folder``), else next to ``path``; the usual permissions (0666 & ~umask,
+    not mkstemp's 0600)."""
+    return owned_temp(path)
 
 
 def create_new(path: Path) -> BinaryIO:
@@ -58,16 +51,6 @@ def unlink_quiet(p: str | os.PathLike) -> None:
         os.unlink(p)
     except OSError:
         pass
-
-
-def remove_temp_files(folder: str | os.PathLike) -> list[Path]:
-    """Remove the temporary files ``temp_next_to`` made in ``folder`` (``.<name>.*.part``)
-    that a process which died mid-write left behind; return them."""
-    gone = []
-    for p in Path(folder).glob(".*.part"):
-        unlink_quiet(p)
-        gone.append(p)
-    return gone
 
 
 def write_atomic(path: str | os.PathLike, writer: Callable[[BinaryIO], Any]) -> Path:
@@ -100,7 +83,10 @@ def write_atomic(path: str | os.PathLike, writer: Callable[[BinaryIO], Any]) -> 
 
 
 def _output_error(path: Path, err: OSError) -> OutputError:
-    return OutputError(f"cannot write {path}: {err.strerror or err}")
+    why = err.strerror or str(err)
+    if err.errno in (errno.EEXIST, errno.ENOTDIR):
+        why = "a part of the path is a file, not a folder"
+    return OutputError(f"cannot write {shown(path)}: {why}")
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
@@ -136,19 +122,3 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> Pat
     ``null``)."""
     text = json.dumps(_jsonable(obj), indent=indent, allow_nan=False) + "\n"
     return write_text_atomic(path, text)
-
-
-@contextmanager
-def sigint_deferred():
-    """Defer SIGINT (Ctrl-C), SIGTERM (a supervisor or a batch scheduler stopping a run) and
-    SIGHUP while a chunk is written, so the bookkeeping of complete rows stays consistent; the
-    exception is raised right after. No-op where ``pthread_sigmask`` does not exist."""
-    mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None:
-        yield
-        return
-    old = mask(signal.SIG_BLOCK, STOP_SIGNALS)
-    try:
-        yield
-    finally:
-        mask(signal.SIG_SETMASK, old)

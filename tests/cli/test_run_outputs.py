@@ -161,7 +161,8 @@ def test_unwritable_output_folder_is_a_clear_error(tmp_path):
     p = subprocess.run(CMD + ["run", str(f), "--out", str(tmp_path / "file" / "out")],
                        capture_output=True, text=True)
     assert p.returncode == 1 and "Traceback" not in p.stderr
-    assert "cannot write results" in p.stderr and "file/out" in p.stderr
+    assert p.stderr == (f"fmuloop: error: cannot create the output folder {tmp_path}/file/out: "
+                        "a part of the path is a file, not a folder\n")
 
 
 def test_memory_stays_flat_for_a_long_run_to_disk(tmp_path):

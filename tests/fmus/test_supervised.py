@@ -31,7 +31,8 @@ CRASH_T = 0.25
 DELAY = 4e-3                     # wall s per step at least (ME: 4 derivative calls per RK4 step)
 INTERVAL = inspect.signature(Recorder).parameters["flush_interval"].default
 LOST = INTERVAL * H / DELAY + 2 * H     # simulated s one flush interval can hold at most
-RESULT_FILES = {"diagram.resolved.yaml", "metrics.json", "run.json", "signals.csv"}
+RESULT_FILES = {"diagram.resolved.yaml", "metrics.json", "run.json", "signals.csv",
+                ".fmuloop-manifest.json"}        # the manifest: what the run wrote
 
 
 def diagram(path, kind: str, mode: int, delay: float = DELAY, stop: float = 1.0) -> str:

@@ -1,6 +1,6 @@
 """What a run that dies leaves: the recorder's timed flushes (rows reach the .part file without
-waiting for a full chunk), ``publish_partial`` (complete rows only, NPZ from the spill), the
-leftover cleanup, and errors that keep their type across processes."""
+waiting for a full chunk), ``publish_partial`` (complete rows only, NPZ from the spill), and
+errors that keep their type across processes."""
 from __future__ import annotations
 
 import pickle
@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from fmuloop.errors import BlockError, DiagramError, FMUError, NonFiniteError, RunCrashed
-from fmuloop.runner.app.supervise import TEMP_PREFIX, remove_leftovers
 from fmuloop.runner.results.recorder import Recorder, publish_partial, read_signals_csv
 
 
@@ -84,14 +83,6 @@ def test_publish_partial_exports_the_npz_of_the_flushed_rows(tmp_path):
         np.testing.assert_array_equal(z["t"], np.arange(8) / 7)
         np.testing.assert_array_equal(z["x"], np.sqrt(np.arange(8)[:, None] + [0, 1, 2]) / 3)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["signals.csv", "signals.npz"]
-
-
-def test_remove_leftovers(tmp_path):
-    (tmp_path / (TEMP_PREFIX + "abc") / "fmu").mkdir(parents=True)
-    (tmp_path / ".metrics.json.x1y2.part").write_text("{")
-    (tmp_path / "run.json").write_text("{}")
-    remove_leftovers(tmp_path)
-    assert [p.name for p in tmp_path.iterdir()] == ["run.json"]
 
 
 @pytest.mark.parametrize("err", [

@@ -1,0 +1,475 @@
+"""A folder that one fmuloop command owns while it writes into it.
+
+``OutputFolder(path, kind)`` is what ``run --out``, ``sweep``, ``tune``, ``fmu build -o`` and
+``ssp import -o`` write into. Entering it
+
+* creates the folder (one line if it cannot: a file in the way, no permission, a path too
+  long) and takes its lock, ``.fmuloop.lock``: an ``flock`` held until the command ends (the
+  kernel lets go when the process dies) over a file naming the owner (command, pid, host,
+  start time). A second command into the same folder is refused with one line naming the
+  first; a lock left by a process that died is taken over, with a note;
+* reads the manifest an earlier command left, ``.fmuloop-manifest.json``: the files it wrote
+  and the temporary files it had in flight. A temporary file listed there was left by a
+  command that was killed: it is removed, and nothing else that happens to look temporary.
+  The earlier command's results (``written``), and the fixed result names of this kind that
+  an older fmuloop wrote without a manifest, are *stale*: with ``existing="replace"`` (the
+  default) they are removed before anything new is written, so the folder never mixes two
+  runs; with ``existing="refuse"`` their presence is an error. Names in ``keep`` (a resumable
+  sweep's variant folders, a tune's history) stay. A folder written by a command of another
+  kind is refused either way;
+* registers this command's own temporary names (``temp``) before it creates them, and its
+  results as it writes them (``wrote``), in the manifest on disk (a forked child writing into
+  the folder updates the same file).
+
+Nothing here follows a symbolic link out of the folder: removals unlink a link, never its
+target; ``check_subfolder`` refuses a link where a folder of the command's own would be, and an
+owned folder nested in another is refused when a link leads to it; the lock
+and the manifest are opened without following links. Leaving the ``with`` block writes the
+final manifest and removes the lock. ``owner_of(path)`` finds the folder a process owns that
+holds ``path`` (atomic writes put their temporary files in its ``temp_dir``).
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import os
+import shutil
+import socket
+import stat
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from fmuloop.deferred import sigint_deferred
+from fmuloop.errors import InputFileError, OutputError
+from fmuloop.input_files import read_input, shown
+
+__all__ = ["OutputFolder", "OutputFile", "LOCK", "MANIFEST", "TEMP_PREFIX", "owner_of",
+           "remove_entry", "EXISTING", "take_lock", "drop_lock", "owned_temp"]
+
+LOCK = ".fmuloop.lock"
+MANIFEST = ".fmuloop-manifest.json"
+#: the prefix of a command's temporary folder inside its output folder
+TEMP_PREFIX = ".fmuloop-tmp-"
+#: what to do with the results of an earlier command of the same kind
+EXISTING = ("replace", "refuse")
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+_OWNED: dict[Path, "OutputFolder"] = {}
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+def _command() -> str:
+    args = [Path(sys.argv[0]).name] + sys.argv[1:] if sys.argv and sys.argv[0] else ["python"]
+    text = " ".join(args)
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
+def _write_json(path: Path, obj) -> None:
+    """``obj`` as JSON at ``path``, atomically (a temporary file next to it, then replace)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_UMASK)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(obj, f, indent=1)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def remove_entry(path: Path) -> bool:
+    """Remove ``path`` without following a link: a link or file is unlinked, a real folder
+    removed with its contents. True if something was removed."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    try:
+        if stat.S_ISDIR(st.st_mode):
+            shutil.rmtree(path)
+        else:
+            os.unlink(path)
+    except OSError:
+        return False
+    return True
+
+
+def _inside_name(name) -> bool:
+    """A manifest entry that names something inside the folder (a tampered manifest cannot
+    make a command remove anything elsewhere)."""
+    if not isinstance(name, str) or not name or name.startswith("/") or "\\" in name \
+            or "\0" in name:
+        return False
+    return all(p not in ("", ".", "..") for p in name.split("/"))
+
+
+def owner_of(path: str | os.PathLike) -> "OutputFolder | None":
+    """The innermost folder this process owns (or its parent owned when it forked) that
+    holds ``path``."""
+    p = Path(os.path.abspath(path))
+    for folder in [p, *p.parents]:
+        if folder in _OWNED:
+            return _OWNED[folder]
+    return None
+
+
+class OutputFolder:
+    """The folder ``path`` owned by a command of ``kind`` (module docstring)."""
+
+    def __init__(self, path: str | os.PathLike, kind: str, *, existing: str = "replace",
+                 results: tuple[str, ...] = (), keep=(), temp: tuple[str, ...] = (),
+                 adopt: bool = False):
+        if existing not in EXISTING:
+            raise ValueError(f"existing must be one of {EXISTING}")
+        self.path = Path(path)
+        self.kind, self.existing = kind, existing
+        self.results, self.keep, self.own_temp = tuple(results), keep, tuple(temp)
+        self.adopt = adopt
+        self.adopted: list[str] = []
+        self.notes: list[str] = []
+        self.removed: list[str] = []
+        self.temp_dir: Path | None = None
+        self._fd: int | None = None
+        self._pid = os.getpid()
+
+    # ------------------------------------------------------------------ acquire
+    def __enter__(self) -> "OutputFolder":
+        with sigint_deferred():              # the lock and the manifest are written whole
+            self.acquire()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        with sigint_deferred():
+            self.release()
+
+    def acquire(self) -> "OutputFolder":
+        self._make()
+        self.root = Path(os.path.abspath(self.path))
+        self._lock()
+        try:
+            old = self._read_manifest()
+            if old.get("kind") not in (None, self.kind) and old.get("written"):
+                raise OutputError(f"{shown(self.path)} holds the results of `fmuloop "
+                                  f"{old.get('kind')}`; `fmuloop {self.kind}` does not replace "
+                                  "them: choose another output folder")
+            if self.adopt:                  # what a dead command left is published first
+                self.adopted = list(old.get("temp", []))
+            else:
+                for name in old.get("temp", []):
+                    remove_entry(self.path / name)
+                self._stale(old)
+            self.temp_dir = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=self.path))
+            self._manifest = {"kind": self.kind, "owner": self._info,
+                              "written": list(old.get("written", [])) if self.adopt else [],
+                              "temp": [*self.adopted, self.temp_dir.name, *self.own_temp]}
+            self._save()
+        except BaseException:
+            self._unlock()
+            raise
+        _OWNED[self.root] = self
+        return self
+
+    def _make(self) -> None:
+        p, here = self.path, Path(os.path.abspath(self.path))
+        parent = owner_of(here.parent)
+        if parent is not None:              # inside a folder of ours: no link on the way
+            _no_links_below(parent.root, here)
+        try:
+            if os.path.lexists(p) and not p.is_dir():
+                raise OutputError(f"{shown(p)}: exists and is not a folder; expected an output "
+                                  "folder")
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            if isinstance(err, OutputError):
+                raise
+            raise _path_error("cannot create the output folder", p, err) from err
+
+    def _lock(self) -> None:
+        self._info = _owner_info()
+        self._fd = take_lock(self.path / LOCK, self.path, self._info, self.notes)
+
+    def _unlock(self) -> None:
+        if self._fd is not None:
+            drop_lock(self.path / LOCK, self._fd)
+            self._fd = None
+
+    # ------------------------------------------------------------------ manifest
+    def _read_manifest(self) -> dict:
+        try:
+            data = json.loads(read_input(self.path / MANIFEST, "a manifest",
+                                         max_bytes=4_000_000, follow=False))
+        except (InputFileError, ValueError, UnicodeDecodeError):
+            return {}
+        if not isinstance(data, dict):
+            return {}
+        data["written"] = [n for n in data.get("written", []) if _inside_name(n)]
+        data["temp"] = [n for n in data.get("temp", []) if _inside_name(n)]
+        return data
+
+    def _save(self) -> None:
+        try:
+            _write_json(self.path / MANIFEST, self._manifest)
+        except OSError as err:
+            raise OutputError(f"cannot write {shown(self.path / MANIFEST)}: "
+                              f"{err.strerror or err}") from err
+
+    def _update(self, written=(), temp=(), done_temp=()) -> None:
+        """Read-modify-write of the manifest on disk (a forked child may have added to it)."""
+        cur = self._read_manifest() or dict(self._manifest)
+        cur.setdefault("kind", self.kind)
+        cur["written"] = list(dict.fromkeys([*cur.get("written", []), *written]))
+        cur["temp"] = [n for n in dict.fromkeys([*cur.get("temp", []), *temp])
+                       if n not in done_temp]
+        self._manifest = cur
+        self._save()
+
+    def _stale(self, old: dict) -> None:
+        """The earlier command's results (listed, or of this kind's fixed names): refused
+        (``existing="refuse"``: also those it would keep), else removed but for ``keep``."""
+        names = list(old.get("written", [])) if old else []
+        names += list(self.results)
+        found = [n for n in dict.fromkeys(names) if os.path.lexists(self.path / n)]
+        if found and self.existing == "refuse":
+            listed = ", ".join(found[:5]) + (", ..." if len(found) > 5 else "")
+            raise OutputError(f"{shown(self.path)} holds the results of an earlier `fmuloop "
+                              f"{self.kind}` ({listed}); choose another output folder, remove "
+                              "them, or use --existing replace")
+        keep = self.keep
+        for n in found:
+            if not (keep(n) if callable(keep) else n in keep) and remove_entry(self.path / n):
+                self.removed.append(n)
+
+    # ------------------------------------------------------------------ while it runs
+    def wrote(self, *paths) -> None:
+        """Record results written (paths inside the folder, or names relative to it)."""
+        names = [self._name(p) for p in paths]
+        self._update(written=[n for n in names if n])
+
+    def temp(self, name: str) -> Path:
+        """Register a temporary name (removed by the next owner if this command dies before
+        ``release``); return its path."""
+        self._update(temp=[name])
+        return self.path / name
+
+    def check_subfolder(self, name: str) -> Path:
+        """The path of the folder ``name`` inside this one, refusing a symbolic link or a
+        file there (nothing is created)."""
+        p = self.path / name
+        if os.path.islink(p) or (os.path.lexists(p) and not p.is_dir()):
+            what = f"a symbolic link (to {shown(os.readlink(p), 80)})" if os.path.islink(p) \
+                else "a file"
+            raise OutputError(f"{shown(p)}: is {what}; fmuloop writes only into folders it "
+                              "creates: remove it or choose another output folder")
+        return p
+
+    def _name(self, p) -> str | None:
+        path = Path(p)
+        if not path.is_absolute():
+            path = Path(os.path.abspath(path))
+        try:
+            return path.relative_to(self.root).as_posix()
+        except ValueError:
+            return None
+
+    def drop_adopted(self) -> None:
+        """``adopt=True``: remove the temporary files the dead command left (after what was
+        to be published of them was)."""
+        for name in self.adopted:
+            remove_entry(self.path / name)
+        self._update(done_temp=self.adopted)
+        self.adopted = []
+
+    # ------------------------------------------------------------------ release
+    def release(self) -> None:
+        """Remove this command's temporary folder, write the final manifest, unlock (only in
+        the process that acquired it)."""
+        if self._fd is None or os.getpid() != self._pid:
+            return
+        _OWNED.pop(self.root, None)
+        try:
+            if self.temp_dir is not None:
+                shutil.rmtree(self.temp_dir, ignore_errors=True)
+            cur = self._read_manifest() or dict(self._manifest)
+            leftover = [n for n in cur.get("temp", []) if os.path.lexists(self.path / n)]
+            cur["temp"] = leftover
+            cur["written"] = [n for n in cur.get("written", [])
+                              if os.path.lexists(self.path / n)]
+            self._manifest = cur
+            try:
+                self._save()
+            except OutputError:
+                pass
+        finally:
+            self._unlock()
+
+
+def owned_temp(path: str | os.PathLike) -> tuple[int, str]:
+    """``mkstemp`` for a file that will replace ``path``: in the temporary folder of the
+    output folder this process owns around it (removed with it, also after a crash), else
+    in the folder of ``path``; the usual permissions (0666 & ~umask)."""
+    target = Path(path)
+    owner = owner_of(target.parent)
+    where = owner.temp_dir if owner is not None and owner.temp_dir is not None \
+        and owner.temp_dir.is_dir() else target.parent
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=where)
+    try:
+        os.fchmod(fd, 0o666 & ~_UMASK)
+    except (AttributeError, OSError):
+        pass
+    return fd, tmp
+
+
+def _no_links_below(root: Path, p: Path) -> None:
+    """Refuse a symbolic link on the way from ``root`` down to ``p``."""
+    here = root
+    for part in p.relative_to(root).parts:
+        here = here / part
+        if os.path.islink(here):
+            raise OutputError(f"{shown(here)}: is a symbolic link (to "
+                              f"{shown(os.readlink(here), 80)}); fmuloop writes only into "
+                              "folders it creates: remove it")
+
+
+def _path_error(what: str, path: Path, err: OSError) -> OutputError:
+    why = err.strerror or str(err)
+    if err.errno in (errno.EEXIST, errno.ENOTDIR):
+        why = "a part of the path is a file, not a folder"
+    elif err.errno == errno.ENAMETOOLONG:
+        why = "the path is too long for the file system"
+    return OutputError(f"{what} {shown(path)}: {why}")
+
+
+def _owner_info() -> dict:
+    return {"command": _command(), "pid": os.getpid(), "host": socket.gethostname(),
+            "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+
+def take_lock(lock: Path, what: Path, info: dict, notes: list[str]) -> int:
+    """Hold ``lock`` (``flock``, its file naming the owner ``info``) for the output ``what``;
+    return its descriptor. Held by another process: ``OutputError`` naming it. Left by a
+    process that died: taken over, with a note in ``notes``."""
+    for _ in range(20):
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | _NOFOLLOW, 0o644)
+        except OSError as err:
+            raise _path_error("cannot lock", what, err) from err
+        if not _flock(fd):
+            holder = _read_fd(fd)
+            os.close(fd)
+            raise OutputError(f"{shown(what)} is in use by another fmuloop command"
+                              f"{_describe(holder)}; wait for it to end or choose another "
+                              "output") from None
+        try:
+            same = os.fstat(fd).st_ino == os.lstat(lock).st_ino
+        except OSError:
+            same = False
+        if not same:                      # removed by its owner meanwhile: take a new one
+            os.close(fd)
+            continue
+        dead = _read_fd(fd)
+        if dead:
+            notes.append(f"{shown(what)}: took over the lock of a fmuloop command that ended "
+                         f"without releasing it{_describe(dead)}")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode("utf-8"), 0)
+        return fd
+    raise OutputError(f"cannot lock {shown(what)}: its lock keeps changing")
+
+
+def _flock(fd: int, grace: float = 5.0) -> bool:
+    """Take the lock of ``fd``. Held by a process other than the owner the file names, when
+    that owner died on this host (a child it forked, killed with it, still exiting), wait up
+    to ``grace`` s for it to let go."""
+    deadline = time.monotonic() + grace
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except OSError:
+            holder = _read_fd(fd)
+            if holder.get("host") != socket.gethostname() or _alive(holder.get("pid")) \
+                    or time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+
+
+def _alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ProcessLookupError, ValueError, TypeError, OverflowError):
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def drop_lock(lock: Path, fd: int) -> None:
+    """Remove the lock file, then let go of it (no one takes a removed file)."""
+    try:
+        os.unlink(lock)
+    except OSError:
+        pass
+    os.close(fd)
+
+
+class OutputFile:
+    """One file a command writes (``export -o``, ``fmu build -o X.fmu``, ``graph -o``): a
+    lock next to it (``.NAME.fmuloop.lock``) while it is written, so a second command
+    writing the same file is refused naming the first; its folder is created (one line if it
+    cannot be). The file itself is written atomically by the command (a temporary file, then
+    a replace: a link at its name is replaced, never written through)."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.notes: list[str] = []
+        self._fd: int | None = None
+
+    def __enter__(self) -> "OutputFile":
+        with sigint_deferred():
+            return self._enter()
+
+    def _enter(self) -> "OutputFile":
+        folder = self.path.parent
+        try:
+            if os.path.lexists(self.path) and Path(self.path).is_dir():
+                raise OutputError(f"{shown(self.path)}: is a folder; expected the name of a "
+                                  "file to write")
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            if isinstance(err, OutputError):
+                raise
+            raise _path_error("cannot create the folder of", self.path, err) from err
+        self._lock = folder / f".{self.path.name}.fmuloop.lock"
+        self._fd = take_lock(self._lock, self.path, _owner_info(), self.notes)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            with sigint_deferred():
+                drop_lock(self._lock, self._fd)
+            self._fd = None
+
+
+def _read_fd(fd: int) -> dict:
+    try:
+        data = os.pread(fd, 4096, 0)
+        info = json.loads(data) if data.strip() else {}
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def _describe(info: dict) -> str:
+    """``: `fmuloop run ...` (pid 12, host h, started 2026-...)`` of a lock's owner."""
+    if not info:
+        return ""
+    return (f": `{info.get('command', '?')}` (pid {info.get('pid', '?')} on "
+            f"{info.get('host', '?')}, started {info.get('started', '?')})")
