@@ -151,7 +151,7 @@ class Archive:
         return InputFileError(shown(self.path), f"member {shown(name, 80)!r} {problem}"
                               + (f" ({hint})" if hint else ""))
 
-    def _check(self, info: zipfile.ZipInfo, cap: int | None) -> int:
+    def _check(self, info: zipfile.ZipInfo, cap: int | None, cap_name: str | None) -> int:
         """Refuse ``info`` before it is read (module docstring); return its byte cap."""
         lim = self.limits
         name = info.filename
@@ -163,7 +163,7 @@ class Archive:
         member_cap = lim.bytes("member_mb") if cap is None else min(cap, lim.bytes("member_mb"))
         size = info.file_size
         if size > member_cap:
-            which = "member_mb" if cap is None or cap >= lim.bytes("member_mb") else None
+            which = "member_mb" if cap is None or cap >= lim.bytes("member_mb") else cap_name
             raise self._refuse(name, f"expands to {size / 1e6:.4g} MB, more than the limit of "
                                      f"{member_cap / 1e6:.4g} MB",
                                limit_hint(which) if which else "")
@@ -176,15 +176,16 @@ class Archive:
                                      f"limit of {lim.total_mb:g} MB", limit_hint("total_mb"))
         return member_cap
 
-    def chunks(self, name: str, max_bytes: int | None = None) -> Iterator[bytes]:
+    def chunks(self, name: str, max_bytes: int | None = None,
+               cap_name: str | None = None) -> Iterator[bytes]:
         """The bytes of member ``name`` in chunks, within the member cap (``max_bytes`` may
-        lower it) and the archive's total."""
+        lower it: the limit ``cap_name`` of ``fmuloop.limits``) and the archive's total."""
         try:
             info = self._zf.getinfo(name)
         except KeyError:
             raise InputFileError(shown(self.path), f"has no member {shown(name, 80)!r}") \
                 from None
-        cap = self._check(info, max_bytes)
+        cap = self._check(info, max_bytes, cap_name)
         got = 0
         try:
             with self._zf.open(info) as src:
@@ -198,9 +199,10 @@ class Archive:
         finally:
             self._left -= got
 
-    def read(self, name: str, max_bytes: int | None = None) -> bytes:
+    def read(self, name: str, max_bytes: int | None = None,
+             cap_name: str | None = None) -> bytes:
         """The bytes of member ``name`` (``chunks``' checks)."""
-        return b"".join(self.chunks(name, max_bytes))
+        return b"".join(self.chunks(name, max_bytes, cap_name))
 
     def extract(self, dest: str | os.PathLike, include: Callable[[str], bool]) -> list[Path]:
         """Write the members whose name ``include`` accepts into the folder ``dest`` (made by

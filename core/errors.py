@@ -17,10 +17,28 @@ def _located(msg: str, file: str | None, line: int | None, where: str | None) ->
     return loc + msg
 
 
+#: the longest message an error carries: a longer one (a huge value quoted in it) is cut in
+#: the middle, saying how much was left out
+MAX_MESSAGE = 2000
+
+
+def bounded(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` of at most about ``limit`` characters: its start and end around a note of the
+    characters cut out."""
+    if not isinstance(text, str) or len(text) <= limit:
+        return text
+    head, tail = text[:limit * 3 // 4], text[-(limit // 4):]
+    return f"{head} ... [{len(text) - len(head) - len(tail)} characters cut] ... {tail}"
+
+
 class FmuloopError(Exception):
     """Base of all user-facing errors. Picklable whatever a subclass's ``__init__`` takes (the
     message and the attributes travel), so an error keeps its type across processes (a
-    supervised run's child, a sweep worker)."""
+    supervised run's child, a sweep worker). A message longer than ``MAX_MESSAGE`` characters
+    is cut in the middle (``bounded``)."""
+
+    def __init__(self, *args):
+        super().__init__(*(bounded(a) for a in args))
 
     def __reduce__(self):
         return _rebuild, (type(self), str(self), self.__dict__)
@@ -38,16 +56,16 @@ class DiagramError(FmuloopError, ValueError):
 
     def __init__(self, msg: str, file: str | None = None, line: int | None = None,
                  where: str | None = None):
-        self.file, self.line, self.where, self.msg = file, line, where, msg
-        super().__init__(_located(msg, file, line, where))
+        self.file, self.line, self.where, self.msg = file, line, where, bounded(msg)
+        super().__init__(_located(self.msg, file, line, where))
 
 
 class ParameterError(FmuloopError, ValueError):
     """A block parameter with a bad value, naming block and parameter."""
 
     def __init__(self, block: str, param: str, msg: str):
-        self.block, self.param, self.msg = block, param, msg
-        super().__init__(f"block {block!r}: parameter {param!r} {msg}")
+        self.block, self.param, self.msg = block, param, bounded(msg)
+        super().__init__(f"block {block!r}: parameter {param!r} {self.msg}")
 
 
 class FmuloopWarning(UserWarning):
@@ -59,8 +77,8 @@ class ParameterWarning(FmuloopWarning):
     named; the runner re-issues it as a ``DiagramWarning`` at the parameter's line)."""
 
     def __init__(self, block: str, param: str, msg: str):
-        self.block, self.param, self.msg = block, param, msg
-        super().__init__(f"block {block!r}: parameter {param!r} {msg}")
+        self.block, self.param, self.msg = block, param, bounded(msg)
+        super().__init__(f"block {block!r}: parameter {param!r} {self.msg}")
 
 
 class DiagramWarning(FmuloopWarning):
@@ -68,8 +86,8 @@ class DiagramWarning(FmuloopWarning):
 
     def __init__(self, msg: str, file: str | None = None, line: int | None = None,
                  where: str | None = None):
-        self.file, self.line, self.where, self.msg = file, line, where, msg
-        super().__init__(_located(msg, file, line, where))
+        self.file, self.line, self.where, self.msg = file, line, where, bounded(msg)
+        super().__init__(_located(self.msg, file, line, where))
 
 
 class WiringError(FmuloopError, ValueError):

@@ -43,16 +43,16 @@ RATIO_FLOOR_BYTES = 1 << 20
 @dataclass(frozen=True)
 class Limits:
     """The caps (module docstring); megabytes are 10^6 bytes."""
-    file_mb: float = 1024
+    file_mb: float = 1024.0
     members: int = 10_000
-    member_mb: float = 1024
-    total_mb: float = 2048
-    ratio: float = 200
-    xml_mb: float = 64
+    member_mb: float = 1024.0
+    total_mb: float = 2048.0
+    ratio: float = 200.0
+    xml_mb: float = 64.0
     xml_depth: int = 100
     variables: int = 200_000
     variants: int = 10_000
-    memory_mb: float = 2048
+    memory_mb: float = 2048.0
 
     def bytes(self, name: str) -> int:
         """A cap in MB as bytes."""

@@ -184,7 +184,7 @@ class FMUInstance:
                 zf.extract(self.unzip_dir, include=lambda n: n == "modelDescription.xml" or
                            n.startswith((f"binaries/{plat}/", "resources/")))
         except InputFileError as err:
-            raise self.error(f"cannot extract: {err}") from err
+            raise self.error(f"cannot extract: {err.problem}") from err
         cwd = os.getcwd()
         try:
             self.fmu = self._fmpy_class()(guid=self.md.guid, unzipDirectory=self.unzip_dir,

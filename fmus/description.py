@@ -16,7 +16,7 @@ import numpy as np
 
 from fmuloop.archives import Archive
 from fmuloop.errors import FMUError, InputFileError
-from fmuloop.input_files import exists_quiet, shown
+from fmuloop.input_files import shown
 from fmuloop.limits import current
 from fmuloop.xml_check import check_xml
 
@@ -55,17 +55,19 @@ def read_description(path: str | os.PathLike, name: str = "fmu"):
     from fmpy import read_model_description
 
     p = Path(path)
-    if not exists_quiet(p) and not os.path.islink(p):
-        raise FMUError(name, f"file {shown(p)!r} does not exist{_builtin_hint(p)}")
     try:
         with Archive(p, "an FMU") as zf:
             if not zf.has("modelDescription.xml"):
                 raise FMUError(name, f"{p.name} is not an FMU: the zip has no "
                                      "modelDescription.xml at its top level")
-            xml, counts = check_xml(zf.chunks("modelDescription.xml", current().bytes("xml_mb")),
+            xml, counts = check_xml(zf.chunks("modelDescription.xml", current().bytes("xml_mb"),
+                                              "xml_mb"),
                                     f"{p.name}: modelDescription.xml", count_in="ModelVariables",
                                     what="model variables")
     except InputFileError as err:
+        if err.problem == "no such file":
+            raise FMUError(name, f"file {shown(p)!r} does not exist{_builtin_hint(p)}") \
+                from err
         raise FMUError(name, str(err)) from err
     version = counts.root_attrs.get("fmiVersion", "")
     if counts.root == "fmiModelDescription" and version and not (

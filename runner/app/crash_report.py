@@ -16,6 +16,7 @@ from fmuloop.input_files import is_regular
 from fmuloop.runner.results.atomic import write_json_atomic
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.results.recorder import publish_partial
+from fmuloop.runner.results.run_folder import run_folder, wrote
 from fmuloop.runner.results.step_rows import StepRows, logged_mask
 
 __all__ = ["amend_status", "crash_details", "describe_exit", "fault_frame",
@@ -26,8 +27,6 @@ def publish_orphan(out_dir: str | os.PathLike, message: str) -> None:
     ``out_dir``: its output folder is taken over (``adopt``), the signals cut to complete
     rows (columns from the ``.part`` header) and ``run.json`` with status ``crashed`` and
     ``message`` are written, and the temporary files its manifest lists are removed."""
-    from fmuloop.runner.app.session import run_folder, wrote
-
     out = Path(out_dir)
     if not out.is_dir() or out.is_symlink():
         return

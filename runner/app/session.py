@@ -28,7 +28,6 @@ from importlib import metadata
 from pathlib import Path
 
 from fmuloop.errors import DiagramError, FmuloopError, OutputError
-from fmuloop.output_folder import OutputFolder, owner_of
 from fmuloop.runner.app.compile import Compiled, checked_plots, compile_diagram
 from fmuloop.runner.app.result import RunResult
 from fmuloop.runner.app.supervise import Supervisor, foreign_blocks
@@ -40,6 +39,7 @@ from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.app.stop_signals import how_interrupted, stop_signals
 from fmuloop.runner.results.atomic import sigint_deferred
 from fmuloop.runner.results.recorder import Recorder, write_json_atomic, write_text_atomic
+from fmuloop.runner.results.run_folder import run_folder, wrote
 
 
 def versions() -> dict[str, str]:
@@ -82,29 +82,6 @@ def interrupted(err: BaseException, t_end: float) -> Interrupted:
 
 def _output_error(out, err: OSError) -> OutputError:
     return OutputError(f"cannot write results to {out}: {err.strerror or err}")
-
-
-#: the files a run writes whatever its diagram says (its plots come on top)
-RUN_RESULTS = ("signals.csv", "signals.npz", "signals.mat", "metrics.json", "run.json",
-               "diagram.resolved.yaml", "profile.png")
-#: the recorder's streaming files: temporary names of a run
-RUN_TEMP = ("signals.csv.part", "signals.csv.raw.part")
-
-
-def run_folder(out: Path, existing: str = "replace", adopt: bool = False) -> OutputFolder:
-    """The output folder of a run (``fmuloop.output_folder``): its results replace (or,
-    ``existing="refuse"``, refuse) those of an earlier run; ``adopt``: publish what a dead
-    run left first (a sweep's worker that died)."""
-    return OutputFolder(out, "run", existing=existing, results=RUN_RESULTS, temp=RUN_TEMP,
-                        adopt=adopt)
-
-
-def wrote(*paths) -> None:
-    """Record results in the manifest of the output folder this process owns around them."""
-    for p in paths:
-        owner = owner_of(Path(p).parent)
-        if owner is not None:
-            owner.wrote(p)
 
 
 def run_diagram(d: Diagram, out_dir: str | Path | None = None, progress: bool = False,

@@ -34,6 +34,23 @@ def _cell(metrics: dict | None, m: str, j: int | None) -> str:
     return repr(float(v[j])) if isinstance(v, list) and j < len(v) else ""
 
 
+#: first characters that make a spreadsheet read a cell as a formula (OWASP, CSV injection)
+_FORMULA = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_text(cell: str) -> str:
+    """A text cell of summary.csv / table.csv that a spreadsheet shows as text: one starting
+    like a formula (``=``, ``+``, ``-``, ``@``, tab, CR) gets a leading ``'``, unless it is a
+    number (``-0.5`` stays a number)."""
+    if not cell or not cell.startswith(_FORMULA):
+        return cell
+    try:
+        float(cell)
+        return cell
+    except ValueError:
+        return "'" + cell
+
+
 def write_summary(out: Path, rows: list[dict], keys: list[str], metric_names: list[str],
                   table: TableSpec | None = None) -> list[Path]:
     """``summary.csv`` (variant, label, swept keys, one column per metric component, status,
@@ -43,12 +60,14 @@ def write_summary(out: Path, rows: list[dict], keys: list[str], metric_names: li
     cols = summary_columns(rows, metric_names)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["variant", "label"] + keys + [c for c, _, _ in cols] + ["status", "message"])
+    w.writerow([csv_text(c) for c in ["variant", "label"] + keys + [c for c, _, _ in cols]
+                + ["status", "message"]])
     for r in rows:
-        w.writerow([r["variant"], r.get("label") or ""]
-                   + [yaml_text(r["values"][k]) if k in r["values"] else "" for k in keys]
+        w.writerow([r["variant"], csv_text(r.get("label") or "")]
+                   + [csv_text(yaml_text(r["values"][k])) if k in r["values"] else ""
+                      for k in keys]
                    + [_cell(r["metrics"], m, j) for _, m, j in cols]
-                   + [r["status"], r["message"] or ""])
+                   + [r["status"], csv_text(r["message"] or "")])
     json_rows = [{"variant": r["variant"], "label": r.get("label"), "values": r["values"],
                   "metrics": None if r["metrics"] is None
                   else {m: r["metrics"].get(m) for m in metric_names},
@@ -58,9 +77,9 @@ def write_summary(out: Path, rows: list[dict], keys: list[str], metric_names: li
     if table is not None:
         tbuf = io.StringIO()
         tw = csv.writer(tbuf, lineterminator="\n")
-        tw.writerow(["row"] + [h for h, _, _ in table.columns] + ["status"])
+        tw.writerow(["row"] + [csv_text(h) for h, _, _ in table.columns] + ["status"])
         for name, cells, status in _table_rows(rows, table, full=True):
-            tw.writerow([name] + cells + [status])
+            tw.writerow([csv_text(name)] + cells + [csv_text(status)])
         files.append(write_text_atomic(out / "table.csv", tbuf.getvalue()))
     return files
 

@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from fmuloop.errors import DiagramError
-from fmuloop.runner.frontend.loader import (LineMap, apply_override, as_overrides, load_yaml,
-                                            merge_extends, read_diagram_file)
+from fmuloop.runner.frontend.loader import (LineMap, _short, apply_override, as_overrides,
+                                            load_yaml, merge_extends, plain_data,
+                                            read_diagram_file)
 from fmuloop.runner.frontend.parameters import substitute_parameters
 from fmuloop.runner.frontend.schema import DiagramSpec, validate_spec
 
@@ -60,11 +62,14 @@ def load_diagram(source: str | Path | dict, overrides: list[str] | tuple = ()) -
     """Read (a file path or an already-parsed dict), apply ``--set`` overrides, substitute the
     ``$name`` parameters, validate."""
     if isinstance(source, dict):
-        data, lm = copy.deepcopy(source), LineMap(None)
+        data, lm = plain_data(source, "diagram"), LineMap(None)
         file, base = None, Path.cwd()
-    else:
+    elif isinstance(source, (str, os.PathLike)):
         data, lm = _read_with_extends(Path(source), ())
-        file, base = str(source), Path(source).resolve().parent
+        file, base = str(source), _folder_of(Path(source))
+    else:
+        raise DiagramError(f"expected the path of a diagram file or a dict of its tree, got "
+                           f"{type(source).__name__} {_short(source)}")
     return _finish(data, lm, overrides, file, base)
 
 
@@ -88,21 +93,37 @@ def _finish(data: Any, lm: LineMap, overrides, file: str | None, base: Path,
     return cls(spec, data, lm, file, base, source, overrides)
 
 
+#: diagram files in one ``extends:`` chain (the diagram itself included)
+MAX_EXTENDS = 32
+
+
+def _folder_of(path: Path) -> Path:
+    try:
+        return path.resolve().parent
+    except (OSError, RuntimeError):
+        return path.absolute().parent
+
+
 def _read_with_extends(path: Path, chain: tuple) -> tuple[Any, LineMap]:
     """Read a diagram and, if it says ``extends: OTHER.yaml`` (relative to itself), merge it
-    over its parent (see ``loader.merge_extends``)."""
+    over its parent (see ``loader.merge_extends``); a chain of more than ``MAX_EXTENDS``
+    files is refused."""
     data, lm = read_diagram_file(path)
     if not isinstance(data, dict) or "extends" not in data:
         return data, lm
     ref = data["extends"]
     if not isinstance(ref, str):
         raise lm.error(("extends",), "extends: expects the path of another diagram file")
+    if len(chain) + 1 >= MAX_EXTENDS:
+        raise lm.error(("extends",), f"extends: a chain of more than {MAX_EXTENDS} diagram "
+                                     "files (a diagram extends one that extends another ...); "
+                                     "merge some of them")
     parent_path = (path.parent / ref)
-    key = str(parent_path.resolve())
-    if key in chain or str(path.resolve()) == key:
+    key = str(_resolved(parent_path))
+    if key in chain or str(_resolved(path)) == key:
         raise lm.error(("extends",), f"extends: {ref!r} makes a cycle of diagrams")
     try:
-        parent, plm = _read_with_extends(parent_path, chain + (str(path.resolve()),))
+        parent, plm = _read_with_extends(parent_path, chain + (str(_resolved(path)),))
     except DiagramError as err:
         if err.file == str(parent_path) and err.line is None:
             raise lm.error(("extends",), f"extends: {ref!r}: {err.msg}") from err
@@ -110,6 +131,13 @@ def _read_with_extends(path: Path, chain: tuple) -> tuple[Any, LineMap]:
     if not isinstance(parent, dict):
         raise lm.error(("extends",), f"extends: {ref!r} is not a diagram mapping")
     return merge_extends(data, lm, parent, plm), lm
+
+
+def _resolved(path: Path) -> Path:
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError):       # a path too long, a loop of links
+        return path.absolute()
 
 
 def check_simulation(spec: DiagramSpec, lm: LineMap) -> None:

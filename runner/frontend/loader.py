@@ -13,11 +13,12 @@ from typing import Any
 import yaml
 
 from fmuloop.errors import DiagramError
-from fmuloop.runner.frontend.safe_yaml import LineMap, control_character, load_yaml, read_text
+from fmuloop.runner.frontend.safe_yaml import (MAX_DEPTH, MAX_NODES, LineMap, control_character,
+                                               load_yaml, read_text)
 
 __all__ = ["LineMap", "load_yaml", "read_diagram_file", "read_mapping_file", "load_value",
            "apply_override", "merge_extends", "SET_PATH", "is_set_path", "yaml_text",
-           "override_text", "as_overrides"]
+           "override_text", "as_overrides", "plain_data"]
 
 #: a ``--set`` path as sweep and tune files name diagram values: dot-separated components,
 #: each with a character other than blanks, no ``=`` (also the JSON Schema pattern of those
@@ -52,19 +53,68 @@ def override_text(key: str, value: Any) -> str:
     return f"{key}={yaml_text(value)}"
 
 
+def _short(text: Any, width: int = 80) -> str:
+    """``repr`` of a value for a message, cut in the middle when longer than ``width``."""
+    r = repr(text)
+    return r if len(r) <= width else f"{r[:width // 2]}...{r[-width // 4:]} ({len(r)} characters)"
+
+
+def plain_data(value: Any, where: str) -> Any:
+    """``value`` (Python objects given to the API) as plain YAML data that fmuloop reads back
+    as it wrote it: NumPy arrays and scalars as lists and numbers, tuples as lists, mappings
+    with text or number keys. Anything else is a ``DiagramError`` naming ``where`` and the
+    place: bytes, sets, other objects, texts with control characters, nesting deeper than
+    ``MAX_DEPTH`` (a value that contains itself) or more than ``MAX_NODES`` values. Iterative:
+    no recursion whatever the input."""
+    top: dict = {}
+    stack = [(value, top, "value", 0, "")]
+    count = 0
+    while stack:
+        v, parent, key, depth, path = stack.pop()
+        here = f"{where}{path}"
+        count += 1
+        if count > MAX_NODES:
+            raise DiagramError(f"{where}: more than {MAX_NODES} values; a diagram has a few "
+                               "hundred")
+        if depth > MAX_DEPTH:
+            raise DiagramError(f"{here}: nested more than {MAX_DEPTH} levels deep (or a value "
+                               "that contains itself)")
+        if hasattr(v, "tolist") and hasattr(v, "dtype"):      # NumPy, without importing it
+            v = v.tolist()
+        if isinstance(v, Mapping):
+            new = dict.fromkeys(v)
+            for k in v:
+                if isinstance(k, bool) or not isinstance(k, (str, int, float)):
+                    raise DiagramError(f"{here}: key {_short(k)} is not a text or a number")
+            stack.extend((x, new, k, depth + 1, f"{path}.{k}") for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            new = [None] * len(v)
+            stack.extend((x, new, i, depth + 1, f"{path}[{i}]") for i, x in enumerate(v))
+        elif v is None or isinstance(v, (bool, int, float)):
+            new = v
+        elif isinstance(v, str):
+            bad = control_character(v)
+            if bad:
+                raise DiagramError(f"{here}: the text {_short(v)} holds the character {bad}; "
+                                   "control characters other than tab and newline are not "
+                                   "diagram values")
+            new = v
+        elif isinstance(v, (bytes, bytearray, memoryview)):
+            raise DiagramError(f"{here}: bytes {_short(bytes(v))} are not a diagram value; "
+                               "decode them to a text")
+        elif isinstance(v, (set, frozenset)):
+            raise DiagramError(f"{here}: a set is not a diagram value (YAML keeps no set, "
+                               "and its order is not kept); use a list")
+        else:
+            raise DiagramError(f"{here}: {type(v).__name__} {_short(v)} is not a diagram value "
+                               "(numbers, texts, booleans, lists and mappings of them)")
+        parent[key] = new
+    return top["value"]
+
+
 def _plain(value: Any, key: str) -> Any:
-    """``value`` as plain YAML data: NumPy arrays and scalars as lists and numbers, tuples as
-    lists; anything else that YAML cannot write is an error naming the key."""
-    if isinstance(value, Mapping):
-        return {k: _plain(v, key) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v, key) for v in value]
-    if hasattr(value, "tolist") and hasattr(value, "dtype"):        # NumPy, without importing it
-        return _plain(value.tolist(), key)
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value.item() if hasattr(value, "item") else value
-    raise DiagramError(f"--set {key}: {type(value).__name__} {value!r} is not a diagram value "
-                       "(numbers, texts, booleans, lists and mappings of them)")
+    """An override's value as plain data (``plain_data``, errors naming ``--set key``)."""
+    return plain_data(value, f"--set {key}")
 
 
 def as_overrides(overrides: Any) -> list[str]:
@@ -79,15 +129,18 @@ def as_overrides(overrides: Any) -> list[str]:
         out = []
         for key, value in overrides.items():
             if not isinstance(key, str):
-                raise DiagramError(f"--set {key!r}: a key is a dotted path such as "
+                raise DiagramError(f"--set {_short(key)}: a key is a dotted path such as "
                                    "blocks.ctrl.params.kp")
             out.append(override_text(key.strip(), _plain(value, key)))
         return out
+    if not isinstance(overrides, (list, tuple)):
+        raise DiagramError(f"overrides: expected a mapping {{path: value}} or texts "
+                           f"'path=value', got {type(overrides).__name__} {_short(overrides)}")
     items = list(overrides)
     for item in items:
         if not isinstance(item, str):
             raise DiagramError(f"overrides: expected a mapping {{path: value}} or texts "
-                               f"'path=value', got {item!r}")
+                               f"'path=value', got {_short(item)}")
     return items
 
 
@@ -120,9 +173,9 @@ def load_value(raw: str, what: str) -> Any:
     except DiagramError as err:
         syntax = "YAML syntax error: "
         if err.msg.startswith(syntax):
-            raise DiagramError(f"{what}: value {raw!r} is not valid YAML: "
+            raise DiagramError(f"{what}: value {_short(raw)} is not valid YAML: "
                                f"{err.msg[len(syntax):]}") from err
-        raise DiagramError(f"{what}: value {raw!r} is refused: {err.msg}") from err
+        raise DiagramError(f"{what}: value {_short(raw)} is refused: {err.msg}") from err
 
 
 def _list_index(node: list, part: str, key: str, here: str) -> int:
@@ -159,16 +212,19 @@ def apply_override(data: dict, assignment: str, lm: LineMap | None = None) -> No
     from its root. Lists are addressed by index (``connections.0=...``); a missing mapping
     on the way is created; a path through a value (a number, a text) is an error."""
     if "=" not in assignment:
-        raise DiagramError(f"--set {assignment!r}: expected KEY=VALUE, e.g. "
+        raise DiagramError(f"--set {_short(assignment)}: expected KEY=VALUE, e.g. "
                            "blocks.plant.params.p1=3.5")
     bad = control_character(assignment)
     if bad:
-        raise DiagramError(f"--set {assignment!r}: holds the character {bad}")
+        raise DiagramError(f"--set {_short(assignment)}: holds the character {bad}")
     key, _, raw = assignment.partition("=")
     key = key.strip()
     parts = key.split(".")
     if not key or any(not p for p in parts):
-        raise DiagramError(f"--set {assignment!r}: empty key component")
+        raise DiagramError(f"--set {_short(assignment)}: empty key component")
+    if len(parts) > MAX_DEPTH:
+        raise DiagramError(f"--set {_short(key)}: a path of {len(parts)} components, more "
+                           f"than {MAX_DEPTH} (the deepest a diagram nests)")
     value = load_value(raw, f"--set {key}")
     node: Any = data
     for i, part in enumerate(parts[:-1]):
@@ -180,7 +236,7 @@ def apply_override(data: dict, assignment: str, lm: LineMap | None = None) -> No
                 node[part] = {}
             node = node[part]
         if not isinstance(node, (dict, list)):
-            raise DiagramError(f"--set {key}: {here!r} is a value ({node!r}), not a mapping "
+            raise DiagramError(f"--set {key}: {here!r} is a value ({_short(node)}), not a mapping "
                                "or a list")
     last = parts[-1]
     if isinstance(node, list):

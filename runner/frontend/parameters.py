@@ -31,6 +31,8 @@ NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 REF = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 #: top-level sections where a $name inside a longer string is an error
 STRICT = ("blocks", "simulation")
+#: the longest chain of parameters referring to each other ($a: $b, $b: $c, ...)
+MAX_CHAIN = 64
 
 
 def substitute_parameters(data: Any, lm: LineMap) -> None:
@@ -82,6 +84,11 @@ def substitute_parameters(data: Any, lm: LineMap) -> None:
             loop = " -> ".join(f"${p}" for p in chain[chain.index(name):] + (name,))
             raise lm.error(("parameters", name), f"parameters refer to each other in a cycle: "
                                                  f"{loop}", "parameters")
+        if len(chain) >= MAX_CHAIN:
+            raise lm.error(("parameters", name), f"parameters refer to each other more than "
+                                                 f"{MAX_CHAIN} deep (${chain[0]} -> ${chain[1]} "
+                                                 f"-> ... -> ${name}); write a value in one",
+                           "parameters")
         resolved[name] = walk(params[name], ("parameters", name), chain + (name,), True)
         return resolved[name]
 
@@ -103,8 +110,14 @@ def substitute_parameters(data: Any, lm: LineMap) -> None:
                                      "expression into the parameter)", ".".join(map(str, path)))
         return node
 
-    for key in list(data):
-        if key not in ("parameters", "description"):
-            data[key] = walk(data[key], (key,), (), key in STRICT)
-    if params:
-        data["parameters"] = {name: value_of(name, ("parameters", name), ()) for name in params}
+    try:
+        for key in list(data):
+            if key not in ("parameters", "description"):
+                data[key] = walk(data[key], (key,), (), key in STRICT)
+        if params:
+            data["parameters"] = {name: value_of(name, ("parameters", name), ())
+                                  for name in params}
+    except RecursionError as err:        # deep values along a long chain of references
+        raise lm.error(("parameters",), "the $name parameters nest too deeply (values nested "
+                                        "in values along a chain of references)",
+                       "parameters") from err

@@ -25,7 +25,7 @@ from typing import Any
 import yaml
 
 from fmuloop.errors import DiagramError, InputFileError
-from fmuloop.input_files import exists_quiet, read_input, shown
+from fmuloop.input_files import read_input, shown
 
 MAX_CHARS = 1_000_000        #: characters of one document (a diagram is a few thousand)
 MAX_DEPTH = 64               #: nesting of mappings and lists (also through aliases)
@@ -233,11 +233,11 @@ def read_text(path: str | Path, what: str = "diagram") -> str:
     ``4 * MAX_CHARS`` bytes (``fmuloop.input_files``), refused before it is read whole."""
     cap = 4 * MAX_CHARS
     try:
-        if not exists_quiet(path) and len(str(path)) < 4096:
-            raise DiagramError(f"no such {what} file", shown(path))
         data = read_input(path, f"a {what}", max_bytes=cap)
     except InputFileError as err:
-        if err.problem.startswith("larger than") or " MB, larger than" in err.problem:
+        if err.problem == "no such file":
+            raise DiagramError(f"no such {what} file", shown(path)) from err
+        if "larger than" in err.problem:
             raise DiagramError(f"the file is larger than {cap} bytes; a {what} file is a few "
                                "thousand", shown(path)) from err
         raise DiagramError(err.problem, shown(path)) from err

@@ -233,7 +233,9 @@ def test_output_folder_errors_are_output_errors(tmp_path):
     f.write_text(BASE)
     (tmp_path / "file").write_text("not a folder")
     rc, _, err = fmuloop("run", f, "--out", tmp_path / "file" / "out", "--no-progress")
-    assert rc == 1 and "cannot write results to" in error_line(err)
+    assert rc == 1 and error_line(err) == (f"fmuloop: error: cannot create the output folder "
+                                           f"{tmp_path}/file/out: a part of the path is a "
+                                           "file, not a folder")
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "figs").write_text("a file where the plot folder goes")
     f.write_text(edit("file: tracking.png", "file: figs/tracking.png"))
