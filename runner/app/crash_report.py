@@ -64,9 +64,10 @@ def publish_flushed(out: Path, c, rows: StepRows, flushed: dict | None) -> dict:
     steps = first + np.arange(len(extra))
     logged = extra[logged_mask(steps, sim.log_interval), :1 + ncol]
     fmt = sim.format
-    _, nrows, _ = publish_partial(out, c.columns, (fmt,) if isinstance(fmt, str) else tuple(fmt),
-                                  extra=logged, first_row=flushed["rows"] if flushed else 0)
-    write_json_atomic(out / "metrics.json", metrics.results())
+    paths, nrows, _ = publish_partial(out, c.columns,
+                                      (fmt,) if isinstance(fmt, str) else tuple(fmt),
+                                      extra=logged, first_row=flushed["rows"] if flushed else 0)
+    wrote(*paths.values(), write_json_atomic(out / "metrics.json", metrics.results()))
     if len(extra):
         t_end, last = float(extra[-1, 0]), int(steps[-1])
     elif flushed:

@@ -38,7 +38,8 @@ from fmuloop.runner.frontend.loader import dump_text
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.app.stop_signals import how_interrupted, stop_signals
 from fmuloop.runner.results.atomic import sigint_deferred
-from fmuloop.runner.results.recorder import Recorder, write_json_atomic, write_text_atomic
+from fmuloop.runner.results.recorder import (Recorder, publish_partial, write_json_atomic,
+                                             write_text_atomic)
 from fmuloop.runner.results.run_folder import run_folder, wrote
 
 
@@ -126,13 +127,38 @@ class RunSession:
             with folder or contextlib.nullcontext():
                 if folder is not None:
                     self.notes += folder.notes
-                self._prepare_outputs()
-                supervise = self.supervise
-                if supervise is None:
-                    supervise = bool(foreign_blocks(c)) or self.timeout is not None
-                if supervise:
-                    return Supervisor(self, c).run()
-                return self.run_compiled(c)
+                try:
+                    self._prepare_outputs()
+                    supervise = self.supervise
+                    if supervise is None:
+                        supervise = bool(foreign_blocks(c)) or self.timeout is not None
+                    if supervise:
+                        return Supervisor(self, c).run()
+                    return self.run_compiled(c)
+                except KeyboardInterrupt as err:     # before the recorder, or right after
+                    raise self._stopped_outside_the_loop(c, err) from err
+
+    def _stopped_outside_the_loop(self, c: Compiled, err: BaseException) -> Interrupted:
+        """Ctrl-C or a stop signal outside the time loop: before the first step nothing was
+        published, so the files of a run of no step are (header-only signals, null metrics,
+        run.json ``interrupted``); after the run published, its files stay as they are."""
+        t = self.d.spec.simulation.start_time
+        if self.out is None:
+            return interrupted(err, t)
+        with sigint_deferred():
+            try:
+                info = json.loads((self.out / "run.json").read_text("utf-8"))
+                return interrupted(err, float(info["t_end"]))
+            except (OSError, ValueError, KeyError, TypeError):
+                pass
+            failure = interrupted(err, t)
+            paths, _, _ = publish_partial(self.out, c.columns)
+            wrote(*paths.values(),
+                  write_json_atomic(self.out / "metrics.json",
+                                    Metrics(c.metric_specs).results()),
+                  self.write_run_info("interrupted", t, 0, 0.0, message=str(failure),
+                                      metrics_partial=True, metrics_up_to_t=None))
+        return failure
 
     def run_compiled(self, c: Compiled, heartbeat=None, rows=None) -> RunResult:
         """Record, integrate and publish the compiled diagram ``c`` in this process.
@@ -317,7 +343,9 @@ class RunSession:
         info = {"status": status, "t_end": t_end, "steps": steps, "wall_time_s": wall,
                 "events": [{"t": te, "kind": k} for te, k in events],
                 "versions": versions(), "diagram": self.d.file, **extra}
-        return write_json_atomic(self.out / "run.json", info)
+        path = write_json_atomic(self.out / "run.json", info)
+        wrote(path)
+        return path
 
     def _write_resolved(self) -> None:
         d = self.d

@@ -38,7 +38,6 @@ only per flush), whereas an FMU server would cost an IPC round trip per FMU call
 """
 from __future__ import annotations
 
-import faulthandler
 import gc
 import json
 import os
@@ -56,8 +55,9 @@ from fmuloop.output_folder import owner_of
 from fmuloop.runner.app.crash_report import (amend_status, crash_details, describe_exit,
                                              fault_frame, publish_flushed, publish_orphan)
 from fmuloop.runner.app.result import RunResult
-from fmuloop.runner.app.run_pipe import Heartbeat, frames, packed, read_rest, send
-from fmuloop.runner.app.stop_signals import StopSignal, how_interrupted
+from fmuloop.runner.app.run_pipe import frames, read_rest
+from fmuloop.runner.app.stop_signals import how_interrupted
+from fmuloop.runner.app.supervised_child import Terminated, child_main
 from fmuloop.runner.engine.master import Interrupted
 from fmuloop.runner.results.metrics import Metrics
 from fmuloop.runner.results.recorder import CHUNK_STEPS, read_back
@@ -69,37 +69,6 @@ __all__ = ["Supervisor", "TERM_GRACE_S", "Terminated", "foreign_blocks", "publis
 TERM_GRACE_S = 2.0
 
 
-class Terminated(FmuloopError):
-    """The child was asked to stop (SIGTERM from its supervisor)."""
-
-
-# ------------------------------------------------------------------ the child
-_SIGNALLED = set()
-
-
-def _once(make):
-    """A handler raising ``make(signum)`` at the first signal and ignoring later ones (so the
-    stop that follows, publishing the results, is not cut short)."""
-    def handler(signum, frame):
-        if signum not in _SIGNALLED:
-            _SIGNALLED.add(signum)
-            raise make(signum)
-    return handler
-
-
-def _die_with_parent(parent: int) -> None:
-    """Linux: SIGKILL this process when its parent dies (no orphaned, hung runs)."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:
-        os._exit(1)
-
-
-_ON_EXIT = []          # the child's on_exit callback, kept alive
 _UNREAPED: list[int] = []   # children that reported done and are still exiting
 
 
@@ -114,26 +83,6 @@ def _reap() -> None:
             done = pid
         if done:
             _UNREAPED.remove(pid)
-
-
-def _exit_as_asked() -> None:
-    """glibc: an ``exit(n)`` inside an FMU ends the child at once with status ``n`` (C stdio
-    flushed first): the exit handlers the child inherited from its parent run no more, since
-    some abort in a forked process (a PythonFMU's C++ destructors throw), which would turn the
-    exit code into SIGABRT. Handlers of libraries loaded in the child (the FMU's) run before."""
-    import ctypes
-    try:
-        libc = ctypes.CDLL(None)
-        on_exit, fflush = libc.on_exit, libc.fflush
-    except (OSError, AttributeError):
-        return
-
-    @ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_void_p)
-    def handler(status, arg):
-        fflush(None)
-        os._exit(status)
-    _ON_EXIT.append(handler)
-    on_exit(handler, None)
 
 
 def foreign_blocks(c) -> list[str]:
@@ -195,7 +144,7 @@ class Supervisor:
         if pid == 0:                     # the child: never returns
             os.close(r)
             os.close(fr)
-            self._child(w, fw, tmp, parent)
+            child_main(self.s, self.c, self.rows, w, fw, tmp, parent)
         gc.unfreeze()
         os.close(w)
         os.close(fw)
@@ -214,43 +163,6 @@ class Supervisor:
             return self._outcome(os.waitstatus_to_exitcode(status), fault)
         finally:
             self.rows.close()
-
-    def _child(self, w: int, fw: int, tmp: str, parent: int) -> None:
-        code = 1
-        try:
-            _die_with_parent(parent)
-            _exit_as_asked()
-            signal.signal(signal.SIGINT, _once(lambda sig: KeyboardInterrupt()))
-            signal.signal(signal.SIGTERM, _once(lambda sig: Terminated(
-                "stopped by its supervisor (SIGTERM)")))
-            if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not \
-                    signal.SIG_IGN:
-                signal.signal(signal.SIGHUP, _once(StopSignal))
-            os.set_blocking(fw, False)   # a full fault pipe loses text, never hangs the child
-            faulthandler.enable(file=fw, all_threads=False)
-            tempfile.tempdir = tmp
-            hb = Heartbeat(w)
-            try:
-                res = self.s.run_compiled(self.c, hb, self.rows)
-                data = (res.t, res.signals) if self.s.out is None else None
-                send(w, ("done", {"metrics": res.metrics, "files": [str(f) for f in res.files],
-                                   "wall": res.wall_time, "steps": res.steps, "t_end": res.t_end,
-                                   "events": res.events, "notes": res.notes,
-                                   "terminated": res.terminated, "data": data,
-                                   "backend": res.backend, "profile": res.profile,
-                                   "plots": res.plots}))
-                code = 0
-            except BaseException as err:  # noqa: BLE001 -- reported to the parent
-                send(w, ("failed", packed(err)))
-                code = 0
-        except BaseException:  # noqa: BLE001 -- the pipe is gone: nothing left to tell
-            pass
-        finally:
-            try:
-                sys.stdout.flush()
-                sys.stderr.flush()
-            finally:
-                os._exit(code)
 
     def _watch(self, pid: int, r: int) -> int | None:
         """Read the child's messages until it exits; enforce the deadline, forward Ctrl-C.
@@ -375,25 +287,44 @@ class Supervisor:
     def _reraise(self):
         blob, name, text, tb = self.failed
         err = pickle.loads(blob) if blob is not None else None
+        if self.timed_out or self.interrupts:
+            info = self._publish_unpublished()
+            t = info["t_end"] if info else self._t_published()
         if self.timed_out:
-            t = self._t_published()
             msg = (f"timeout: the run exceeded its wall-clock limit of {self.timeout:g} s "
                    f"(simulation.wall_timeout / --timeout) and was stopped at t = {t:.6g} "
                    f"s; {self._where(t)}")
-            self._amend("timeout", msg)
+            self._settle("timeout", msg, info)
             raise RunTimeout(msg)
         if self.interrupts:
-            t = self._t_published()
             msg = (f"interrupted{how_interrupted(self.stop)} at t = {t:.6g} s; results up to "
                    "there were written" + (f" [partial results in {self.s.out}]"
                                            if self.s.out is not None else ""))
-            self._amend("interrupted", msg)
+            self._settle("interrupted", msg, info)
             raise Interrupted(msg) from err
         if err is None:
             raise RuntimeError(f"{name}: {text}") from _ChildTraceback(tb)
         if not isinstance(err, FmuloopError):
             err.__cause__ = _ChildTraceback(tb)
         raise err
+
+    def _publish_unpublished(self) -> dict:
+        """A child stopped before it published (interrupted while it started): publish what
+        it completed, as for a child that died; {} when it had published, or without an
+        output folder."""
+        if self.published or self.s.out is None:
+            return {}
+        return publish_flushed(self.s.out, self.c, self.rows, self.flushed)
+
+    def _settle(self, status: str, msg: str, info: dict) -> None:
+        """``run.json`` of a stopped child: new after ``_publish_unpublished``, else amended."""
+        if not info:
+            self._amend(status, msg)
+            return
+        self.s.write_run_info(status, info["t_end"], info["steps"],
+                              time.monotonic() - self.start, (), message=msg,
+                              fmu_blocks=self.fmus, **{k: info[k] for k in (
+                                  "rows", "metrics_partial", "metrics_up_to_t")})
 
     def _t_published(self) -> float:
         """The end time of the run.json the child published (else of its last flush)."""

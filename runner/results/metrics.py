@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -28,7 +28,7 @@ __all__ = ["KINDS", "SCALAR_KINDS", "CELL", "parse_cell", "MetricSpec", "result_
            "format_metrics_table", "format_tables", "format_value"]
 
 # the tables of metrics live in metric_tables.py; these names stay importable from here
-from fmuloop.runner.results.metric_tables import (check_tables, format_metrics_table,  # noqa: E402
+from fmuloop.runner.results.metric_tables import (check_tables, format_metrics_table,  # noqa: E402,F401
                                                   format_tables, format_value, text_table)
 
 #: kind -> meaning (the same text goes into the JSON schema / docs)

@@ -106,7 +106,7 @@ XXE = ('<?xml version="1.0"?>\n<!DOCTYPE x [<!ENTITY e SYSTEM "file:///etc/passw
 ], ids=["billion-laughs", "xxe", "deep", "malformed"])
 def test_hostile_model_descriptions(place, xml, needles):
     fmu = zip_with(place / "x.fmu", {"modelDescription.xml": xml})
-    refused(probe("fmu", "info", fmu, cwd=place), f"FMU 'x': x.fmu: modelDescription.xml",
+    refused(probe("fmu", "info", fmu, cwd=place), "FMU 'x': x.fmu: modelDescription.xml",
             *needles)
 
 
