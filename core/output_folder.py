@@ -166,7 +166,7 @@ class OutputFolder:
                 for name in old.get("temp", []):
                     remove_entry(self.path / name)
                 self._stale(old)
-            self.temp_dir = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=self.path))
+            self.temp_dir = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=self.root))
             self._manifest = {"kind": self.kind, "owner": self._info,
                               "written": list(old.get("written", [])) if self.adopt else [],
                               "temp": [*self.adopted, self.temp_dir.name, *self.own_temp]}

@@ -298,10 +298,10 @@ class Supervisor:
             raise RunTimeout(msg)
         if self.interrupts:
             msg = (f"interrupted{how_interrupted(self.stop)} at t = {t:.6g} s; results up to "
-                   "there were written" + (f" [partial results in {self.s.out}]"
-                                           if self.s.out is not None else ""))
+                   "there were written")
             self._settle("interrupted", msg, info)
-            raise Interrupted(msg) from err
+            raise Interrupted(msg + (f" [partial results in {self.s.out}]"
+                                     if self.s.out is not None else "")) from err
         if err is None:
             raise RuntimeError(f"{name}: {text}") from _ChildTraceback(tb)
         if not isinstance(err, FmuloopError):

@@ -193,7 +193,8 @@ def test_ctrl_c_on_a_supervised_run_keeps_complete_files(built_fmus, tmp_path):
     _, data = read_rows(out / "signals.csv")
     assert data.shape[0] > 10 and np.all(np.diff(data[:, 0]) > 0)
     run = json.loads((out / "run.json").read_text())
-    assert run["status"] == "interrupted" and run["message"] == err.strip()[len("fmuloop: "):]
+    assert run["status"] == "interrupted"
+    assert err.strip() == f"fmuloop: {run['message']} [partial results in {out}]"
     assert f"{run['t_end']:.12g}" == f"{data[-1, 0]:.12g}" and run["steps"] == len(data) - 1
     assert set(os.listdir(out)) == RESULT_FILES
 
