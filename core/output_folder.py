@@ -139,6 +139,7 @@ class OutputFolder:
         self.temp_dir: Path | None = None
         self._fd: int | None = None
         self._pid = os.getpid()
+        self._created = False
 
     # ------------------------------------------------------------------ acquire
     def __enter__(self) -> "OutputFolder":
@@ -186,6 +187,7 @@ class OutputFolder:
             if os.path.lexists(p) and not p.is_dir():
                 raise OutputError(f"{shown(p)}: exists and is not a folder; expected an output "
                                   "folder")
+            self._created = not os.path.lexists(p)
             p.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             if isinstance(err, OutputError):
@@ -238,7 +240,7 @@ class OutputFolder:
         names += list(self.results)
         found = [n for n in dict.fromkeys(names) if os.path.lexists(self.path / n)]
         if found and self.existing == "refuse":
-            listed = ", ".join(found[:5]) + (", ..." if len(found) > 5 else "")
+            listed = ", ".join(sorted(found)[:5]) + (", ..." if len(found) > 5 else "")
             raise OutputError(f"{shown(self.path)} holds the results of an earlier `fmuloop "
                               f"{self.kind}` ({listed}); choose another output folder, remove "
                               "them, or use --existing replace")
@@ -304,11 +306,19 @@ class OutputFolder:
                               if os.path.lexists(self.path / n)]
             self._manifest = cur
             try:
-                self._save()
+                if cur["written"] or cur["temp"]:
+                    self._save()
+                else:                         # nothing of ours here: no manifest either
+                    remove_entry(self.path / MANIFEST)
             except OutputError:
                 pass
         finally:
             self._unlock()
+        if self._created:                     # a folder made for nothing goes again
+            try:
+                os.rmdir(self.path)
+            except OSError:
+                pass
 
 
 def owned_temp(path: str | os.PathLike) -> tuple[int, str]:
