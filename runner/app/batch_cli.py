@@ -184,8 +184,9 @@ def _sweep_into(a, sweep, d, overrides, metric_names, out, folder) -> int:
                   f"from outside or out of memory); running it again (retry {times} of "
                   f"{a.retries})", file=sys.stderr)
         else:
-            print(f"fmuloop: sweep: {v.name}: a worker process beside it died and took it "
-                  "down too; running it again alone", file=sys.stderr)
+            print(f"fmuloop: sweep: {v.name}: a worker process died while it ran (killed "
+                  "from outside or out of memory); running it again alone, to tell which "
+                  "variant it was", file=sys.stderr)
 
     rows, interrupted = run_sweep(sweep, a.diagram, overrides, out, workers=a.workers,
                                   scheduler=a.scheduler, plots=a.plots, on_result=report,

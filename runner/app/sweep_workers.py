@@ -252,7 +252,8 @@ class LocalPool:
                 suspects.insert(0, (i, args))
                 self._retrying(i, deaths[i])
         running.clear()
-        self.ex.shutdown(wait=False, cancel_futures=True)
+        # the old workers are gone before their tasks run again (they held the tasks' folders)
+        self.ex.shutdown(wait=True, cancel_futures=True)
         self.ex = self._executor()
 
 

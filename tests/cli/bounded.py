@@ -37,16 +37,19 @@ class Probe:
 
 
 def probe(*args, cwd=None, timeout: float = 120, as_mb: int = AS_LIMIT_MB,
-          env: dict | None = None) -> Probe:
-    """``fmuloop ARGS`` in a fresh process (``python -m fmuloop.runner``), its address space
-    limited to ``as_mb``; killed after ``timeout`` s."""
+          env: dict | None = None, code: str | None = None) -> Probe:
+    """``fmuloop ARGS`` in a fresh process (``python -m fmuloop.runner``; with ``code``:
+    ``python -c CODE ARGS``), its address space limited to ``as_mb``; killed after
+    ``timeout`` s."""
     limit = as_mb * 1024 * 1024
+    cmd = [sys.executable, "-c", code] if code is not None else \
+        [sys.executable, "-m", "fmuloop.runner"]
 
     def preexec():
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
     t0 = time.monotonic()
-    p = subprocess.Popen([sys.executable, "-m", "fmuloop.runner", *map(str, args)],
+    p = subprocess.Popen([*cmd, *map(str, args)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=cwd,
                          env={**os.environ, **(env or {})}, preexec_fn=preexec)
     out: dict[str, bytes] = {}

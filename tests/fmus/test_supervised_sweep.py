@@ -151,6 +151,12 @@ variants:
 def test_a_dying_local_worker_is_its_variants_row(files, retries):
     rc, _, stderr, out = sweep(files, KILLER, "--workers", "2", "--retries", str(retries))
     check_killer(rc, out, retries)
+    # a variant run again after its worker died gets a line saying so
+    died = "the worker process running it died (killed from outside or out of memory)"
+    assert (f"fmuloop: sweep: 001: {died}; running it again (retry 1 of 1)" in stderr) \
+        == bool(retries), stderr
+    assert f"001: {died}; running it again (retry 2" not in stderr
+    assert "000: the worker process running it died" not in stderr
 
 
 def test_a_dying_dask_worker_is_its_variants_row(files):
