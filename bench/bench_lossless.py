@@ -25,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
+
 ROOT = Path(__file__).resolve().parents[1]
 BASE = "95faa42"                      # where issue 25's branch started
 #: (diagram, backend, simulated seconds): compiled runs are longer (0.5-9 us per step)
@@ -126,4 +128,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, __file__))

@@ -74,12 +74,14 @@ def set_limits(limits: Limits) -> None:
 
 
 @contextmanager
-def use(limits: Limits):
-    """``limits`` in force inside the block."""
+def use(limits: Limits | None = None, **changes):
+    """``limits`` (default: the current ones), with ``changes`` (``variables=10**6``), in
+    force inside the block."""
     old = current()
-    set_limits(limits)
+    new = dataclasses.replace(limits or old, **changes) if changes else (limits or old)
+    set_limits(new)
     try:
-        yield limits
+        yield new
     finally:
         set_limits(old)
 

@@ -85,9 +85,17 @@ def _write_json(path: Path, obj) -> None:
         raise
 
 
-def remove_entry(path: Path) -> bool:
+def remove_entry(path: Path, root: Path | None = None) -> bool:
     """Remove ``path`` without following a link: a link or file is unlinked, a real folder
-    removed with its contents. True if something was removed."""
+    removed with its contents; with ``root``, nothing is removed when a folder on the way
+    from ``root`` down to ``path`` is a link (it would lead outside). True if something was
+    removed."""
+    if root is not None:
+        here = Path(root)
+        for part in Path(path).relative_to(root).parts[:-1]:
+            here = here / part
+            if os.path.islink(here) or not here.is_dir():
+                return False
     try:
         st = os.lstat(path)
     except OSError:
@@ -165,7 +173,7 @@ class OutputFolder:
                 self.adopted = list(old.get("temp", []))
             else:
                 for name in old.get("temp", []):
-                    remove_entry(self.path / name)
+                    remove_entry(self.path / name, self.path)
                 self._stale(old)
             self.temp_dir = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=self.root))
             self._manifest = {"kind": self.kind, "owner": self._info,
@@ -246,7 +254,8 @@ class OutputFolder:
                               "them, or use --existing replace")
         keep = self.keep
         for n in found:
-            if not (keep(n) if callable(keep) else n in keep) and remove_entry(self.path / n):
+            if not (keep(n) if callable(keep) else n in keep) and \
+                    remove_entry(self.path / n, self.path):
                 self.removed.append(n)
 
     # ------------------------------------------------------------------ while it runs
@@ -285,7 +294,7 @@ class OutputFolder:
         """``adopt=True``: remove the temporary files the dead command left (after what was
         to be published of them was)."""
         for name in self.adopted:
-            remove_entry(self.path / name)
+            remove_entry(self.path / name, self.path)
         self._update(done_temp=self.adopted)
         self.adopted = []
 

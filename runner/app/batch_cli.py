@@ -122,7 +122,7 @@ def failure_text(status: str, message: str | None) -> str:
 
 
 #: the files a sweep writes besides its variants' folders
-SWEEP_RESULTS = ("summary.csv", "summary.json", "table.csv")
+SWEEP_RESULTS = ("summary.csv", "summary.json", "table.csv", "report.html")
 #: the files a tune writes (kept when it starts: its history resumes)
 TUNE_RESULTS = ("history.csv", "best.yaml", "convergence.png", "tune.json")
 

@@ -292,9 +292,14 @@ def _linearize(a) -> int:
 
 
 def _ssp(a) -> int:
+    from fmuloop.archives import Archive
     from fmuloop.runner.app.ssp import import_ssp
 
-    diagram, fmus = import_ssp(a.ssp, a.output, step=a.step, stop_time=a.stop_time)
+    with Archive(a.ssp, "an SSP"):          # a regular zip file under the caps, or one line
+        pass
+    with OutputFile(a.output) as owned:     # its folder made (one line if it cannot be)
+        _notes(owned)
+        diagram, fmus = import_ssp(a.ssp, a.output, step=a.step, stop_time=a.stop_time)
     for f in fmus:
         print(f"extracted {f}")
     print(f"wrote {diagram} (run it: fmuloop run {diagram})")

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from fmuloop.errors import ResultsError
+from fmuloop.errors import InputFileError, ResultsError
+from fmuloop.input_files import read_input
 
 __all__ = ["SignalTable", "RunFolder", "folder_kind", "read_run_folder", "read_sweep_rows",
            "read_signal_file", "read_signals"]
@@ -50,10 +51,16 @@ class RunFolder:
     plots: list[Path] = field(default_factory=list)
 
 
+#: a results JSON file larger than this is refused unread
+MAX_JSON_BYTES = 64_000_000
+
+
 def _json(path: Path) -> Any:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as err:
+        return json.loads(read_input(path, "a results", max_bytes=MAX_JSON_BYTES))
+    except InputFileError as err:
+        raise ResultsError(str(err)) from err
+    except (UnicodeDecodeError, ValueError) as err:
         raise ResultsError(f"{path}: cannot be read as JSON: {err}") from err
 
 
@@ -84,11 +91,11 @@ def read_run_folder(path: str | Path, signals: bool = True) -> RunFolder:
     tree = None
     if (p / "diagram.resolved.yaml").is_file():
         from fmuloop.errors import FmuloopError
-        from fmuloop.runner.frontend.safe_yaml import load_yaml
+        from fmuloop.runner.frontend.safe_yaml import load_yaml, read_text
         try:
-            text = (p / "diagram.resolved.yaml").read_text(encoding="utf-8")
+            text = read_text(p / "diagram.resolved.yaml", "resolved diagram")
             tree = load_yaml(text, str(p / "diagram.resolved.yaml"))[0]
-        except (OSError, UnicodeDecodeError, FmuloopError):
+        except FmuloopError:
             tree = None                  # the page then has no picture, and says so
     table = None
     if signals and ((p / "signals.npz").is_file() or (p / "signals.csv").is_file()):

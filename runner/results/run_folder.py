@@ -10,7 +10,7 @@ __all__ = ["RUN_RESULTS", "RUN_TEMP", "run_folder", "wrote"]
 
 #: the files a run writes whatever its diagram says (its plots come on top)
 RUN_RESULTS = ("signals.csv", "signals.npz", "signals.mat", "metrics.json", "run.json",
-               "diagram.resolved.yaml", "profile.png")
+               "diagram.resolved.yaml", "profile.png", "report.html")
 #: the recorder's streaming files: temporary names of a run
 RUN_TEMP = ("signals.csv.part", "signals.csv.raw.part")
 

@@ -103,3 +103,20 @@ def sentinel_tree(root: Path) -> Path:
     (root / "sub").mkdir(exist_ok=True)
     (root / "sub" / "data.bin").write_bytes(bytes(range(256)))
     return root
+
+
+#: the most a refused command may take: it reads nothing of the hostile input
+SECONDS, PEAK_MB = 40, 400
+
+
+def refused(p: Probe, *needles: str, seconds: float = SECONDS, peak_mb: float = PEAK_MB,
+            max_chars: int = 2500) -> str:
+    """The one error line of a refused probe (exit code 1, no traceback), asserting it holds
+    every needle, is bounded in length and came fast, in bounded memory."""
+    assert p.rc == 1, (p.rc, p.stderr)
+    line = p.line
+    for n in needles:
+        assert n in line, (n, line)
+    assert len(line) < max_chars and p.seconds < seconds and p.peak_mb < peak_mb, \
+        (len(line), p.seconds, p.peak_mb)
+    return line

@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from .bounded import probe, sentinel_tree, tree_digest
+from .bounded import probe, refused, sentinel_tree, tree_digest
 
 DIAGRAM = """\
 simulation: {stop_time: 0.1, step: 1.0e-3}
@@ -21,8 +21,6 @@ blocks:
 connections: [c.y -> g.u]
 log: [g.y]
 """
-#: the most a refused command may take (it reads nothing of the hostile file)
-SECONDS, PEAK_MB = 30, 400
 
 
 @pytest.fixture
@@ -39,13 +37,6 @@ def place(tmp_path):
     return work, check
 
 
-def refused(p, *needles) -> str:
-    assert p.rc == 1, (p.rc, p.stderr)
-    line = p.line
-    for n in needles:
-        assert n in line, (n, line)
-    assert p.seconds < SECONDS and p.peak_mb < PEAK_MB, (p.seconds, p.peak_mb)
-    return line
 
 
 def special(work, kind: str):
@@ -70,6 +61,16 @@ def test_diagrams_and_fmus_must_be_regular_files(place, kind):
     path, what = special(work, kind)
     refused(probe("validate", path, cwd=work), f"{path}: {what}, expected a diagram file")
     refused(probe("fmu", "info", path, cwd=work), what, "expected an FMU file")
+    refused(probe("ssp", "import", path, "-o", work / "imp" / "d.yaml", cwd=work), what,
+            "expected an SSP file")
+    assert not (work / "imp").exists()
+    check()
+
+
+def test_a_missing_ssp_is_not_found(place):
+    work, check = place
+    refused(probe("ssp", "import", work / "none.ssp", "-o", work / "imp" / "d.yaml", cwd=work),
+            f"{work / 'none.ssp'}: no such file")
     check()
 
 

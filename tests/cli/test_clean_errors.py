@@ -10,7 +10,7 @@ import textwrap
 
 import pytest
 
-from .bounded import probe
+from .bounded import PEAK_MB, SECONDS, probe, refused
 
 DIAGRAM = """\
 simulation: {stop_time: 0.05, step: 1.0e-3}
@@ -22,17 +22,8 @@ log: [g.y]
 metrics:
   y: {kind: final, signal: g.y}
 """
-SECONDS, PEAK_MB = 30, 400
 
 
-def refused(p, *needles) -> str:
-    assert p.rc == 1, (p.rc, p.stderr)
-    line = p.line
-    for n in needles:
-        assert n in line, (n, line)
-    assert len(line) < 2500 and p.seconds < SECONDS and p.peak_mb < PEAK_MB, \
-        (len(line), p.seconds, p.peak_mb)
-    return line
 
 
 def test_a_3000_long_chain_of_parameters(tmp_path):

@@ -171,6 +171,7 @@ def test_a_sweep_replaces_its_stale_variants_and_keeps_the_ones_it_resumes(place
     ["fmu", "build", "bouncing_ball", "-o", "{f}/fmus"],
     ["fmu", "build", "bouncing_ball", "--fmi", "2", "-o", "{f}/b.fmu"],
     ["linearize", "{d}", "--inputs", "g.u", "--outputs", "g.y", "-o", "{f}/l.npz"],
+    ["ssp", "import", "{p}", "-o", "{f}/d.yaml"],
 ], ids=lambda c: " ".join(c[:2]))
 def test_an_output_path_through_a_file_is_one_line(place, cmd):
     work, _ = place
@@ -179,8 +180,11 @@ def test_an_output_path_through_a_file_is_one_line(place, cmd):
     (work / "t.yaml").write_text("parameters: {k: {set: blocks.g.params.k, bounds: [1, 3]}}\n"
                                  "objective: {weighted_sum: {y: 1}}\n"
                                  "optimizer: {method: nelder_mead, budget: 3}\n")
-    args = [a.format(d=work / "d.yaml", s=work / "s.yaml", t=work / "t.yaml", f=work / "afile")
-            for a in cmd]
+    import zipfile
+    with zipfile.ZipFile(work / "x.ssp", "w") as z:
+        z.writestr("SystemStructure.ssd", "<x/>")
+    args = [a.format(d=work / "d.yaml", s=work / "s.yaml", t=work / "t.yaml", f=work / "afile",
+                     p=work / "x.ssp") for a in cmd]
     p = probe(*args, cwd=work)
     assert p.rc == 1, p.stderr
     assert "a part of the path is a file, not a folder" in p.line and str(work / "afile") \
@@ -200,3 +204,22 @@ def test_the_same_mechanism_in_python(tmp_path):
             OutputFolder(outer, "sweep").acquire()
         assert folder.temp_dir.is_dir() and folder.temp_dir.is_absolute()
     assert not (outer / LOCK).exists() and not folder.temp_dir.exists()
+
+
+def test_removing_stale_results_never_follows_a_link_out(tmp_path):
+    """An earlier run's plot ``figs/x.png`` is stale; ``figs`` was replaced by a link to
+    another folder holding an ``x.png``: that file stays."""
+    out = tmp_path / "out"
+    with OutputFolder(out, "run") as folder:
+        (out / "figs").mkdir()
+        (out / "figs" / "x.png").write_bytes(b"png")
+        folder.wrote(out / "figs" / "x.png")
+    (out / "figs" / "x.png").unlink()
+    (out / "figs").rmdir()
+    victim = sentinel_tree(tmp_path / "victim")
+    (victim / "x.png").write_bytes(b"not yours")
+    before = tree_digest(victim)
+    (out / "figs").symlink_to(victim)
+    with OutputFolder(out, "run"):
+        pass
+    assert tree_digest(victim) == before

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from ..cli.bounded import probe, sentinel_tree, tree_digest
+from ..cli.bounded import (PEAK_MB, SECONDS, probe, refused, sentinel_tree,
+                           tree_digest)
 from .diagrams import robot_fmu_diagram
 
-SECONDS, PEAK_MB = 40, 400
 MB = 1_000_000
 
 MD_HEAD = ('<?xml version="1.0" encoding="UTF-8"?>\n'
@@ -78,13 +78,6 @@ def place(tmp_path):
     assert tree_digest(sentinel) == before
 
 
-def refused(p, *needles) -> str:
-    assert p.rc == 1, (p.rc, p.stderr)
-    line = p.line
-    for n in needles:
-        assert n in line, (n, line)
-    assert p.seconds < SECONDS and p.peak_mb < PEAK_MB, (p.seconds, p.peak_mb)
-    return line
 
 
 # ------------------------------------------------------------------ the model description

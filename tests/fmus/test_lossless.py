@@ -15,7 +15,6 @@ import random
 import resource
 import signal
 import subprocess
-import sys
 
 import numpy as np
 import pytest

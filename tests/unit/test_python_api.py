@@ -130,7 +130,10 @@ def test_run_with_out_dir_writes_what_the_command_line_writes(tmp_path):
                        tmp_path / "cli", "--no-progress")
     assert rc == 0, err
     assert files_under(tmp_path / "api") == files_under(tmp_path / "cli") == [
-        "diagram.resolved.yaml", "metrics.json", "pd_tracking.png", "run.json", "signals.csv"]
+        ".fmuloop-manifest.json", "diagram.resolved.yaml", "metrics.json", "pd_tracking.png",
+        "run.json", "signals.csv"]
+    manifest = json.loads((tmp_path / "api" / ".fmuloop-manifest.json").read_text())
+    assert sorted(manifest["written"]) == files_under(tmp_path / "api")[1:]
     for name in ("metrics.json", "signals.csv", "diagram.resolved.yaml"):
         assert (tmp_path / "api" / name).read_text() == (tmp_path / "cli" / name).read_text()
     assert json.loads((tmp_path / "api" / "metrics.json").read_text()) == api.metrics
