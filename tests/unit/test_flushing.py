@@ -96,3 +96,39 @@ def test_errors_keep_type_message_and_attributes_through_pickle(err):
     back = pickle.loads(pickle.dumps(err))
     assert type(back) is type(err) and str(back) == str(err)
     assert back.__dict__ == err.__dict__
+
+
+def test_publish_partial_appends_the_rows_the_file_does_not_hold(tmp_path):
+    """A dead recorder's file holds rows 0-2 and a torn row 3; its chunk holds rows 2-5 (the
+    chunk being flushed when it died): the published file has rows 0-5, each once, and the
+    NPZ the same exact values."""
+    (tmp_path / "signals.csv.part").write_bytes(b"t,a\n0,0\n0.1,1\n0.2,2\n0.3,3.00")
+    raw = np.array([[0, 0], [0.1, 1], [0.2, 2], [0.3, 3]], dtype=float)
+    raw.tofile(tmp_path / "signals.csv.raw.part")
+    extra = np.array([[0.2, 2.0], [0.3, 3.0], [0.4, 4.0], [0.5, 1 / 3]])
+    paths, rows, last = publish_partial(tmp_path, ["a"], ("csv", "npz"), extra=extra,
+                                        first_row=2)
+    assert (rows, last) == (6, 0.5)
+    assert (tmp_path / "signals.csv").read_text() == \
+        "t,a\n0,0\n0.1,1\n0.2,2\n0.3,3\n0.4,4\n0.5,0.3333333333\n"
+    with np.load(paths["npz"]) as z:
+        np.testing.assert_array_equal(z["t"], [0, 0.1, 0.2, 0.3, 0.4, 0.5])
+        np.testing.assert_array_equal(z["a"][:, 0], [0, 1, 2, 3, 4, 1 / 3])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["signals.csv", "signals.npz"]
+
+
+def test_step_rows_after_a_death(tmp_path):
+    """Rows are committed by their time; what a reader finds after the writer died are the
+    committed rows after the last flush, in order."""
+    from fmuloop.runner.results.step_rows import StepRows
+    rows = StepRows.shared(8, 3)
+    a = rows.array
+    for k in range(5):
+        a[k, 1:] = (k, -k)
+        a[k, 0] = 0.1 * k
+    a[5, 1:] = (5, -5)                          # values written, time not yet: not committed
+    assert rows.after(None)[:, 0].tolist() == [0.0, 0.1, 0.2, 0.30000000000000004, 0.4]
+    assert rows.after(0.2)[:, 1].tolist() == [3.0, 4.0]
+    rows.free(5)
+    assert rows.after(None).shape == (0, 3)
+    rows.close()

@@ -209,3 +209,35 @@ def test_record_rows_in_chunks_equals_record_per_step(chunk):
     assert got.keys() == exp.keys() and m.samples() == want.samples()
     for k, v in exp.items():
         np.testing.assert_allclose(got[k], v, rtol=1e-12, atol=1e-15, err_msg=k)
+
+
+@pytest.mark.parametrize("cut", [1, 999, 1000, 4321, 7500, 10000])
+def test_a_state_continued_elsewhere_gives_the_same_metrics(cut):
+    """What a supervised run's parent does after its child died: the state of the metrics at
+    the child's last flush, restored into new Metrics of the same specs, continued over the
+    rows the child left; the same results as one pass over all rows (windows opening and
+    closing on either side of the cut)."""
+    buf, q, r, s, fill = _signals()
+    specs = [MetricSpec("rms_e", "rms", q, r, window=(1.0, 7.5)),
+             MetricSpec("max_e", "max_abs", q, r, window=(1.0, 7.5)),
+             MetricSpec("mean_q", "mean", q, window=(2.0, 9.0)),
+             MetricSpec("final_s", "final", s), MetricSpec("drift", "drift_norm", q),
+             MetricSpec("norm", "rms_norm", q, window=(4.3, 4.4))]
+    n = 10001
+    t = np.arange(n) * H
+    views, rows = Metrics(specs).sample_views(), []
+    for tk in t:
+        fill(tk)
+        rows.append(np.concatenate(views))
+    G = np.array(rows)
+    whole = Metrics(specs)
+    whole.record_rows(t, G)
+    first = Metrics(specs)
+    first.record_rows(t[:cut], G[:cut])
+    second = Metrics(specs)
+    second.restore(first.state())
+    second.record_rows(t[cut:], G[cut:])
+    a, b = whole.results(), second.results()
+    assert a.keys() == b.keys() and second.samples() == whole.samples()
+    for k in a:
+        np.testing.assert_allclose(b[k], a[k], rtol=1e-12, atol=1e-15)
