@@ -62,8 +62,8 @@ def test_run_report_is_one_offline_page_of_the_run(tmp_path):
             assert np.allclose(tr["x"], rows[:, 0], rtol=1e-6, atol=1e-12)
             assert np.allclose(tr["y"], rows[:, j], rtol=1e-6, atol=1e-12)
     assert sorted(q.name for q in out.iterdir()) == sorted(
-        ["diagram.resolved.yaml", "metrics.json", "run.json", "signals.csv", "tracking.png",
-         "report.html"])
+        [".fmuloop-manifest.json", "diagram.resolved.yaml", "metrics.json", "run.json",
+         "signals.csv", "tracking.png", "report.html"])
     p2 = run("report", out)                            # the command rewrites it, same page
     assert p2.returncode == 0 and p2.stdout.strip() == f"wrote {out / 'report.html'}"
 
