@@ -4,10 +4,9 @@
 ``ssp import -o`` write into. Entering it
 
 * creates the folder (one line if it cannot: a file in the way, no permission, a path too
-  long) and takes its lock, ``.fmuloop.lock``: an ``flock`` held until the command ends (the
-  kernel lets go when the process dies) over a file naming the owner (command, pid, host,
-  start time). A second command into the same folder is refused with one line naming the
-  first; a lock left by a process that died is taken over, with a note;
+  long) and takes its lock, ``.fmuloop.lock`` (output_lock.py: held until the command ends,
+  naming the owner; a second command is refused naming the first, a dead owner's lock is
+  taken over with a note);
 * reads the manifest an earlier command left, ``.fmuloop-manifest.json``: the files it wrote
   and the temporary files it had in flight. A temporary file listed there was left by a
   command that was killed: it is removed, and nothing else that happens to look temporary.
@@ -30,24 +29,20 @@ holds ``path`` (atomic writes put their temporary files in its ``temp_dir``).
 """
 from __future__ import annotations
 
-import errno
-import fcntl
 import json
 import os
 import shutil
-import socket
 import stat
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 from fmuloop.deferred import sigint_deferred
 from fmuloop.errors import InputFileError, OutputError
 from fmuloop.input_files import read_input, shown
+from fmuloop.output_lock import drop_lock, owner_info, path_error, take_lock
 
-__all__ = ["OutputFolder", "OutputFile", "LOCK", "MANIFEST", "TEMP_PREFIX", "owner_of",
-           "remove_entry", "EXISTING", "take_lock", "drop_lock", "owned_temp"]
+__all__ = ["OutputFolder", "LOCK", "MANIFEST", "TEMP_PREFIX", "owner_of", "remove_entry",
+           "EXISTING", "owned_temp"]
 
 LOCK = ".fmuloop.lock"
 MANIFEST = ".fmuloop-manifest.json"
@@ -55,16 +50,9 @@ MANIFEST = ".fmuloop-manifest.json"
 TEMP_PREFIX = ".fmuloop-tmp-"
 #: what to do with the results of an earlier command of the same kind
 EXISTING = ("replace", "refuse")
-_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _OWNED: dict[Path, "OutputFolder"] = {}
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
-
-
-def _command() -> str:
-    args = [Path(sys.argv[0]).name] + sys.argv[1:] if sys.argv and sys.argv[0] else ["python"]
-    text = " ".join(args)
-    return text if len(text) <= 200 else text[:200] + "..."
 
 
 def _write_json(path: Path, obj) -> None:
@@ -200,10 +188,10 @@ class OutputFolder:
         except OSError as err:
             if isinstance(err, OutputError):
                 raise
-            raise _path_error("cannot create the output folder", p, err) from err
+            raise path_error("cannot create the output folder", p, err) from err
 
     def _lock(self) -> None:
-        self._info = _owner_info()
+        self._info = owner_info()
         self._fd = take_lock(self.path / LOCK, self.path, self._info, self.notes)
 
     def _unlock(self) -> None:
@@ -357,138 +345,3 @@ def _no_links_below(root: Path, p: Path) -> None:
                               "folders it creates: remove it")
 
 
-def _path_error(what: str, path: Path, err: OSError) -> OutputError:
-    why = err.strerror or str(err)
-    if err.errno in (errno.EEXIST, errno.ENOTDIR):
-        why = "a part of the path is a file, not a folder"
-    elif err.errno == errno.ENAMETOOLONG:
-        why = "the path is too long for the file system"
-    return OutputError(f"{what} {shown(path)}: {why}")
-
-
-def _owner_info() -> dict:
-    return {"command": _command(), "pid": os.getpid(), "host": socket.gethostname(),
-            "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-
-
-def take_lock(lock: Path, what: Path, info: dict, notes: list[str]) -> int:
-    """Hold ``lock`` (``flock``, its file naming the owner ``info``) for the output ``what``;
-    return its descriptor. Held by another process: ``OutputError`` naming it. Left by a
-    process that died: taken over, with a note in ``notes``."""
-    for _ in range(20):
-        try:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT | _NOFOLLOW, 0o644)
-        except OSError as err:
-            raise _path_error("cannot lock", what, err) from err
-        if not _flock(fd):
-            holder = _read_fd(fd)
-            os.close(fd)
-            raise OutputError(f"{shown(what)} is in use by another fmuloop command"
-                              f"{_describe(holder)}; wait for it to end or choose another "
-                              "output") from None
-        try:
-            same = os.fstat(fd).st_ino == os.lstat(lock).st_ino
-        except OSError:
-            same = False
-        if not same:                      # removed by its owner meanwhile: take a new one
-            os.close(fd)
-            continue
-        dead = _read_fd(fd)
-        if dead:
-            notes.append(f"{shown(what)}: took over the lock of a fmuloop command that ended "
-                         f"without releasing it{_describe(dead)}")
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json.dumps(info).encode("utf-8"), 0)
-        return fd
-    raise OutputError(f"cannot lock {shown(what)}: its lock keeps changing")
-
-
-def _flock(fd: int, grace: float = 5.0) -> bool:
-    """Take the lock of ``fd``. Held by a process other than the owner the file names, when
-    that owner died on this host (a child it forked, killed with it, still exiting), wait up
-    to ``grace`` s for it to let go."""
-    deadline = time.monotonic() + grace
-    while True:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return True
-        except OSError:
-            holder = _read_fd(fd)
-            if holder.get("host") != socket.gethostname() or _alive(holder.get("pid")) \
-                    or time.monotonic() > deadline:
-                return False
-            time.sleep(0.05)
-
-
-def _alive(pid) -> bool:
-    try:
-        os.kill(int(pid), 0)
-    except (ProcessLookupError, ValueError, TypeError, OverflowError):
-        return False
-    except PermissionError:
-        pass
-    return True
-
-
-def drop_lock(lock: Path, fd: int) -> None:
-    """Remove the lock file, then let go of it (no one takes a removed file)."""
-    try:
-        os.unlink(lock)
-    except OSError:
-        pass
-    os.close(fd)
-
-
-class OutputFile:
-    """One file a command writes (``export -o``, ``fmu build -o X.fmu``, ``graph -o``): a
-    lock next to it (``.NAME.fmuloop.lock``) while it is written, so a second command
-    writing the same file is refused naming the first; its folder is created (one line if it
-    cannot be). The file itself is written atomically by the command (a temporary file, then
-    a replace: a link at its name is replaced, never written through)."""
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
-        self.notes: list[str] = []
-        self._fd: int | None = None
-
-    def __enter__(self) -> "OutputFile":
-        with sigint_deferred():
-            return self._enter()
-
-    def _enter(self) -> "OutputFile":
-        folder = self.path.parent
-        try:
-            if os.path.lexists(self.path) and Path(self.path).is_dir():
-                raise OutputError(f"{shown(self.path)}: is a folder; expected the name of a "
-                                  "file to write")
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            if isinstance(err, OutputError):
-                raise
-            raise _path_error("cannot create the folder of", self.path, err) from err
-        self._lock = folder / f".{self.path.name}.fmuloop.lock"
-        self._fd = take_lock(self._lock, self.path, _owner_info(), self.notes)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self._fd is not None:
-            with sigint_deferred():
-                drop_lock(self._lock, self._fd)
-            self._fd = None
-
-
-def _read_fd(fd: int) -> dict:
-    try:
-        data = os.pread(fd, 4096, 0)
-        info = json.loads(data) if data.strip() else {}
-    except (OSError, ValueError):
-        return {}
-    return info if isinstance(info, dict) else {}
-
-
-def _describe(info: dict) -> str:
-    """``: `fmuloop run ...` (pid 12, host h, started 2026-...)`` of a lock's owner."""
-    if not info:
-        return ""
-    return (f": `{info.get('command', '?')}` (pid {info.get('pid', '?')} on "
-            f"{info.get('host', '?')}, started {info.get('started', '?')})")

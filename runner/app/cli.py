@@ -39,7 +39,8 @@ from pathlib import Path
 
 from fmuloop.errors import FmuloopError, FmuloopWarning, one_line
 from fmuloop.limits import Limits, current, parse_limit, use
-from fmuloop.output_folder import OutputFile, OutputFolder
+from fmuloop.output_folder import OutputFolder
+from fmuloop.output_lock import OutputFile
 from fmuloop.runner.app import batch_cli
 from fmuloop.runner.app.batch_cli import _notes, add_backend_option, overrides_of
 from fmuloop.runner.app.stop_signals import stop_signals
