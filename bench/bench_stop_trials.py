@@ -3,12 +3,13 @@ supervised (issue 25), and check every outcome as tests/fmus/test_lossless.py do
 signals, run.json and metrics.json that end at the same step, status ``interrupted``,
 nothing temporary left.
 
-    python bench/bench_stop_trials.py [--trials 20] [--seed 25] [--span 5]
+    python bench/bench_stop_trials.py [--trials 20] [--seed 25]
 
-The moments are uniform in [0, ``--span``] s after the process starts (startup, compile, the
-time loop, publishing, and after the end); the run takes 60 s of simulated time at 1 ms
-(the native PD robot loop, or the robot FMU, co-simulation, supervised). Prints a count of the
-outcomes (stopped before the output folder existed, interrupted, finished) per case.
+The run takes 60 s of simulated time at 1 ms (the native PD robot loop, or the robot FMU,
+co-simulation, supervised). One run of each, not stopped, measures how long the command
+takes; the moments are then uniform over that time (startup, compile, the time loop,
+publishing) and a tenth more (after the end). Prints a count of the outcomes (stopped before
+the output folder existed, interrupted, finished) per case.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import argparse
 import random
 import sys
 import tempfile
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -35,7 +37,6 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--seed", type=int, default=25)
-    ap.add_argument("--span", type=float, default=5.0)
     a = ap.parse_args(argv)
     from fmuloop.fmus.build import build
     with tempfile.TemporaryDirectory(prefix="bench_stop_") as tmp:
@@ -51,10 +52,16 @@ def main(argv=None) -> None:
         for case, (text, columns) in texts.items():
             f = tmp / f"{case}.yaml"
             f.write_text(text)
+            t0 = time.monotonic()
+            rc, err = stop_at(["run", f, "--out", tmp / f"{case}-whole", "--no-plots",
+                               "--no-progress"], tmp, 1e9)
+            span = 1.1 * (time.monotonic() - t0)
+            assert rc == 0, err
+            print(f"{case}: the command takes {span / 1.1:.2f} s not stopped", flush=True)
             seen = Counter()
             for k in range(a.trials):
                 out = tmp / f"{case}-{k}"
-                delay = rng.uniform(0.0, a.span)
+                delay = rng.uniform(0.0, span)
                 rc, err = stop_at(["run", f, "--out", out, "--no-plots", "--no-progress"], out,
                                   delay)
                 outcome = check_folder(out, rc, err, STOP, "q_final", columns)

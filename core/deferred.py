@@ -1,13 +1,18 @@
 """Holding Ctrl-C and the stop signals back while a write completes.
 
-``sigint_deferred()`` blocks SIGINT (Ctrl-C), SIGTERM (a supervisor, a batch scheduler,
-``timeout``) and SIGHUP (a closed terminal) in the calling thread for the duration of the
-block: a chunk of rows, a manifest, a lock is written whole, and the signal is taken right
-after. ``STOP_SIGNALS`` are those signals.
+``sigint_deferred()`` defers SIGINT (Ctrl-C), SIGTERM (a supervisor, a batch scheduler,
+``timeout``) and SIGHUP (a closed terminal) for the duration of the block: a chunk of rows, a
+manifest, a lock is written whole, and the signal is taken right after. In the main thread
+the handlers themselves are swapped for one that only notes the signal: blocking a signal
+(``pthread_sigmask``) holds it back from the calling thread only, and the kernel may hand it
+to any other thread of the process (numpy's, a library's), whose delivery still makes Python
+run the handler in the main thread. The noted signal is then passed to the handler that was
+installed before, once the block ends. ``STOP_SIGNALS`` are those signals.
 """
 from __future__ import annotations
 
 import signal
+import threading
 from contextlib import contextmanager
 
 __all__ = ["STOP_SIGNALS", "sigint_deferred"]
@@ -16,18 +21,49 @@ __all__ = ["STOP_SIGNALS", "sigint_deferred"]
 STOP_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
                          if hasattr(signal, n))
 
+_depth = 0
+_pending: list = []
+
+
+def _note(signum, frame) -> None:
+    _pending.append((signum, frame))
+
 
 @contextmanager
 def sigint_deferred():
     """Defer SIGINT, SIGTERM and SIGHUP while the block runs, so the bookkeeping of what was
-    written stays consistent; the exception is raised right after. No-op where
-    ``pthread_sigmask`` does not exist."""
+    written stays consistent; the first of them is handled right after (its handler raises
+    ``KeyboardInterrupt``, a ``StopSignal``, ...). Nested blocks defer to the outermost."""
+    global _depth
     mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None:
-        yield
+    old_mask = mask(signal.SIG_BLOCK, STOP_SIGNALS) if mask is not None else None
+    if threading.current_thread() is not threading.main_thread() or _depth:
+        _depth += threading.current_thread() is threading.main_thread()
+        try:
+            yield
+        finally:
+            if threading.current_thread() is threading.main_thread():
+                _depth -= 1
+            if old_mask is not None:
+                mask(signal.SIG_SETMASK, old_mask)
         return
-    old = mask(signal.SIG_BLOCK, STOP_SIGNALS)
+    old = {}
+    for sig in STOP_SIGNALS:
+        handler = signal.getsignal(sig)
+        if callable(handler):
+            old[sig] = signal.signal(sig, _note)
+    _depth = 1
     try:
         yield
     finally:
-        mask(signal.SIG_SETMASK, old)
+        _depth = 0
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if old_mask is not None:
+            mask(signal.SIG_SETMASK, old_mask)       # a blocked signal arrives here (noted)
+        pending = _pending[:1]
+        _pending.clear()
+        for signum, frame in pending:
+            handler = old.get(signum)
+            if callable(handler):
+                handler(signum, frame)
