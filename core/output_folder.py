@@ -139,8 +139,13 @@ class OutputFolder:
 
     # ------------------------------------------------------------------ acquire
     def __enter__(self) -> "OutputFolder":
-        with sigint_deferred():              # the lock and the manifest are written whole
-            self.acquire()
+        try:
+            with sigint_deferred():          # the lock and the manifest are written whole
+                self.acquire()
+        except BaseException:                # a signal taken after acquire: let go again
+            with sigint_deferred():
+                self.release()
+            raise
         return self
 
     def __exit__(self, *exc) -> None:

@@ -125,8 +125,12 @@ class OutputFile:
         self._fd: int | None = None
 
     def __enter__(self) -> "OutputFile":
-        with sigint_deferred():
-            return self._enter()
+        try:
+            with sigint_deferred():
+                return self._enter()
+        except BaseException:                # a signal taken after the lock: let go again
+            self.__exit__()
+            raise
 
     def _enter(self) -> "OutputFile":
         folder = self.path.parent
@@ -146,8 +150,8 @@ class OutputFile:
     def __exit__(self, *exc) -> None:
         if self._fd is not None:
             with sigint_deferred():
-                drop_lock(self._lock, self._fd)
-            self._fd = None
+                fd, self._fd = self._fd, None
+                drop_lock(self._lock, fd)
 
 
 def _read_fd(fd: int) -> dict:

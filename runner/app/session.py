@@ -152,6 +152,8 @@ class RunSession:
             except (OSError, ValueError, KeyError, TypeError):
                 pass
             failure = interrupted(err, t)
+            if not (self.out / "diagram.resolved.yaml").exists():
+                self._write_resolved()
             paths, _, _ = publish_partial(self.out, c.columns)
             wrote(*paths.values(),
                   write_json_atomic(self.out / "metrics.json",
@@ -165,9 +167,10 @@ class RunSession:
         ``heartbeat`` (supervise.py) hears of every flush of the signals and of the published
         files; ``rows`` is the recorder's chunk (``StepRows``, shared with the supervisor)."""
         metrics = Metrics(c.metric_specs)
-        with sigint_deferred():          # a recorder whose files exist is closed in finally
-            rec = self._recorder(c, metrics, heartbeat, rows)
+        rec = None
         try:
+            with sigint_deferred():      # a recorder whose files exist is closed in finally
+                rec = self._recorder(c, metrics, heartbeat, rows)
             master = c.master
             master.on_record = rec.record        # every step's row: the log and the metrics
             master.recorder = rec                # the compiled loop's sink
@@ -201,7 +204,7 @@ class RunSession:
                 wrote(*files)
             return result
         finally:
-            if not rec.closed:
+            if rec is not None and not rec.closed:
                 rec.close(ok=False)
 
     def _interrupted_drawing(self, err: BaseException, t_end: float) -> None:

@@ -10,11 +10,12 @@ under ``nohup``, or a host's own handler, e.g. a Dask worker's) is left alone.
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["StopSignal", "signal_name", "stop_signals"]
+__all__ = ["StopSignal", "put_off", "signal_name", "stop_signals"]
 
 _HANDLED = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
 
@@ -34,8 +35,20 @@ def signal_name(signum: int) -> str:
         return f"signal {signum}"
 
 
+def put_off(signum: int, frame) -> bool:
+    """Inside the import machinery an exception raised by a signal handler can land in one of
+    its callbacks, which Python ignores (printing it), and the stop would be lost: there, send
+    the signal again a moment later, to be taken outside it, and say so (True)."""
+    if frame is not None and frame.f_code.co_filename.startswith("<frozen importlib"):
+        threading.Timer(0.02, os.kill, (os.getpid(), signum)).start()
+        return True
+    return False
+
+
 def _raise(signum, frame):
-    raise StopSignal(signum)
+    """Raise ``StopSignal`` (outside the import machinery: ``put_off``)."""
+    if not put_off(signum, frame):
+        raise StopSignal(signum)
 
 
 @contextmanager

@@ -13,7 +13,7 @@ import tempfile
 
 from fmuloop.errors import FmuloopError
 from fmuloop.runner.app.run_pipe import Heartbeat, packed, send
-from fmuloop.runner.app.stop_signals import StopSignal
+from fmuloop.runner.app.stop_signals import StopSignal, put_off
 
 __all__ = ["Terminated", "child_main"]
 
@@ -31,7 +31,7 @@ def _once(make):
     """A handler raising ``make(signum)`` at the first signal and ignoring later ones (so the
     stop that follows, publishing the results, is not cut short)."""
     def handler(signum, frame):
-        if signum not in _SIGNALLED:
+        if signum not in _SIGNALLED and not put_off(signum, frame):
             _SIGNALLED.add(signum)
             raise make(signum)
     return handler

@@ -42,7 +42,7 @@ def check_folder(out: Path, rc: int, stderr: str, stop_time: float, final: str,
         assert not out.exists() or not any(out.iterdir()), sorted(os.listdir(out))
         return "early"                       # before fmuloop took the signal, or compiling
     assert rc in (0, 130), (rc, stderr)
-    assert set(os.listdir(out)) == RESULTS, sorted(os.listdir(out))
+    assert set(os.listdir(out)) == RESULTS, (sorted(os.listdir(out)), rc, stderr)
     run = json.loads((out / "run.json").read_text())
     _, data, lines = read_rows(out / "signals.csv")
     assert np.all(np.diff(data[:, 0]) > 0)
