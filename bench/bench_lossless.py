@@ -2,8 +2,8 @@
 
     python bench/bench_lossless.py [--base COMMIT] [--repeat 5]
 
-Before (A): the commit ``--base`` (default: the one issue 25's branch started from), unpacked
-with ``git archive`` into a temporary folder and imported from there. After (B): this
+Before (A): the commit ``--base`` (default: the one issue 25's branch started from), exported
+into a temporary folder and imported from there (``compare_checkouts.export`` and ``site``). After (B): this
 checkout. Each side runs in its own long-lived worker process (a package can be imported
 once per process); the script asks them in turns, A then B then B then A ..., for the same
 run, so a slow spell of a loaded machine falls on both.
@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from compare_checkouts import export, site  # noqa: E402  (bench/, next to this script)
 from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this script)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,20 +51,9 @@ def worker() -> None:
 
 
 def unpack(commit: str, where: Path) -> Path:
-    """The package of ``commit`` importable from ``where/pkg`` (its folders mapped as
-    pyproject.toml maps them: core -> fmuloop, blocks -> fmuloop.blocks, ...)."""
-    src = where / "src"
-    src.mkdir(parents=True)
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
-    pkg = where / "pkg" / "fmuloop"
-    pkg.mkdir(parents=True)
-    for f in (src / "core").iterdir():
-        (pkg / f.name).symlink_to(f)
-    for sub in ("blocks", "fmus", "runner"):
-        (pkg / sub).symlink_to(src / sub)
-    return where / "pkg"
+    """A folder from which the package of ``commit`` imports (compare_checkouts.py: the tree
+    exported with ``git archive``, mapped as pyproject.toml maps it)."""
+    return site(export(commit, where / "src"), where / "pkg")
 
 
 class Side:

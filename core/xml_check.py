@@ -42,10 +42,11 @@ class _Stop(Exception):
 
 
 def check_xml(chunks: Iterable[bytes], where: str, *, count_in: str | None = None,
-              limit: int | None = None, what: str = "children", hint: str = "variables"
-              ) -> tuple[bytes, XMLCounts]:
+              limit: int | None = None, what: str = "children", hint: str = "variables",
+              sep: str = ":") -> tuple[bytes, XMLCounts]:
     """The document of ``chunks`` (bytes), checked (module docstring); ``where`` names it in
-    messages. Returns its bytes and the counts."""
+    messages, ``where{sep}{line}`` (``sep=" line "``: ``file line 3``). Returns its bytes and
+    the counts."""
     lim = current()
     max_bytes, max_depth = lim.bytes("xml_mb"), lim.xml_depth
     limit = lim.variables if limit is None and count_in is not None else limit
@@ -90,8 +91,8 @@ def check_xml(chunks: Iterable[bytes], where: str, *, count_in: str | None = Non
             p.Parse(chunk, False)
         p.Parse(b"", True)
     except _Stop as err:
-        raise InputFileError(f"{where}:{p.CurrentLineNumber}", str(err)) from None
+        raise InputFileError(f"{where}{sep}{p.CurrentLineNumber}", str(err)) from None
     except expat.ExpatError as err:
-        raise InputFileError(f"{where}:{err.lineno}", f"is not well-formed XML: "
+        raise InputFileError(f"{where}{sep}{err.lineno}", f"is not well-formed XML: "
                              f"{expat.ErrorString(err.code)} (column {err.offset})") from None
     return bytes(data), counts

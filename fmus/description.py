@@ -20,8 +20,8 @@ from fmuloop.input_files import shown
 from fmuloop.limits import current
 from fmuloop.xml_check import check_xml
 
-__all__ = ["read_description", "kinds_offered", "binary_platforms", "state_order",
-           "variable_unit", "state_names", "settable_before_init", "check_supported"]
+__all__ = ["read_description", "description_problems", "validation_warning", "kinds_offered",
+           "binary_platforms", "state_order", "variable_unit", "state_names", "settable_before_init", "check_supported"]
 
 
 def _builtin_hint(path: Path) -> str:
@@ -43,7 +43,12 @@ def _builtin_hint(path: Path) -> str:
     return f"; it is a bundled FMU: build it with `fmuloop fmu build {name}`{where}"
 
 
-def read_description(path: str | os.PathLike, name: str = "fmu"):
+#: how to run an FMU that fails fmpy's checks anyway, for the refusal's message
+OVERRIDE = ("set `validate: false` on the fmu block (`fmuloop fmu info --no-validate`, "
+            "`fmuloop ssp import --no-validate`) to use it anyway")
+
+
+def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool = True):
     """Read and check an FMU's modelDescription.xml; returns fmpy's ``ModelDescription``.
 
     The archive and the XML are read within the limits (``fmuloop.archives``,
@@ -51,10 +56,78 @@ def read_description(path: str | os.PathLike, name: str = "fmu"):
     size, depth and the number of variables capped) before fmpy parses the checked text.
     Raises ``FMUError`` for a missing file (with the build command for a bundled FMU), a file
     that is not a zip/FMU, a corrupt or oversized model description or an FMI version other
-    than 2.0/3.0."""
-    from fmpy import read_model_description
-
+    than 2.0/3.0.
+    ``validate`` (default): a model description that breaks a rule fmpy checks (its XML schema
+    and ``fmpy.validation``: variabilities, start values, units, ...) is refused with the
+    problems and the override (``OVERRIDE``); ``validate=False`` reads it as fmpy's
+    ``validate=False`` does (``description_problems`` lists what was let through)."""
     p = Path(path)
+    xml = _check_archive(p, name)
+    try:
+        md = _read(xml, validate)
+    except _validation_error() as err:
+        raise FMUError(name, f"{p.name}: modelDescription.xml breaks {len(err.problems)} rule(s) "
+                             f"that fmpy checks: {_joined(err.problems)}; {OVERRIDE}") from err
+    except Exception as err:  # fmpy raises bare Exception / lxml errors
+        raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
+                             f"{' '.join(str(err).split())[:2000]}") from err
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
+                             "FMI 2.0 and 3.0")
+    return md
+
+
+def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str]:
+    """What fmpy's validation finds in an FMU's model description (XML schema, then the rules
+    of ``fmpy.validation``), one line each; ``[]`` if it passes. For the warning of a
+    ``validate: false`` FMU."""
+    p = Path(path)
+    xml = _check_archive(p, name)
+    try:
+        _read(xml, True)
+    except _validation_error() as err:
+        problems = [" ".join(str(e).split()) for e in err.problems]
+    except Exception:  # noqa: BLE001 - unreadable: read_description says why
+        return []
+    else:
+        return []
+    try:   # a schema failure stops fmpy before its rules: collect those too
+        from fmpy.validation import validate_model_description
+        more = validate_model_description(_read(xml, False))
+    except Exception:  # noqa: BLE001
+        more = []
+    return problems + [" ".join(str(e).split()) for e in more if e not in problems]
+
+
+def validation_warning(path, problems: list[str]) -> str:
+    """The one-line warning for an FMU run with ``validate: false`` despite ``problems``."""
+    return (f"{Path(path).name} breaks {len(problems)} rule(s) that fmpy checks, used anyway "
+            f"(validate: false): {_joined(problems)}")
+
+
+def _joined(problems) -> str:
+    return "; ".join(" ".join(str(e).split()).rstrip(".") for e in problems)
+
+
+def _validation_error():
+    from fmpy.model_description import ValidationError
+    return ValidationError
+
+
+def _read(xml: bytes, validate: bool):
+    """fmpy's ``ModelDescription`` of the checked model description ``xml`` (handed to fmpy
+    as an in-memory zip holding it alone)."""
+    from fmpy import read_model_description
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        z.writestr("modelDescription.xml", xml)
+    buf.seek(0)
+    return read_model_description(buf, validate=validate)
+
+
+def _check_archive(p: Path, name: str) -> bytes:
+    """The checked text of the top-level modelDescription.xml of the FMU ``p``, an FMI 2 or 3
+    one (``fmuloop.archives``, ``fmuloop.xml_check``)."""
     try:
         with Archive(p, "an FMU") as zf:
             if not zf.has("modelDescription.xml"):
@@ -74,24 +147,7 @@ def read_description(path: str | os.PathLike, name: str = "fmu"):
             version.startswith("2.") or version.startswith("3.")):
         raise FMUError(name, f"{p.name} is an FMI {version} FMU; fmuloop supports FMI 2.0 "
                              "and 3.0")
-    try:
-        md = read_model_description(_only_description(xml), validate=True)
-    except Exception as err:  # fmpy raises bare Exception / ValidationError / lxml errors
-        raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
-                             f"{' '.join(str(err).split())[:2000]}") from err
-    if md.fmiVersion not in ("2.0", "3.0"):
-        raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
-                             "FMI 2.0 and 3.0")
-    return md
-
-
-def _only_description(xml: bytes) -> io.BytesIO:
-    """An in-memory zip holding only the checked modelDescription.xml, for fmpy's reader."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        z.writestr("modelDescription.xml", xml)
-    buf.seek(0)
-    return buf
+    return xml
 
 
 def check_supported(md, kind: str, path: Path, name: str) -> None:

@@ -2,7 +2,7 @@
 ``fmi3.py``) and kind (``model_exchange.py``, ``co_simulation.py``)::
 
     with open_fmu(path, kind="cs", name="plant") as fmu:      # extract + load + instantiate
-        fmu.initialize({"p1": 3.5}, t0=0.0)
+        fmu.initialize({"p1": 3.5}, t0=0.0)    # setupExperiment, start values, init mode, exit
 
 A free function over the version modules, so that ``adapter.py`` (their base) imports none of
 its subclasses.

@@ -218,21 +218,22 @@ def tune(a) -> int:
                            "cluster's workers run the evaluations")
     tune = load_tune(a.tune)
     overrides = overrides_of(a)
-    base = check_tune(tune, a.diagram, overrides)
+    base, runs = check_tune(tune, a.diagram, overrides)
     out = Path(a.out) if a.out else Path("results") / f"{base.name}-tune"
     with OutputFolder(out, "tune", existing=a.existing, results=TUNE_RESULTS,
                       keep=lambda n: True) as folder:
         _notes(folder)
-        code, files = _tune_into(a, tune, base, overrides, out)
+        code, files = _tune_into(a, tune, base, runs, overrides, out)
         folder.wrote(*files)
         return code
 
 
-def _tune_into(a, tune, base, overrides, out) -> tuple[int, list]:
+def _tune_into(a, tune, base, runs, overrides, out) -> tuple[int, list]:
     from fmuloop.runner.app.tune import fingerprint, run_tune
     from fmuloop.runner.app.tune_output import finish
 
-    print(f"fmuloop: tune: {len(tune.params)} parameter(s), budget {tune.budget}, stages "
+    scen = "" if tune.scenarios is None else f", {len(runs)} scenario(s) per evaluation"
+    print(f"fmuloop: tune: {len(tune.params)} parameter(s), budget {tune.budget}{scen}, stages "
           f"{', '.join(s.method for s in tune.stages)}; backend {backend_line(base)}",
           file=sys.stderr)
 
@@ -245,7 +246,7 @@ def _tune_into(a, tune, base, overrides, out) -> tuple[int, list]:
         print(f"fmuloop: tune: [{rec.number}/{tune.budget}] {ev.method} {vals}: {what}{b}",
               file=sys.stderr)
 
-    ev, restored, interrupted = run_tune(tune, a.diagram, overrides, base.data, out,
+    ev, restored, interrupted = run_tune(tune, a.diagram, overrides, base.data, out, runs=runs,
                                          workers=a.workers, scheduler=a.scheduler,
                                          fresh=a.fresh, report=report, timeout=a.timeout,
                                          retries=a.retries)
@@ -253,7 +254,7 @@ def _tune_into(a, tune, base, overrides, out) -> tuple[int, list]:
         print(f"fmuloop: tune: {restored} evaluation(s) taken from {out / 'history.csv'}",
               file=sys.stderr)
     files, text = finish(tune, a.diagram, base, overrides, out, ev.visited, ev.best,
-                         fingerprint(tune, base.data), interrupted)
+                         fingerprint(tune, base.data, runs), interrupted)
     files = [out / "history.csv", *files]
     print(text)
     print("written: " + ", ".join(str(f) for f in files))
