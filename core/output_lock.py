@@ -113,14 +113,16 @@ def drop_lock(lock: Path, fd: int) -> None:
 
 
 class OutputFile:
-    """One file a command writes (``export -o``, ``fmu build -o X.fmu``, ``graph -o``): a
+    """One file a command writes (``export -o``, ``fmu build -o X.fmu``, ``ssp import -o``): a
     lock next to it (``.NAME.fmuloop.lock``) while it is written, so a second command
     writing the same file is refused naming the first; its folder is created (one line if it
-    cannot be). The file itself is written atomically by the command (a temporary file, then
-    a replace: a link at its name is replaced, never written through)."""
+    cannot be; ``make_folder=False``: a command that makes it itself, ``ssp import``, takes no
+    lock while it does not exist). The file itself is written atomically by the command (a
+    temporary file, then a replace: a link at its name is replaced, never written through)."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, make_folder: bool = True):
         self.path = Path(path)
+        self.make_folder = make_folder
         self.notes: list[str] = []
         self._fd: int | None = None
 
@@ -138,6 +140,8 @@ class OutputFile:
             if os.path.lexists(self.path) and Path(self.path).is_dir():
                 raise OutputError(f"{shown(self.path)}: is a folder; expected the name of a "
                                   "file to write")
+            if not self.make_folder and not folder.is_dir():
+                return self
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             if isinstance(err, OutputError):

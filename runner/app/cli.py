@@ -29,6 +29,7 @@ Exit codes: 0 ok, 1 a user error (one message, no traceback), 2 a usage error (o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import gc
 import json
@@ -313,8 +314,14 @@ def _ssp(a) -> int:
     max_mb = MAX_COPY_MB if a.max_mb is None else a.max_mb
     if not (0 < max_mb < 1e9):
         raise FmuloopError(f"--max-mb must be a positive number of MB below 1e9, got {a.max_mb}")
-    r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
-                      overwrite=a.overwrite, max_mb=max_mb, validate=a.validate)
+    target = Path(a.output)          # a diagram name the importer takes: no second import
+    lock = OutputFile(target, make_folder=False) if target.suffix in (".yaml", ".yml") \
+        and not target.is_dir() else contextlib.nullcontext()
+    with lock as owned:
+        if owned is not None:
+            _notes(owned)
+        r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
+                          overwrite=a.overwrite, max_mb=max_mb, validate=a.validate)
     for note in r.notes:
         print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)
     for f in r.fmus:

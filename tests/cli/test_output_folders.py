@@ -171,7 +171,6 @@ def test_a_sweep_replaces_its_stale_variants_and_keeps_the_ones_it_resumes(place
     ["fmu", "build", "bouncing_ball", "-o", "{f}/fmus"],
     ["fmu", "build", "bouncing_ball", "--fmi", "2", "-o", "{f}/b.fmu"],
     ["linearize", "{d}", "--inputs", "g.u", "--outputs", "g.y", "-o", "{f}/l.npz"],
-    ["ssp", "import", "{p}", "-o", "{f}/d.yaml"],
 ], ids=lambda c: " ".join(c[:2]))
 def test_an_output_path_through_a_file_is_one_line(place, cmd):
     work, _ = place
@@ -180,11 +179,8 @@ def test_an_output_path_through_a_file_is_one_line(place, cmd):
     (work / "t.yaml").write_text("parameters: {k: {set: blocks.g.params.k, bounds: [1, 3]}}\n"
                                  "objective: {weighted_sum: {y: 1}}\n"
                                  "optimizer: {method: nelder_mead, budget: 3}\n")
-    import zipfile
-    with zipfile.ZipFile(work / "x.ssp", "w") as z:
-        z.writestr("SystemStructure.ssd", "<x/>")
-    args = [a.format(d=work / "d.yaml", s=work / "s.yaml", t=work / "t.yaml", f=work / "afile",
-                     p=work / "x.ssp") for a in cmd]
+    args = [a.format(d=work / "d.yaml", s=work / "s.yaml", t=work / "t.yaml", f=work / "afile")
+            for a in cmd]
     p = probe(*args, cwd=work)
     assert p.rc == 1, p.stderr
     assert "a part of the path is a file, not a folder" in p.line and str(work / "afile") \

@@ -89,8 +89,8 @@ def archive(path, ssd, members: dict) -> str:
      "two FMUs of one file name: 'y/lag.fmu' (s.ssp: SystemStructure.ssd line 2) and "
      "'x/lag.fmu' (s.ssp: SystemStructure.ssd line 2) would both be lag.fmu"),
     (["resources/junk.fmu"], {"resources/junk.fmu": b"not a zip"},
-     "component 'a' (source 'resources/junk.fmu'): FMU 'a': junk.fmu is not an FMU (not a "
-     "zip archive)"),
+     "component 'a' (source 'resources/junk.fmu'): FMU 'a': junk.fmu: is not an FMU file "
+     "(not a zip archive)"),
 ])
 def test_sources_are_resolved_inside_the_archive_before_anything_is_written(
         ssp_fmus, ssp_kit, tmp_path, capsys, victim, sources, members, expected):
@@ -117,8 +117,7 @@ def test_names_that_collide_are_refused(ssp_fmus, ssp_kit, tmp_path, capsys, vic
         with pytest.warns(UserWarning, match="Duplicate name"):
             zf.writestr("resources/lag.fmu", lag["resources/lag.fmu"])
     assert refused(tmp_path, capsys, [tmp_path / "dup.ssp", "-o", victim[1] / "d.yaml"],
-                   victim).endswith("dup.ssp: the archive holds two members named "
-                                    "'resources/lag.fmu'; which one is meant is ambiguous")
+                   victim).endswith("dup.ssp: the archive holds 'resources/lag.fmu' twice")
 
 
 def test_no_overwriting_without_the_flag_and_never_through_a_link(ssp_fmus, ssp_kit, tmp_path,
@@ -155,11 +154,11 @@ def test_a_member_over_the_cap_is_refused_and_a_failed_import_leaves_no_folder(
 
 
 @pytest.mark.parametrize("make,expected", [
-    (lambda p: p, "no such SSP or OSP file"),
-    (lambda p: (os.mkfifo(p), p)[1], "is not a regular file (a device, FIFO or socket), "
-     "expected the SSP or OSP file"),
-    (lambda p: "/dev/zero", "is not a regular file (a device, FIFO or socket), expected the "
-     "SSP or OSP file"),
+    (lambda p: p, "no such file"),
+    (lambda p: (os.mkfifo(p), p)[1], "is a named pipe (FIFO), expected an SSP or OSP file (a "
+     "regular file)"),
+    (lambda p: "/dev/zero", "is a character device, expected an SSP or OSP file (a regular "
+     "file)"),
 ])
 def test_sources_that_are_not_regular_files_are_refused_at_once(tmp_path, make, expected):
     """In a subprocess, so a hang or an unbounded read would show as a timeout."""

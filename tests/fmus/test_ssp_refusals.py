@@ -100,14 +100,14 @@ XXE = b"""<?xml version="1.0"?>
 
 
 @pytest.mark.parametrize("data,expected", [
-    (b"<ssd:SystemStructureDescription", "s.ssp: SystemStructure.ssd line 1: not well-formed "
-     "XML: "),
-    (BOMB, "s.ssp: SystemStructure.ssd line 2: has a document type declaration (<!DOCTYPE or "
-     "<!ENTITY), which SSP files do not use and fmuloop does not read (entity expansion)"),
-    (XXE, "s.ssp: SystemStructure.ssd line 2: has a document type declaration (<!DOCTYPE or "
-     "<!ENTITY), which SSP files do not use and fmuloop does not read (entity expansion)"),
-    (b"<a>" * 3000 + b"</a>" * 3000, "s.ssp: SystemStructure.ssd line 1: not well-formed XML: "
-     "Excessive depth in document: 256"),
+    (b"<ssd:SystemStructureDescription", "s.ssp: SystemStructure.ssd line 1: is not "
+     "well-formed XML: "),
+    (BOMB, "s.ssp: SystemStructure.ssd line 2: has a document type declaration (<!DOCTYPE>); "
+     "an FMI or SSP document has none (entities are not expanded)"),
+    (XXE, "s.ssp: SystemStructure.ssd line 2: has a document type declaration (<!DOCTYPE>); "
+     "an FMI or SSP document has none (entities are not expanded)"),
+    (b"<a>" * 3000 + b"</a>" * 3000, "s.ssp: SystemStructure.ssd line 1: nests elements more "
+     "than 100 deep (--limit xml_depth=N raises it)"),
     (b"<a>" + b" " * (9 << 20) + b"</a>", "s.ssp: SystemStructure.ssd: the system structure "
      "description has 9437191 bytes or more, more than the cap of 8388608 bytes (ssp import "
      "--max-mb raises it)"),

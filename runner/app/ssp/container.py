@@ -37,8 +37,11 @@ def _open_regular(path: Path, what: str):
     """A binary file object of the regular file ``path`` (``fmuloop.input_files.open_input``:
     opened without blocking, checked after opening, so a FIFO or a device is refused at
     once)."""
+    what = what.removesuffix(" file")
+    article = "an" if what[:1] in "aeiouAEIOU" or what.startswith(("SSP", "OSP", "FMU")) \
+        else "a"
     try:
-        return open_input(path, f"an {what}" if what[0] in "aeiouAEIOU" else f"a {what}")
+        return open_input(path, f"{article} {what}")
     except InputFileError as err:
         raise SSPError(str(err)) from None
 
