@@ -61,8 +61,9 @@ def test_diagrams_and_fmus_must_be_regular_files(place, kind):
     path, what = special(work, kind)
     refused(probe("validate", path, cwd=work), f"{path}: {what}, expected a diagram file")
     refused(probe("fmu", "info", path, cwd=work), what, "expected an FMU file")
-    refused(probe("ssp", "import", path, "-o", work / "imp" / "d.yaml", cwd=work), what,
-            "expected an SSP file")
+    ssp = ["the folder holds neither SystemStructure.ssd"] if kind == "folder" else \
+        [what, "expected an SSP or OSP file"]            # an unpacked SSP may be a folder
+    refused(probe("ssp", "import", path, "-o", work / "imp" / "d.yaml", cwd=work), *ssp)
     assert not (work / "imp").exists()
     check()
 
