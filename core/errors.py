@@ -142,8 +142,8 @@ class InputFileError(FmuloopError, ValueError):
     malformed. ``where`` names the file (and member, line), ``problem`` says what is wrong;
     the message is ``where: problem``."""
 
-    def __init__(self, where: str, problem: str):
-        self.where, self.problem = str(where), problem
+    def __init__(self, where: str, problem: str, file_level: bool = False):
+        self.where, self.problem, self.file_level = str(where), problem, file_level
         super().__init__(f"{where}: {problem}")
 
 

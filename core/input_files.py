@@ -54,7 +54,7 @@ def _refusal(path, err: OSError, what: str, follow: bool) -> InputFileError:
         text = "a component of the path is not a folder"
     else:
         text = f"cannot be read: {err.strerror or err}"
-    return InputFileError(shown(path), text)
+    return InputFileError(shown(path), text, file_level=True)
 
 
 def open_input(path: str | os.PathLike, what: str = "an input", *,
@@ -70,17 +70,17 @@ def open_input(path: str | os.PathLike, what: str = "an input", *,
         fd = os.open(path, flags)
     except (OSError, ValueError) as err:
         if isinstance(err, ValueError):        # an embedded NUL
-            raise InputFileError(shown(path), f"not a valid path ({err})") from err
+            raise InputFileError(shown(path), f"not a valid path ({err})", True) from err
         raise _refusal(path, err, what, follow) from err
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise InputFileError(shown(path), f"is {file_kind(st.st_mode)}, expected {what} "
-                                 "file (a regular file)")
+                                 "file (a regular file)", True)
         if st.st_size > cap:
             raise InputFileError(shown(path), f"{st.st_size / 1e6:.4g} MB, larger than the "
                                  f"limit of {cap / 1e6:.4g} MB for {what} file "
-                                 f"({limit_hint('file_mb')})")
+                                 f"({limit_hint('file_mb')})", True)
         os.set_blocking(fd, True)
         return os.fdopen(fd, "rb")
     except BaseException:
@@ -100,7 +100,7 @@ def read_input(path: str | os.PathLike, what: str = "an input", *,
             raise _refusal(path, err, what, follow) from err
     if len(data) > cap:
         raise InputFileError(shown(path), f"larger than the limit of {cap / 1e6:.4g} MB for "
-                             f"{what} file")
+                             f"{what} file", True)
     return data
 
 

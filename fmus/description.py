@@ -141,7 +141,8 @@ def _check_archive(p: Path, name: str) -> bytes:
         if err.problem == "no such file":
             raise FMUError(name, f"file {shown(p)!r} does not exist{_builtin_hint(p)}") \
                 from err
-        where = err.where.replace(shown(p), shown(p.name), 1)   # FMU messages name the file
+        where = err.where if err.file_level else \
+            err.where.replace(shown(p), shown(p.name), 1)     # its content: by its name
         raise FMUError(name, f"{where}: {err.problem}") from err
     version = counts.root_attrs.get("fmiVersion", "")
     if counts.root == "fmiModelDescription" and version and not (

@@ -9,6 +9,7 @@ import resource
 import stat
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -36,14 +37,31 @@ class Probe:
         return errs[0]
 
 
+#: run in the probed process: at exit it writes its own peak resident size (``VmHWM``, of the
+#: program after exec: ``ru_maxrss`` would also count the test process it was forked from)
+PEAK = """\
+import atexit, os
+def _peak():
+    with open("/proc/self/status") as f:
+        kb = next(ln.split()[1] for ln in f if ln.startswith("VmHWM"))
+    with open(os.environ["FMULOOP_PROBE_PEAK"], "w") as f:
+        f.write(kb)
+atexit.register(_peak)
+"""
+CLI = PEAK + "import runpy, sys\nsys.argv[0] = 'fmuloop'\n" \
+    "runpy.run_module('fmuloop.runner', run_name='__main__')\n"
+
+
 def probe(*args, cwd=None, timeout: float = 120, as_mb: int = AS_LIMIT_MB,
           env: dict | None = None, code: str | None = None) -> Probe:
     """``fmuloop ARGS`` in a fresh process (``python -m fmuloop.runner``; with ``code``:
     ``python -c CODE ARGS``), its address space limited to ``as_mb``; killed after
     ``timeout`` s."""
     limit = as_mb * 1024 * 1024
-    cmd = [sys.executable, "-c", code] if code is not None else \
-        [sys.executable, "-m", "fmuloop.runner"]
+    cmd = [sys.executable, "-c", PEAK + code if code is not None else CLI]
+    fd, peak_file = tempfile.mkstemp(prefix="probe-peak-")
+    os.close(fd)
+    env = {**(env or {}), "FMULOOP_PROBE_PEAK": peak_file}
 
     def preexec():
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -68,8 +86,14 @@ def probe(*args, cwd=None, timeout: float = 120, as_mb: int = AS_LIMIT_MB,
         r.join()
     seconds = time.monotonic() - t0
     assert seconds < timeout, f"killed after {timeout} s"
+    try:
+        peak = int(Path(peak_file).read_text()) / 1024
+    except ValueError:                       # killed before its exit: the upper bound
+        peak = usage.ru_maxrss / 1024
+    finally:
+        os.unlink(peak_file)
     return Probe(p.returncode, out["out"].decode(errors="replace"),
-                 out["err"].decode(errors="replace"), seconds, usage.ru_maxrss / 1024)
+                 out["err"].decode(errors="replace"), seconds, peak)
 
 
 def tree_digest(root: Path) -> str:
