@@ -62,9 +62,9 @@ def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool 
     problems and the override (``OVERRIDE``); ``validate=False`` reads it as fmpy's
     ``validate=False`` does (``description_problems`` lists what was let through)."""
     p = Path(path)
-    xml = _check_archive(p, name)
+    docs = _check_archive(p, name)
     try:
-        md = _read(xml, validate)
+        md = _read(docs, validate)
     except _validation_error() as err:
         raise FMUError(name, f"{p.name}: modelDescription.xml breaks {len(err.problems)} rule(s) "
                              f"that fmpy checks: {_joined(err.problems)}; {OVERRIDE}") from err
@@ -82,9 +82,9 @@ def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str
     of ``fmpy.validation``), one line each; ``[]`` if it passes. For the warning of a
     ``validate: false`` FMU."""
     p = Path(path)
-    xml = _check_archive(p, name)
+    docs = _check_archive(p, name)
     try:
-        _read(xml, True)
+        _read(docs, True)
     except _validation_error() as err:
         problems = [" ".join(str(e).split()) for e in err.problems]
     except Exception:  # noqa: BLE001 - unreadable: read_description says why
@@ -93,7 +93,7 @@ def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str
         return []
     try:   # a schema failure stops fmpy before its rules: collect those too
         from fmpy.validation import validate_model_description
-        more = validate_model_description(_read(xml, False))
+        more = validate_model_description(_read(docs, False))
     except Exception:  # noqa: BLE001
         more = []
     return problems + [" ".join(str(e).split()) for e in more if e not in problems]
@@ -114,29 +114,39 @@ def _validation_error():
     return ValidationError
 
 
-def _read(xml: bytes, validate: bool):
-    """fmpy's ``ModelDescription`` of the checked model description ``xml`` (handed to fmpy
-    as an in-memory zip holding it alone)."""
+#: the documents of an FMU that fmpy's reader reads (FMI 3 keeps its build description apart)
+DOCUMENTS = ("modelDescription.xml", "sources/buildDescription.xml")
+
+
+def _read(docs: dict[str, bytes], validate: bool):
+    """fmpy's ``ModelDescription`` of the checked documents ``docs`` (handed to fmpy as an
+    in-memory zip holding them alone)."""
     from fmpy import read_model_description
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
-        z.writestr("modelDescription.xml", xml)
+        for name, data in docs.items():
+            z.writestr(name, data)
     buf.seek(0)
     return read_model_description(buf, validate=validate)
 
 
-def _check_archive(p: Path, name: str) -> bytes:
-    """The checked text of the top-level modelDescription.xml of the FMU ``p``, an FMI 2 or 3
-    one (``fmuloop.archives``, ``fmuloop.xml_check``)."""
+def _check_archive(p: Path, name: str) -> dict[str, bytes]:
+    """The checked text of the FMU ``p``'s top-level modelDescription.xml (an FMI 2 or 3
+    one) and of its sources/buildDescription.xml if it has one (``fmuloop.archives``,
+    ``fmuloop.xml_check``)."""
+    docs = {}
     try:
         with Archive(p, "an FMU") as zf:
             if not zf.has("modelDescription.xml"):
                 raise FMUError(name, f"{p.name} is not an FMU: the zip has no "
                                      "modelDescription.xml at its top level")
-            xml, counts = check_xml(zf.chunks("modelDescription.xml", current().bytes("xml_mb"),
-                                              "xml_mb"),
-                                    f"{p.name}: modelDescription.xml", count_in="ModelVariables",
-                                    what="model variables")
+            for doc in DOCUMENTS:
+                if zf.has(doc):
+                    docs[doc], counts = check_xml(
+                        zf.chunks(doc, current().bytes("xml_mb"), "xml_mb"), f"{p.name}: {doc}",
+                        count_in="ModelVariables", what="model variables")
+                    if doc == DOCUMENTS[0]:
+                        root, version = counts.root, counts.root_attrs.get("fmiVersion", "")
     except InputFileError as err:
         if err.problem == "no such file":
             raise FMUError(name, f"file {shown(p)!r} does not exist{_builtin_hint(p)}") \
@@ -144,12 +154,11 @@ def _check_archive(p: Path, name: str) -> bytes:
         where = err.where if err.file_level else \
             err.where.replace(shown(p), shown(p.name), 1)     # its content: by its name
         raise FMUError(name, f"{where}: {err.problem}") from err
-    version = counts.root_attrs.get("fmiVersion", "")
-    if counts.root == "fmiModelDescription" and version and not (
+    if root == "fmiModelDescription" and version and not (
             version.startswith("2.") or version.startswith("3.")):
         raise FMUError(name, f"{p.name} is an FMI {version} FMU; fmuloop supports FMI 2.0 "
                              "and 3.0")
-    return xml
+    return docs
 
 
 def check_supported(md, kind: str, path: Path, name: str) -> None:
