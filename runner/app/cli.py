@@ -35,7 +35,6 @@ import gc
 import json
 import os
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -178,14 +177,15 @@ def _run(a) -> int:
 
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name
-    started = time.time()
+    from fmuloop.runner.app.results_cli import run_info_stamp
+    before = run_info_stamp(out)
     try:
         res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
                     timeout=a.timeout, existing=a.existing)
     except (FmuloopError, KeyboardInterrupt):
         if a.report:
             from fmuloop.runner.app.results_cli import report_after_run
-            report_after_run(out, since=started)
+            report_after_run(out, before, failed=True)
         raise
     b = res.backend
     how = "" if b.get("backend") != "compiled" else \
@@ -228,6 +228,8 @@ def _validate(a) -> int:
     print(f"{d.file}: ok ({s['blocks']} blocks, {s['connections']} connections, "
           f"{s['states']} continuous states, {s['signals']} signal elements)")
     print(f"evaluation order: {s['order']}")
+    for line in s["loops"]:
+        print(line)
     print(f"backend: {backend_line(c.plan, d.spec.simulation)}")
     for note in c.notes:
         print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)

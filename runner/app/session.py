@@ -177,6 +177,7 @@ class RunSession:
             failure, wall = self._integrate(c)
             if getattr(master, "fallback", None):
                 self.notes.append(f"backend compiled: {master.fallback}; ran interpreted")
+            self.notes += getattr(master, "notes", list)()
             with sigint_deferred():
                 failure, files = self._publish(rec, metrics, master, failure, wall)
                 wrote(*files)
@@ -192,6 +193,7 @@ class RunSession:
                                terminated=_termination(master),
                                backend=_backend_info(master),
                                profile=getattr(master, "profile", None),
+                               solve=master.solve_info(),
                                columns=list(c.columns), plots=self._figure_plots(c))
             try:
                 if result.profile is not None and self.out is not None:
@@ -330,7 +332,8 @@ class RunSession:
                 more = {"message": str(failure), "metrics_partial": True,
                         "metrics_up_to_t": t_end}
             files.append(self.write_run_info(status, t_end, steps, wall, master.events,
-                                             backend=_backend_info(master), **more))
+                                             backend=_backend_info(master),
+                                             **master.solve_info(), **more))
         except OSError as err:
             if failure is not None:         # report the first problem, the run's own
                 return failure, files

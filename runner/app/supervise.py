@@ -282,7 +282,7 @@ class Supervisor:
                          d["wall"], d["steps"], d["t_end"], d["events"], self.s.notes,
                          terminated=d["terminated"], backend=d["backend"],
                          profile=d["profile"], columns=list(self.c.columns),
-                         plots=d["plots"])
+                         plots=d["plots"], solve=d["solve"])
 
     def _reraise(self):
         blob, name, text, tb = self.failed

@@ -95,7 +95,7 @@ def child_main(session, c, rows, w: int, fw: int, tmp: str, parent: int) -> None
                                "events": res.events, "notes": res.notes,
                                "terminated": res.terminated, "data": data,
                                "backend": res.backend, "profile": res.profile,
-                               "plots": res.plots}))
+                               "plots": res.plots, "solve": res.solve}))
             code = 0
         except BaseException as err:  # noqa: BLE001 -- reported to the parent
             send(w, ("failed", packed(err)))

@@ -10,8 +10,10 @@ Semantics (like Simulink/Scicos):
   ``n % m == 0`` included, others held), the signals are recorded, blocks keeping an input
   history ``accept`` the grid point (delay lines), then the hitting sampled blocks (and
   co-simulation FMUs) ``update``;
+* wherever outputs are evaluated, an algebraic loop is solved in place of its visits
+  (``loop_passes.py``, ``loop_solver.py``), so every pass and stage sees a consistent loop;
 * time events, state events (sign changes of event indicators, located by bisection on the
-  step) and step events of model-exchange FMUs are handled inside the step;
+  step) and step events of model-exchange FMUs are handled inside the step (``events.py``);
 * after every step one finiteness check of states and signals; a NaN/Inf stops the run with a
   ``NonFiniteError`` naming the block, the state or port and the time; what was recorded is kept;
 * an exception raised inside a block method becomes a ``BlockError`` naming the block, the
@@ -40,9 +42,11 @@ from fmuloop.errors import FmuloopError, NonFiniteError, SolverError, Terminatio
 from fmuloop.runner.engine.failures import block_failure, solver_failure
 from fmuloop.runner.engine.graph import Plan
 from fmuloop.runner.engine.grid import whole_steps
+from fmuloop.runner.engine.loop_passes import LoopSolvers
 from fmuloop.runner.engine.progress import Progress  # noqa: F401 (re-exported)
 from fmuloop.runner.engine.solvers.registry import make_solver
 from fmuloop.runner.engine import step
+from fmuloop.runner.engine.events import EventHandling
 from fmuloop.runner.engine.stepping import Stepping
 
 _MAX_PATTERN = 20000
@@ -96,7 +100,7 @@ def _no_record(n: int, t: float) -> None:
     """The default ``on_record``: nothing is recorded."""
 
 
-class Master(Stepping):
+class Master(Stepping, EventHandling):
     """Runs ``plan`` from ``t0`` to ``t1`` with step ``h``; calls ``on_record(n, t)`` at every
     grid point after the outputs are valid. The stepping API (``begin``, ``advance``,
     ``evaluate``) and the end of a run a block asks for (``_end_at``) are in ``stepping.py``;
@@ -112,7 +116,8 @@ class Master(Stepping):
     def __init__(self, plan: Plan, *, t0: float, t1: float, h: float, solver: str, seed: int,
                  on_record: Callable[[int, float], None] | None = None,
                  solver_options: dict | None = None,
-                 progress: Callable[[float], None] | None = None):
+                 progress: Callable[[float], None] | None = None,
+                 algebraic_loops: dict | None = None):
         self.plan, self.t0, self.t1, self.h = plan, float(t0), float(t1), float(h)
         N = whole_steps(self.t1 - self.t0, self.h)
         if N is None:
@@ -140,6 +145,8 @@ class Master(Stepping):
         self.events: list[tuple[float, str]] = []
         #: the request that ended the run early, if a block made one
         self.terminated: TerminationRequested | None = None
+        #: the solvers of the plan's algebraic loops (settings: tolerance, max_iterations)
+        self.loops = LoopSolvers(plan, **(algebraic_loops or {}))
 
     # ------------------------------------------------------------------ passes
     def _calls(self, slot, method: str, *views) -> tuple[tuple, ...]:
@@ -152,14 +159,16 @@ class Master(Stepping):
         sampled = step.sampled_slots(plan)
         calls = self._calls
         out = {id(s): calls(s, "output", s.x, s.u, s.y) for s in self._visits}
-        self._cont_out = tuple(c for s in step.stage_visits(plan) for c in out[id(s)])
+        outputs = self.loops.output_calls          # the visits kept, each loop one solve
+        stage = {id(s) for s in step.stage_visits(plan)}
+        self._cont_out = outputs(self._visits, out, lambda s: id(s) in stage, straight_line)
         self._derivs = tuple(c for s in step.derivative_slots(plan)
                              for c in calls(s, "derivative", s.x, s.u, s.dx))
         passes, updates = [], []
         for k in range(self._L):
             hit = {id(s) for s in sampled if k % s.period_steps == 0}
-            passes.append(tuple(c for s in self._visits if not s.sampled or id(s) in hit
-                                for c in out[id(s)]))
+            passes.append(outputs(self._visits, out, lambda s: not s.sampled or id(s) in hit,
+                                  straight_line))
             updates.append(tuple(c for s in sampled if id(s) in hit
                                  for c in calls(s, "update", s.x, s.u)))
         self._passes, self._updates = tuple(passes), tuple(updates)
@@ -211,6 +220,11 @@ class Master(Stepping):
         self._build_passes()
         self.solver = make_solver(self._solver_name, plan.X, plan.DX, self._eval_derivs,
                                   self._eval_stage, **self._solver_options)
+
+    def solve_info(self) -> dict:
+        """What the run's algebraic loops (and, for iterative coupling, communication steps)
+        cost, for run.json; empty for a diagram with neither."""
+        return {"algebraic_loops": self.loops.report()} if self.plan.loops else {}
 
     def stop(self) -> None:
         """Stop every block of the plan (see ``stop_blocks``)."""
@@ -280,92 +294,20 @@ class Master(Stepping):
         if not hooked:
             return
         last = {id(s.blk): i for i, s in enumerate(visits)}
-        for i, s in enumerate(visits):
-            if id(s.blk) in hooked and last[id(s.blk)] == i:
-                s.blk.initialize(t0, s.x, s.u)
-            for f, *args in self._calls(s, "output", s.x, s.u, s.y):
-                f(t0, *args)
+        calls = {id(s): self._calls(s, "output", s.x, s.u, s.y) for s in visits}
+        for first, stop, span in self.loops.spans(visits, calls, straight_line):
+            for i in range(first, stop):            # hooks right before the last visit
+                s = visits[i]
+                if id(s.blk) in hooked and last[id(s.blk)] < stop and \
+                        (last[id(s.blk)] == i or span is not None):
+                    s.blk.initialize(t0, s.x, s.u)
+                    hooked.discard(id(s.blk))
+                if span is None:
+                    for f, *args in calls[id(s)]:
+                        f(t0, *args)
+            if span is not None:                    # an algebraic loop: solved
+                span(t0)
         run(t0)
-
-    # ------------------------------------------------------------------ events
-    def _update_indicators(self, t: float) -> None:
-        for s in self._zero_cross:
-            s.blk.event_indicators(t, s.x, s.u, s.z)
-
-    def _indicators_now(self, t: float) -> list[np.ndarray]:
-        self._eval_outputs(t)
-        out = []
-        for s in self._zero_cross:
-            z = np.empty_like(s.z)
-            s.blk.event_indicators(t, s.x, s.u, z)
-            out.append(z)
-        return out
-
-    def _crossed(self, znew: list[np.ndarray]) -> bool:
-        for s, z in zip(self._zero_cross, znew):
-            z0 = s.z
-            if np.any((z0 * z < 0) | ((z0 != 0) & (z == 0))):
-                return True
-        return False
-
-    def _handle_event(self, t: float, kind: str) -> None:
-        self.events.append((t, kind))
-        self._eval_outputs(t)
-        for s in self._events:
-            s.blk.handle_event(t, s.x, s.u)
-        self.solver.made_jump()
-        self._eval_outputs(t)
-        self._update_indicators(t)
-
-    def _advance_with_events(self, t: float, h: float) -> None:
-        """Advance from t to t + h, stopping at time, state and step events on the way."""
-        X, xs, solver = self.plan.X, self._x_save, self.solver
-        t_end = t + h
-        eps = 1e-12 * max(1.0, abs(t_end))
-        valid = True
-        while t < t_end - eps:
-            te = min(s.blk.next_event_time() for s in self._events)
-            timed = te < t_end + eps        # an event at t_end is handled before its pass
-            t_to = min(te, t_end) if timed else t_end
-            if t_to <= t + eps and timed:
-                self._handle_event(t, "time")
-                valid = True
-                continue
-            xs[:] = X
-            solver.step(t, t_to - t, valid)
-            znew = self._indicators_now(t_to) if self._zero_cross else []
-            if znew and self._crossed(znew):
-                lo, hi = t, t_to
-                for _ in range(200):
-                    if hi - lo <= 1e-12 * max(1.0, abs(hi)):
-                        break
-                    mid = 0.5 * (lo + hi)
-                    X[:] = xs
-                    solver.made_jump()
-                    solver.step(t, mid - t, False)
-                    if self._crossed(self._indicators_now(mid)):
-                        hi = mid
-                    else:
-                        lo = mid
-                X[:] = xs
-                solver.made_jump()
-                solver.step(t, hi - t, False)
-                t = hi
-                self._handle_event(t, "state")
-            else:
-                t = t_to
-                if timed:
-                    self._handle_event(t, "time")
-                else:
-                    self._eval_outputs(t)
-                    self._update_indicators(t)
-            need = False
-            for s in self._events:
-                need |= bool(s.blk.step_completed(t, s.x, s.u))
-            if need:
-                self._handle_event(t, "step")
-            valid = False
-        # leave the outputs to the next grid pass
 
     # ------------------------------------------------------------------ failures
     def _raise_nonfinite(self, t: float) -> None:
