@@ -215,3 +215,24 @@ def test_a_link_entry_is_refused(built_fmus, place):
     bad = with_extra(built_fmus["two_link_robot"], place / "link.fmu", {"resources/link": info})
     refused(probe("validate", robot(built_fmus, place, bad), cwd=place),
             "member 'resources/link' is a symbolic link entry")
+
+
+def test_an_ssp_document_is_held_to_the_xml_limit(place):
+    """ssp import reads its documents under the shared ``xml_mb`` limit (one cap, raised by
+    ``--limit``), whole or streamed, from an archive or a folder."""
+    ssd = ('<?xml version="1.0" encoding="UTF-8"?>\n<!--' + "x" * 20_000 + '-->\n'
+           '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/'
+           'SystemStructureDescription" version="1.0" name="s"/>\n')
+    ssp = zip_with(place / "big.ssp", {"SystemStructure.ssd": ssd})
+    refused(probe("ssp", "import", ssp, "-o", place / "imp" / "d.yaml", "--limit",
+                  "xml_mb=0.01", cwd=place),
+            "big.ssp: SystemStructure.ssd: the system structure description has 20",
+            "more than the cap of 10000 bytes (--limit xml_mb=N raises it)")
+    folder = place / "unpacked"
+    folder.mkdir()
+    (folder / "SystemStructure.ssd").write_text(ssd)
+    refused(probe("ssp", "import", folder, "-o", place / "imp2" / "d.yaml", "--limit",
+                  "xml_mb=0.01", cwd=place),
+            "more than the cap of 10000 bytes (--limit xml_mb=N raises it)")
+    p = probe("ssp", "import", ssp, "-o", place / "imp3" / "d.yaml", cwd=place)
+    assert "cap of" not in p.stderr and "Traceback" not in p.stderr, p.stderr

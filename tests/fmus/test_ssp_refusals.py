@@ -108,9 +108,6 @@ XXE = b"""<?xml version="1.0"?>
      "an FMI or SSP document has none (entities are not expanded)"),
     (b"<a>" * 3000 + b"</a>" * 3000, "s.ssp: SystemStructure.ssd line 1: nests elements more "
      "than 100 deep (--limit xml_depth=N raises it)"),
-    (b"<a>" + b" " * (9 << 20) + b"</a>", "s.ssp: SystemStructure.ssd: the system structure "
-     "description has 9437191 bytes or more, more than the cap of 8388608 bytes (ssp import "
-     "--max-mb raises it)"),
     (b'<x version="1.0"/>', "s.ssp: SystemStructure.ssd line 1 <x>: is not an SSP system "
      "structure description (expected ssd:SystemStructureDescription in the namespace "
      "http://ssp-standard.org/SSP1/SystemStructureDescription)"),
@@ -120,6 +117,16 @@ def test_unsafe_or_broken_xml_is_one_line(tmp_path, capsys, data, expected):
     with zipfile.ZipFile(ssp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", data)
     assert refused(ssp, tmp_path, capsys).startswith(expected)     # libxml2's own words vary
+
+
+def test_an_oversized_document_is_held_to_the_xml_limit(tmp_path, capsys):
+    """The documents of an SSP are capped by the shared ``xml_mb`` limit (fmuloop.limits)."""
+    ssp = tmp_path / "s.ssp"
+    with zipfile.ZipFile(ssp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", b"<a>" + b" " * (2 << 20) + b"</a>")
+    assert refused(ssp, tmp_path, capsys, "--limit", "xml_mb=2") == (
+        "s.ssp: SystemStructure.ssd: the system structure description has 2097159 bytes or "
+        "more, more than the cap of 2000000 bytes (--limit xml_mb=N raises it)")
 
 
 def test_what_run_refuses_the_import_refuses_with_runs_message(ssp_fmus, ssp_kit, tmp_path,

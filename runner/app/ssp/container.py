@@ -18,8 +18,9 @@ from pathlib import Path, PurePosixPath
 from fmuloop.archives import Archive as ZipArchive
 from fmuloop.errors import InputFileError
 from fmuloop.input_files import open_input
+from fmuloop.limits import current, limit_hint
 
-from .xmlsafe import MAX_XML_BYTES, SSPError
+from .xmlsafe import SSPError
 
 #: default cap on one file copied out (an FMU), in MB; ``ssp import --max-mb`` changes it
 MAX_COPY_MB = 2048
@@ -46,9 +47,17 @@ def _open_regular(path: Path, what: str):
         raise SSPError(str(err)) from None
 
 
-def _too_big(name: str, size: int, cap: int, what: str) -> SSPError:
+def _too_big(name: str, size: int, cap: int, what: str,
+             hint: str = "ssp import --max-mb raises it") -> SSPError:
     return SSPError(f"{name}: the {what} has {size} bytes or more, more than the cap of "
-                    f"{cap} bytes (ssp import --max-mb raises it)")
+                    f"{cap} bytes ({hint})")
+
+
+def _read_cap(cap: int | None) -> tuple[int, str]:
+    """The cap of a document read whole (default: the ``xml_mb`` limit) and how to raise it."""
+    if cap is None:
+        return current().bytes("xml_mb"), limit_hint("xml_mb")
+    return cap, "ssp import --max-mb raises it"
 
 
 class Container:
@@ -59,7 +68,7 @@ class Container:
     def resolve(self, base: str, ref: str, what: str) -> str:
         raise NotImplementedError
 
-    def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
+    def read(self, name: str, what: str, cap: int | None = None) -> bytes:
         raise NotImplementedError
 
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:
@@ -122,17 +131,18 @@ class Archive(Container):
             raise SSPError(f"{what}: {ref!r} {bad}")
         return name
 
-    def _chunks(self, name: str, cap: int, what: str):
+    def _chunks(self, name: str, cap: int, what: str, hint: str | None = None):
         where = f"{self.label}: {name}"
         if self._arc.size(name) > cap:
-            raise _too_big(where, self._arc.size(name), cap, what)
+            raise _too_big(where, self._arc.size(name), cap, what, *([hint] if hint else []))
         try:
             yield from self._arc.chunks(name, cap)
         except InputFileError as err:
             raise SSPError(str(err)) from None
 
-    def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
-        return b"".join(self._chunks(name, cap, what))
+    def read(self, name: str, what: str, cap: int | None = None) -> bytes:
+        cap, hint = _read_cap(cap)
+        return b"".join(self._chunks(name, cap, what, hint))
 
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:
         n = 0
@@ -163,15 +173,15 @@ class Folder(Container):
             raise SSPError(f"{what}: {ref!r} is not a file (looked for {path})")
         return name
 
-    def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
-        path = self.root / name
+    def read(self, name: str, what: str, cap: int | None = None) -> bytes:
+        path, (cap, hint) = self.root / name, _read_cap(cap)
         try:
             with _open_regular(path, what) as f:
                 data = f.read(cap + 1)
         except OSError as err:
             raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
         if len(data) > cap:
-            raise _too_big(str(path), len(data), cap, what)
+            raise _too_big(str(path), len(data), cap, what, hint)
         return data
 
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:

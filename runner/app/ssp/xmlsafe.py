@@ -1,7 +1,7 @@
 """XML of SSP and OSP files read within limits, every problem one line naming the element.
 
-``parse_xml`` parses a document of at most :data:`MAX_XML_BYTES` with lxml's safe settings,
-after ``fmuloop.xml_check`` checked it: no DTD (a document type declaration, the door to
+``parse_xml`` parses a document with lxml's safe settings, after ``fmuloop.xml_check``
+checked it: at most the ``xml_mb`` limit (``fmuloop.limits``, ``--limit xml_mb=N``), no DTD (a document type declaration, the door to
 entity expansion ("billion laughs") and external entities (XXE), is refused before parsing),
 nesting within ``xml_depth``; then no entity resolution, no network, libxml2's own limits. Its errors, and every later complaint
 about an element (``Doc.error``), are an ``SSPError`` saying the file, the line and the element,
@@ -14,9 +14,6 @@ from dataclasses import dataclass
 
 from fmuloop.errors import FmuloopError, InputFileError
 from fmuloop.xml_check import check_xml
-
-#: bytes of one XML document (an SSD, .ssv, .ssm or OSP file; real ones are below 1 MB)
-MAX_XML_BYTES = 8 * 1024 * 1024
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -100,10 +97,7 @@ def parse_xml(data: bytes, file: str) -> Doc:
     """Parse ``data`` (the bytes of ``file``) safely; see the module docstring."""
     from lxml import etree
 
-    if len(data) > MAX_XML_BYTES:
-        raise SSPError(f"{file}: {len(data)} bytes, more than the {MAX_XML_BYTES} an XML "
-                       "document of an SSP may have")
-    try:          # no DTD or entity, within the depth and size limits (fmuloop.xml_check)
+    try:          # no DTD or entity, within the size and depth limits (fmuloop.xml_check)
         check_xml([data], file, sep=" line ")
     except InputFileError as err:
         raise SSPError(str(err)) from None
