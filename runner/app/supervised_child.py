@@ -37,12 +37,13 @@ def _once(make):
     return handler
 
 
-def _die_with_parent(parent: int) -> None:
-    """Linux: SIGKILL this process when its parent dies (no orphaned, hung runs)."""
+def die_with_parent(parent: int, sig: int = signal.SIGKILL) -> None:
+    """Linux: ``sig`` to this process when its parent ``parent`` dies (no orphaned, hung
+    runs); gone at once if the parent died already."""
     if sys.platform.startswith("linux"):
         try:
             import ctypes
-            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(sig))  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):
             pass
     if os.getppid() != parent:
@@ -75,7 +76,7 @@ def child_main(session, c, rows, w: int, fw: int, tmp: str, parent: int) -> None
     faulthandler into ``fw``; never returns."""
     code = 1
     try:
-        _die_with_parent(parent)
+        die_with_parent(parent)
         _exit_as_asked()
         signal.signal(signal.SIGINT, _once(lambda sig: KeyboardInterrupt()))
         signal.signal(signal.SIGTERM, _once(lambda sig: Terminated(

@@ -39,6 +39,7 @@ DASK_HINT = ("--scheduler needs Dask's distributed package; install it with: "
 # --------------------------------------------------------------------------- workers
 _RUNNING = False           # a worker is inside run_variant
 _STOP = False              # a worker was asked to stop (Ctrl-C)
+_PARENT: int | None = None  # a local worker's parent (the sweep or tune)
 
 
 def _on_sigint(signum, frame):
@@ -51,12 +52,18 @@ def _on_sigint(signum, frame):
         raise KeyboardInterrupt
 
 
-def _worker_init(stop_event) -> None:
+def _worker_init(stop_event, parent: int) -> None:
     """Initializer of the local pool: SIGINT and SIGHUP (a closed terminal reaches the whole
     process group) via ``_on_sigint``; SIGTERM ends the worker (the pool's own way of ending
-    workers; a stop signal to the sweep reaches them from the parent, as Ctrl-C); a thread
+    workers; a stop signal to the sweep reaches them from the parent, as Ctrl-C), and so does
+    the death of the parent (killed: SIGKILL leaves it no time to stop them); a thread
     turns the parent's stop event into a SIGINT (the parent may get Ctrl-C alone, e.g. from
     ``kill -INT``)."""
+    from fmuloop.runner.app.supervised_child import die_with_parent
+
+    global _PARENT
+    _PARENT = parent
+    die_with_parent(parent, signal.SIGTERM)
     signal.signal(signal.SIGINT, _on_sigint)
     if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
         signal.signal(signal.SIGHUP, _on_sigint)
@@ -89,6 +96,22 @@ def run_variant(diagram: str, overrides: list[str], out_dir: str | None, plots: 
     if limits is not None:
         with use(limits):
             return run_variant(diagram, overrides, out_dir, plots, timeout, attempts)
+    try:
+        return _run_counted(diagram, overrides, out_dir, plots, timeout, attempts)
+    finally:
+        _leave_if_orphaned()
+
+
+def _leave_if_orphaned() -> None:
+    """A local worker whose parent was killed while it ran a variant (its SIGTERM stopped the
+    run, which published its files): nothing takes the outcome and the pool's queue would
+    keep the worker waiting forever, so it exits."""
+    if _PARENT is not None and os.getppid() != _PARENT:
+        os._exit(1)
+
+
+def _run_counted(diagram, overrides, out_dir, plots, timeout, attempts) -> dict:
+    """``run_variant`` within its limits: the start counted, the run and its outcome."""
     if _STOP:
         return _outcome("cancelled", "not started (Ctrl-C)")
     retried = 0
@@ -193,7 +216,7 @@ class LocalPool:
 
     def _executor(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=self.ctx,
-                                   initializer=_worker_init, initargs=(self.stop,))
+                                   initializer=_worker_init, initargs=(self.stop, os.getpid()))
 
     def __enter__(self) -> "LocalPool":
         return self
