@@ -1,6 +1,6 @@
 """Benchmark: the cost per step of lossless results (issue 25) against the code before them.
 
-    python bench/bench_lossless.py [--base COMMIT] [--repeat 5]
+    python bench/bench_lossless.py [--base COMMIT] [--repeat 5] [--only pd_robot/compiled]
 
 Before (A): the commit ``--base`` (default: the one issue 25's branch started from), exported
 into a temporary folder and imported from there (``compare_checkouts.export`` and ``site``). After (B): this
@@ -83,6 +83,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--base", default=BASE)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--only", default=None, metavar="DIAGRAM/BACKEND",
+                    help="one case, e.g. pd_robot/compiled")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
@@ -97,6 +99,8 @@ def main(argv=None) -> None:
             print(f"{'diagram':14s} {'backend':11s} {'mode':11s} {'A us/step':>10s} "
                   f"{'B us/step':>10s} {'B/A':>6s}")
             for diagram, backend, stop in CASES:
+                if a.only is not None and a.only != f"{diagram}/{backend}":
+                    continue
                 for supervise in (True, False):
                     q = {"diagram": str(ROOT / "diagrams" / f"{diagram}.yaml"), "stop": stop,
                          "backend": backend, "supervise": supervise}

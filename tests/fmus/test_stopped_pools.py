@@ -95,11 +95,17 @@ def stop_when_busy(cmd: list[str], expect: int, sig: int, cwd: Path):
     return p.returncode, err, seen, left
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
-def test_a_stopped_sweep_leaves_no_process(built_fmus, tmp_path, sig):
+def long_robot(built_fmus, tmp_path: Path) -> Path:
+    """A diagram of the robot FMU (co-simulation, supervised) that runs for minutes."""
     d = tmp_path / "d.yaml"
     d.write_text(robot_fmu_diagram(built_fmus["two_link_robot"], "cs", stop=300,
                                    metrics="  x_final: {kind: final, signal: plant.x}"))
+    return d
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_a_stopped_sweep_leaves_no_process(built_fmus, tmp_path, sig):
+    d = long_robot(built_fmus, tmp_path)
     (tmp_path / "sweep.yaml").write_text("grid:\n  blocks.ctrl.params.kp: [10, 20, 30]\n")
     out = tmp_path / "out"
     # two workers, each running a supervised FMU variant: four descendants at least
@@ -118,9 +124,7 @@ def test_a_stopped_sweep_leaves_no_process(built_fmus, tmp_path, sig):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
 def test_a_stopped_tune_leaves_no_process(built_fmus, tmp_path, sig):
-    d = tmp_path / "d.yaml"
-    d.write_text(robot_fmu_diagram(built_fmus["two_link_robot"], "cs", stop=300,
-                                   metrics="  x_final: {kind: final, signal: plant.x}"))
+    d = long_robot(built_fmus, tmp_path)
     (tmp_path / "tune.yaml").write_text(TUNE)
     out = tmp_path / "out"
     rc, err, seen, left = stop_when_busy(
@@ -135,9 +139,7 @@ def test_a_killed_sweep_takes_its_workers_with_it(built_fmus, tmp_path):
     """SIGKILL leaves the parent no time to stop its pool: the workers learn of its death
     (PR_SET_PDEATHSIG), stop their variants as SIGTERM does (files published, status
     interrupted) and exit, their supervised runs with them."""
-    d = tmp_path / "d.yaml"
-    d.write_text(robot_fmu_diagram(built_fmus["two_link_robot"], "cs", stop=300,
-                                   metrics="  x_final: {kind: final, signal: plant.x}"))
+    d = long_robot(built_fmus, tmp_path)
     (tmp_path / "sweep.yaml").write_text("grid:\n  blocks.ctrl.params.kp: [10, 20, 30]\n")
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "fmuloop.runner", "sweep", str(d), "sweep.yaml",
