@@ -120,7 +120,8 @@ def test_800000_variables_are_refused_while_they_stream(place):
 
 def test_an_oversized_model_description_is_refused_unread(place):
     fmu = zip_with(place / "x.fmu", {"modelDescription.xml": lambda f: (
-        f.write(MD_HEAD.encode() + b"<!--"), zeros(80 * MB)(f), f.write(b"-->" + MD_TAIL.encode()))})
+        f.write(MD_HEAD.encode() + b"<!--"), zeros(80 * MB)(f),
+        f.write(b"-->" + MD_TAIL.encode()))})
     refused(probe("fmu", "info", fmu, cwd=place),
             "member 'modelDescription.xml' expands to 80 MB, more than the limit of 64 MB "
             "(--limit xml_mb=N raises it)")
@@ -173,8 +174,8 @@ def test_member_and_total_sizes(built_fmus, place):
                                              "resources/b.bin": zeros(30 * MB)})
     d = robot(built_fmus, place, two)
     refused(probe("validate", d, "--limit", "ratio=1e6", "--limit", "member_mb=20", cwd=place),
-            "two.fmu: cannot extract: member 'resources/a.bin' expands to 30 MB, more than the limit of 20 MB "
-            "(--limit member_mb=N raises it)")
+            "two.fmu: cannot extract: member 'resources/a.bin' expands to 30 MB, more than the "
+            "limit of 20 MB (--limit member_mb=N raises it)")
     refused(probe("validate", d, "--limit", "ratio=1e6", "--limit", "total_mb=50", cwd=place),
             "member 'resources/b.bin' would take what is read from the archive past the limit "
             "of 50 MB (--limit total_mb=N raises it)")
