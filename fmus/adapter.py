@@ -47,7 +47,7 @@ from fmuloop.errors import FMUError, InputFileError, TerminationRequested
 
 from .description import binary_platforms, check_supported, kinds_offered, read_description
 from .fmi_types import TypedValues, start_value
-from .sources import compiled_library, source_files
+from .sources import compiled_library, missing_sources, source_files
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 KINDS = ("me", "cs")
@@ -172,16 +172,25 @@ class FMUInstance:
 
     def _open(self) -> None:
         from fmpy import sharedLibraryExtension
+        if not self.md.guid:    # fmpy would fail inside instantiate on None
+            raise self.error(f"its modelDescription.xml has no "
+                             f"{'guid' if self.fmi_version == '2.0' else 'instantiationToken'}, "
+                             "which instantiation hands to the FMU")
         plat = self._platform()
         self.unzip_dir = tempfile.mkdtemp(prefix="fmuloop_")
         lib = Path(self.unzip_dir, "binaries", plat, self.model_identifier + sharedLibraryExtension)
         have = binary_platforms(self.path, self.model_identifier)
         built = None
         if plat not in have:
-            if not source_files(self.md, self.model_identifier):
+            files = source_files(self.md, self.model_identifier)
+            missing = missing_sources(self.path, files)
+            if not files or missing:
+                why = (f"lists C sources the archive does not hold ("
+                       f"{', '.join('sources/' + f for f in missing)})" if files else
+                       "has no C sources to build one")
                 raise self.error(f"has no binary for this platform ({plat}: expected binaries/"
-                                 f"{plat}/{lib.name}) and no C sources to build one; it has "
-                                 f"binaries for: {', '.join(have) or 'none'}")
+                                 f"{plat}/{lib.name}) and {why}; it has binaries for: "
+                                 f"{', '.join(have) or 'none'}")
             built = compiled_library(self.path, self.md, self.model_identifier, plat, self.name)
         try:   # what running it needs: this platform's binaries, resources/ (within limits)
             with Archive(self.path, "an FMU") as zf:

@@ -292,9 +292,10 @@ def _fmu(a) -> int:
     one_file = out.suffix.lower() == ".fmu" and not out.is_dir()
     with OutputFile(out) if one_file else OutputFolder(out, "fmu build") as owned:
         _notes(owned)
-        if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):
-            paths = [build_pythonfmu(a.out, a.name.removesuffix("_pythonfmu").removesuffix(
-                "pythonfmu") or "two_link_robot")]
+        if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):   # crashing_robot_pythonfmu
+            model = "two_link_robot" if a.name == "pythonfmu" else \
+                a.name.removesuffix("_pythonfmu")
+            paths = [build_pythonfmu(a.out, model)]
         else:
             paths = build(a.name, a.out, fmi_version=a.fmi)
         if not one_file:

@@ -95,6 +95,14 @@ def foreign_blocks(c) -> list[str]:
 
 
 # ------------------------------------------------------------------ the parent
+def uri_verbatim(folder: Path) -> bool:
+    """Whether the file: URI of ``folder`` is its path unchanged (no %-escape, RFC 3986). FMI 2
+    gives the FMUs extracted below it their resources as that URI (fmuResourceLocation, FMI 2
+    section 2.1.7); exporters that do not decode escapes (PythonFMU's) fail to start or crash
+    under a folder named "results (v2)", so the child's folder is the system's then."""
+    return folder.as_uri() == "file://" + folder.as_posix()
+
+
 class Supervisor:
     """Runs a compiled diagram in a child process (see the module docstring)."""
 
@@ -124,6 +132,8 @@ class Supervisor:
         _reap()
         owner = None if self.s.out is None else owner_of(self.s.out)
         where = owner.temp_dir if owner is not None else None   # the system's without one
+        if where is not None and not uri_verbatim(where.resolve()):
+            where = None                 # the system's too (see uri_verbatim)
         tmp = tempfile.mkdtemp(prefix="child-", dir=where)
         self.rows = StepRows.shared(CHUNK_STEPS, step_width(self.c))
         r, w = os.pipe()

@@ -68,7 +68,9 @@ def _header(spec: dict, V: list[dict], token: str) -> str:
         types.append(_CODE[v["type"]])
         counts.append(v["n"])
         kinds.append({"input": "K_INPUT", "parameter": "K_FIXED" if v["variability"] == "fixed"
-                      else "K_TUNABLE"}.get(v["causality"], "K_NONE"))
+                      else "K_TUNABLE"}.get(v["causality"], "K_FIXED" if "start" in v else
+                                                             "K_NONE"))   # initial exact: until
+                                                                          # initialization
     starts = []
     for v, s in zip(V, slots[1:]):
         if "start" not in v:
@@ -209,7 +211,8 @@ def build_test_fmu(spec: dict, version: str, out: Path) -> Path:
         (work / "vars.h").write_text(_header(spec, V, token))
         lib = work / f"{spec['name']}{suffix}"
         if "se" not in spec.get("interfaces", ()):
-            cmd = [cc, "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-Werror",
+            opt = "-O0" if len(V) > 1000 else "-O1"    # gcc -O1 takes seconds on 6000 starts
+            cmd = [cc, "-shared", "-fPIC", opt, "-std=c99", "-Wall", "-Wextra", "-Werror",
                    "-Wno-unused-parameter", "-D_POSIX_C_SOURCE=200809L", f"-I{work}",
                    f"-I{CSRC}", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
                    str(CSRC / spec["source"]), str(CSRC / "harness_core.c"), str(wrapper), "-o",
@@ -309,6 +312,8 @@ RESOURCE = {"name": "resource_gain", "source": "resource_gain.c", "variables": [
     _io("y", "Float64", "output", "continuous", depends=["u"]),
     _io("gain_read", "Float64", "output", "discrete", depends=[]),
 ], "resources": {"gain.txt": "2.5\n"}}
+# the same, reading fmuResourceLocation without decoding %-escapes (PythonFMU does so)
+RESOURCE_LITERAL = {**RESOURCE, "name": "resource_literal", "source": "resource_literal.c"}
 
 ARRAYS = {"name": "arrays", "source": "arrays.c", "variables": [
     _io("offset", "Int16", "parameter", "fixed", start=100),
