@@ -42,8 +42,8 @@ def source_files(md, model_identifier: str | None = None) -> list[str]:
 def missing_sources(path: str | os.PathLike, files: list[str]) -> list[str]:
     """Those of ``files`` (``source_files``) that the archive does not hold under ``sources/``:
     binary exports often keep a ``<SourceFiles>`` list without shipping the files."""
-    with zipfile.ZipFile(path) as zf:
-        names = set(zf.namelist())
+    with Archive(path, "an FMU") as zf:        # its members checked (fmuloop.archives)
+        names = set(zf.names())
     return [f for f in files if f"sources/{f.lstrip('/')}" not in names]
 
 
