@@ -95,8 +95,8 @@ def check_variants(sweep: Sweep, diagram: str, overrides: list[str],
         d, widths = check_variant(v, sweep.file, diagram, overrides, plots, single)
         missing = [m for m in (sweep.metrics or known) if m not in d.spec.metrics]
         if missing:
-            raise DiagramError(f"variant {v.name} ({describe_variant(v) or vd}) has no metric "
-                               f"{', '.join(missing)}", sweep.file, v.line)
+            raise DiagramError(f"variant {v.name} ({describe_variant(v) or v.diagram or diagram}) "
+                               f"has no metric {', '.join(missing)}", sweep.file, v.line)
         if sweep.table is not None:
             _check_table_columns(sweep, v, d, widths)
     return base, list(sweep.metrics or known)

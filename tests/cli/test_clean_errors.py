@@ -143,3 +143,15 @@ def test_sweep_labels_cannot_be_formulas(tmp_path):
     assert rows[4]["description"] == "'=cmd|calc"
     labels = [r["label"] for r in json.loads((tmp_path / "sw" / "summary.json").read_text())]
     assert labels[0] == '=HYPERLINK("http://x")'   # JSON keeps the text as it is
+
+
+def test_a_variant_diagram_without_a_summary_metric(tmp_path):
+    """A table variant whose own diagram lacks a metric of the summary is one line naming the
+    variant and its diagram (it was a NameError)."""
+    f, other, s = tmp_path / "d.yaml", tmp_path / "other.yaml", tmp_path / "s.yaml"
+    f.write_text(DIAGRAM.replace("KVALUE", "2"))
+    other.write_text(DIAGRAM.replace("KVALUE", "3").replace("  y: {", "  z: {"))
+    s.write_text("metrics: [y]\nvariants:\n  - {label: base}\n"
+                 "  - {label: other, diagram: other.yaml}\n")
+    refused(probe("sweep", f, s, "--out", tmp_path / "sw", "--workers", "1"),
+            "s.yaml:4: variant 001 (", "other.yaml) has no metric y")
