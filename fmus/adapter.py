@@ -23,10 +23,12 @@ functions directly (our own untyped function objects) with value-reference array
 built once (``fmi_types.TypedValues``: float64 ``u``/``y`` in port order, typed C buffers per
 FMI type), so they do no name lookup, no allocation and no version branch. An FMU that asks to
 end the simulation raises ``TerminationRequested`` (``freeze`` then keeps its last outputs).
-fmpy changes the working directory while it loads the library; the adapter restores it. The
-binary is this platform's folder under ``binaries/``, else one compiled from the FMU's C
-sources (``sources.py``, cached); an FMU with neither is refused with the platforms it has.
-``resources/`` is passed as FMI expects (fmpy: a file URI for FMI 2.0, a folder path for 3.0).
+fmpy changes the working directory while it loads the library; the adapter restores it. Only
+what running needs is extracted (this platform's ``binaries/`` folder, ``resources/``), within
+the archive limits of ``fmuloop.archives``. The binary is this platform's folder under
+``binaries/``, else one compiled from the FMU's C sources (``sources.py``, cached); an FMU with
+neither is refused with the platforms it has. ``resources/`` is passed as FMI expects (fmpy: a
+file URI for FMI 2.0, a folder path for 3.0).
 """
 from __future__ import annotations
 
@@ -40,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fmuloop.errors import FMUError, TerminationRequested
+from fmuloop.archives import Archive
+from fmuloop.errors import FMUError, InputFileError, TerminationRequested
 
 from .description import binary_platforms, check_supported, kinds_offered, read_description
 from .fmi_types import TypedValues, start_value
@@ -168,7 +171,7 @@ class FMUInstance:
         return getattr(module, self._fmpy[1] if self.kind == "me" else self._fmpy[2])
 
     def _open(self) -> None:
-        from fmpy import extract, sharedLibraryExtension
+        from fmpy import sharedLibraryExtension
         if not self.md.guid:    # fmpy would fail inside instantiate on None
             raise self.error(f"its modelDescription.xml has no "
                              f"{'guid' if self.fmi_version == '2.0' else 'instantiationToken'}, "
@@ -189,13 +192,16 @@ class FMUInstance:
                                  f"{plat}/{lib.name}) and {why}; it has binaries for: "
                                  f"{', '.join(have) or 'none'}")
             built = compiled_library(self.path, self.md, self.model_identifier, plat, self.name)
-        try:   # every file but the other platforms' binaries
-            extract(str(self.path), self.unzip_dir, include=lambda n: not n.startswith(
-                "binaries/") or n.startswith(f"binaries/{plat}/"))
+        try:   # what running it needs: this platform's binaries, resources/ (within limits)
+            with Archive(self.path, "an FMU") as zf:
+                zf.extract(self.unzip_dir, include=lambda n: n == "modelDescription.xml" or
+                           n.startswith((f"binaries/{plat}/", "resources/")))
             if built is not None:       # compiled from its sources (cached)
                 lib.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(built, lib)
-        except Exception as err:
+        except InputFileError as err:
+            raise self.error(f"cannot extract: {err.problem}") from err
+        except OSError as err:
             raise self.error(f"cannot extract: {err}") from err
         cwd = os.getcwd()
         try:

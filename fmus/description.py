@@ -7,14 +7,18 @@ binary platforms, state order, units, states, settable variables). Used by the a
 """
 from __future__ import annotations
 
+import io
 import os
-import re
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from fmuloop.errors import FMUError
+from fmuloop.archives import Archive
+from fmuloop.errors import FMUError, InputFileError
+from fmuloop.input_files import shown
+from fmuloop.limits import current
+from fmuloop.xml_check import check_xml
 
 __all__ = ["read_description", "description_problems", "validation_warning", "kinds_offered",
            "binary_platforms", "state_order", "variable_unit", "state_names", "settable_before_init", "check_supported"]
@@ -47,16 +51,20 @@ OVERRIDE = ("set `validate: false` on the fmu block (`fmuloop fmu info --no-vali
 def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool = True):
     """Read and check an FMU's modelDescription.xml; returns fmpy's ``ModelDescription``.
 
+    The archive and the XML are read within the limits (``fmuloop.archives``,
+    ``fmuloop.xml_check``: a regular file under its cap, members checked, no DTD or entity,
+    size, depth and the number of variables capped) before fmpy parses the checked text.
     Raises ``FMUError`` for a missing file (with the build command for a bundled FMU), a file
-    that is not a zip/FMU, a corrupt model description or an FMI version other than 2.0/3.0.
+    that is not a zip/FMU, a corrupt or oversized model description or an FMI version other
+    than 2.0/3.0.
     ``validate`` (default): a model description that breaks a rule fmpy checks (its XML schema
     and ``fmpy.validation``: variabilities, start values, units, ...) is refused with the
     problems and the override (``OVERRIDE``); ``validate=False`` reads it as fmpy's
     ``validate=False`` does (``description_problems`` lists what was let through)."""
     p = Path(path)
-    _check_archive(p, name)
+    docs = _check_archive(p, name)
     try:
-        md = _read(p, validate)
+        md = _read(docs, validate)
     except _validation_error() as err:
         if validate:
             raise FMUError(name, f"{p.name}: modelDescription.xml breaks {len(err.problems)} "
@@ -69,7 +77,7 @@ def read_description(path: str | os.PathLike, name: str = "fmu", validate: bool 
         raise FMUError(name, _unreadable(p, err, validate)) from err
     except Exception as err:  # fmpy raises bare Exception / lxml errors
         raise FMUError(name, f"{p.name}: modelDescription.xml is invalid: "
-                             f"{' '.join(str(err).split())}") from err
+                             f"{' '.join(str(err).split())[:2000]}") from err
     if md.fmiVersion not in ("2.0", "3.0"):
         raise FMUError(name, f"{p.name} is an FMI {md.fmiVersion} FMU; fmuloop supports "
                              "FMI 2.0 and 3.0")
@@ -94,9 +102,9 @@ def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str
     of ``fmpy.validation``), one line each; ``[]`` if it passes. For the warning of a
     ``validate: false`` FMU."""
     p = Path(path)
-    _check_archive(p, name)
+    docs = _check_archive(p, name)
     try:
-        _read(p, True)
+        _read(docs, True)
     except _validation_error() as err:
         problems = [" ".join(str(e).split()) for e in err.problems]
     except Exception:  # noqa: BLE001 - unreadable: read_description says why
@@ -105,7 +113,7 @@ def description_problems(path: str | os.PathLike, name: str = "fmu") -> list[str
         return []
     try:   # a schema failure stops fmpy before its rules: collect those too
         from fmpy.validation import validate_model_description
-        more = validate_model_description(_read(p, False))
+        more = validate_model_description(_read(docs, False))
     except Exception:  # noqa: BLE001
         more = []
     return problems + [" ".join(str(e).split()) for e in more if e not in problems]
@@ -126,31 +134,51 @@ def _validation_error():
     return ValidationError
 
 
-def _read(p: Path, validate: bool):
+#: the documents of an FMU that fmpy's reader reads (FMI 3 keeps its build description apart)
+DOCUMENTS = ("modelDescription.xml", "sources/buildDescription.xml")
+
+
+def _read(docs: dict[str, bytes], validate: bool):
+    """fmpy's ``ModelDescription`` of the checked documents ``docs`` (handed to fmpy as an
+    in-memory zip holding them alone)."""
     from fmpy import read_model_description
-    return read_model_description(str(p), validate=validate)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        for name, data in docs.items():
+            z.writestr(name, data)
+    buf.seek(0)
+    return read_model_description(buf, validate=validate)
 
 
-def _check_archive(p: Path, name: str) -> None:
-    """The file exists, is a zip with a top-level modelDescription.xml of FMI 2 or 3."""
-    if not p.exists():
-        raise FMUError(name, f"file {str(p)!r} does not exist{_builtin_hint(p)}")
-    if p.is_dir():
-        raise FMUError(name, f"{str(p)!r} is a folder, expected an .fmu file")
-    if not zipfile.is_zipfile(p):
-        raise FMUError(name, f"{p.name} is not an FMU (not a zip archive)")
+def _check_archive(p: Path, name: str) -> dict[str, bytes]:
+    """The checked text of the FMU ``p``'s top-level modelDescription.xml (an FMI 2 or 3
+    one) and of its sources/buildDescription.xml if it has one (``fmuloop.archives``,
+    ``fmuloop.xml_check``)."""
+    docs = {}
     try:
-        with zipfile.ZipFile(p) as zf:
-            if "modelDescription.xml" not in zf.namelist():
-                raise FMUError(name, f"{p.name} is not an FMU: the zip has no modelDescription.xml "
-                                     "at its top level")
-            head = zf.read("modelDescription.xml")[:4096].decode("utf-8", "replace")
-    except zipfile.BadZipFile as err:
-        raise FMUError(name, f"{p.name} is a corrupt zip archive: {err}") from err
-    m = re.search(r"<fmiModelDescription\b[^>]*?\bfmiVersion\s*=\s*[\"']([^\"']*)", head)
-    if m and not (m.group(1).startswith("2.") or m.group(1).startswith("3.")):
-        raise FMUError(name, f"{p.name} is an FMI {m.group(1)} FMU; fmuloop supports FMI 2.0 "
+        with Archive(p, "an FMU") as zf:
+            if not zf.has("modelDescription.xml"):
+                raise FMUError(name, f"{p.name} is not an FMU: the zip has no "
+                                     "modelDescription.xml at its top level")
+            for doc in DOCUMENTS:
+                if zf.has(doc):
+                    docs[doc], counts = check_xml(
+                        zf.chunks(doc, current().bytes("xml_mb"), "xml_mb"), f"{p.name}: {doc}",
+                        count_in="ModelVariables", what="model variables")
+                    if doc == DOCUMENTS[0]:
+                        root, version = counts.root, counts.root_attrs.get("fmiVersion", "")
+    except InputFileError as err:
+        if err.problem == "no such file":
+            raise FMUError(name, f"file {shown(p)!r} does not exist{_builtin_hint(p)}") \
+                from err
+        where = err.where if err.file_level else \
+            err.where.replace(shown(p), shown(p.name), 1)     # its content: by its name
+        raise FMUError(name, f"{where}: {err.problem}") from err
+    if root == "fmiModelDescription" and version and not (
+            version.startswith("2.") or version.startswith("3.")):
+        raise FMUError(name, f"{p.name} is an FMI {version} FMU; fmuloop supports FMI 2.0 "
                              "and 3.0")
+    return docs
 
 
 def check_supported(md, kind: str, path: Path, name: str) -> None:
@@ -183,8 +211,8 @@ def kinds_offered(md) -> list[str]:
 def binary_platforms(path: str | os.PathLike, model_identifier: str) -> list[str]:
     """Platform folders under ``binaries/`` that hold ``<modelIdentifier>.{so,dll,dylib}``."""
     out = []
-    with zipfile.ZipFile(path) as zf:
-        for n in zf.namelist():
+    with Archive(path, "an FMU") as zf:
+        for n in zf.names():
             parts = n.split("/")
             if (len(parts) == 3 and parts[0] == "binaries"
                     and parts[2].rsplit(".", 1)[0] == model_identifier

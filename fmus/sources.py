@@ -20,12 +20,12 @@ import os
 import shutil
 import subprocess
 import tempfile
-import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from fmuloop.cachedir import cache_root
-from fmuloop.errors import FMUError
+from fmuloop.archives import Archive
+from fmuloop.errors import FMUError, InputFileError
 
 FORMAT = 1          #: bumped when the build or the entry layout changes
 
@@ -42,8 +42,8 @@ def source_files(md, model_identifier: str | None = None) -> list[str]:
 def missing_sources(path: str | os.PathLike, files: list[str]) -> list[str]:
     """Those of ``files`` (``source_files``) that the archive does not hold under ``sources/``:
     binary exports often keep a ``<SourceFiles>`` list without shipping the files."""
-    with zipfile.ZipFile(path) as zf:
-        names = set(zf.namelist())
+    with Archive(path, "an FMU") as zf:        # its members checked (fmuloop.archives)
+        names = set(zf.names())
     return [f for f in files if f"sources/{f.lstrip('/')}" not in names]
 
 
@@ -126,10 +126,12 @@ def _build(p: Path, md, tmp: Path, platform: str, model_identifier: str, name: s
 
     unzip, build = tmp / "fmu", tmp / "build"
     build.mkdir()
-    with zipfile.ZipFile(p) as zf:
-        members = [n for n in zf.namelist() if n == "modelDescription.xml"
-                   or n.startswith("sources/")]
-        zf.extractall(unzip, members)
+    unzip.mkdir()
+    try:                       # within the archive limits, names inside the folder
+        with Archive(p, "an FMU") as zf:
+            zf.extract(unzip, lambda n: n == "modelDescription.xml" or n.startswith("sources/"))
+    except InputFileError as err:
+        raise FMUError(name, f"{p.name}: cannot extract its C sources: {err.problem}") from err
     cmake = _cmake()
     if not cmake:
         raise FMUError(name, f"{p.name}: has no binary for this platform ({platform}) and its "

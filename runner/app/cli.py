@@ -29,6 +29,8 @@ Exit codes: 0 ok, 1 a user error (one message, no traceback), 2 a usage error (o
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import gc
 import json
 import os
@@ -37,8 +39,12 @@ import warnings
 from pathlib import Path
 
 from fmuloop.errors import FmuloopError, FmuloopWarning, one_line
+from fmuloop.limits import Limits, current, parse_limit, use
+from fmuloop.output_folder import OutputFolder
+from fmuloop.output_lock import OutputFile
 from fmuloop.runner.app import batch_cli
-from fmuloop.runner.app.batch_cli import add_backend_option, overrides_of
+from fmuloop.runner.app.batch_cli import _notes, add_backend_option, overrides_of
+from fmuloop.runner.app.stop_signals import stop_signals
 
 
 class _Parser(argparse.ArgumentParser):
@@ -72,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
                    "(interpreted backend): a table, and profile.png in the output folder")
     add_backend_option(r)
     batch_cli.timeout_arg(r, "the run")
+    batch_cli.existing_arg(r, "run")
     add_backend_option(diagram_cmd("validate", "check a diagram without running it"))
     # sweep and tune (their own module: runner/app/batch_cli.py)
     batch_cli.add_parsers(diagram_cmd)
@@ -135,13 +142,30 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("-o", "--output", required=True, help="the .fmu file to write")
     from fmuloop.runner.app import results_cli
     results_cli.add_parsers(sub)
+    _add_limits(sub)
     return p
+
+
+def _add_limits(sub) -> None:
+    """``--limit NAME=VALUE`` on every command (fmuloop.limits: file, archive, XML, sweep and
+    memory caps)."""
+    for c in sub.choices.values():
+        inner = [a for a in c._actions if isinstance(a, argparse._SubParsersAction)]
+        if inner:
+            _add_limits(inner[0])
+            continue
+        c.add_argument("--limit", dest="limits", action="append", default=[],
+                       metavar="NAME=VALUE", help="raise (or lower) a cap on what is read or "
+                       "allocated, e.g. --limit variables=1e6 (names: " + ", ".join(
+                           f.name for f in dataclasses.fields(Limits)) + "; see README)")
 
 
 def _export(a) -> int:
     from fmuloop.runner.app.export import export_fmu
 
-    path = export_fmu(a.diagram, a.outputs, a.inputs, a.params, a.output, a.overrides)
+    with OutputFile(a.output) as owned:
+        _notes(owned)
+        path = export_fmu(a.diagram, a.outputs, a.inputs, a.params, a.output, a.overrides)
     print(f"wrote {path} (FMI 2.0 co-simulation, PythonFMU; needs a Python with fmuloop "
           "installed to run)")
     return 0
@@ -149,7 +173,7 @@ def _export(a) -> int:
 
 def _run(a) -> int:
     from fmuloop.runner.app.api import load
-    from fmuloop.runner.results.metrics import format_metrics_table, format_tables
+    from fmuloop.runner.results.metric_tables import format_metrics_table, format_tables
 
     d = load(a.diagram, overrides_of(a))       # the Python API's Diagram and RunResult
     out = Path(a.out) if a.out else Path("results") / d.name
@@ -157,7 +181,7 @@ def _run(a) -> int:
     before = run_info_stamp(out)
     try:
         res = d.run(out, progress=not a.no_progress, plots=not a.no_plots, profile=a.profile,
-                    timeout=a.timeout)
+                    timeout=a.timeout, existing=a.existing)
     except (FmuloopError, KeyboardInterrupt):
         if a.report:
             from fmuloop.runner.app.results_cli import report_after_run
@@ -263,12 +287,19 @@ def _fmu(a) -> int:
         from fmuloop.fmus.info import describe
         print(describe(a.file, validate=a.validate))
         return 0
-    from fmuloop.fmus.build import build, build_pythonfmu
-    if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):   # e.g. crashing_robot_pythonfmu
-        model = "two_link_robot" if a.name == "pythonfmu" else a.name.removesuffix("_pythonfmu")
-        paths = [build_pythonfmu(a.out, model)]
-    else:
-        paths = build(a.name, a.out, fmi_version=a.fmi)
+    from fmuloop.fmus.build import DEFAULT_OUT, build, build_pythonfmu
+    out = Path(a.out) if a.out is not None else DEFAULT_OUT
+    one_file = out.suffix.lower() == ".fmu" and not out.is_dir()
+    with OutputFile(out) if one_file else OutputFolder(out, "fmu build") as owned:
+        _notes(owned)
+        if a.name == "pythonfmu" or a.name.endswith("_pythonfmu"):   # crashing_robot_pythonfmu
+            model = "two_link_robot" if a.name == "pythonfmu" else \
+                a.name.removesuffix("_pythonfmu")
+            paths = [build_pythonfmu(a.out, model)]
+        else:
+            paths = build(a.name, a.out, fmi_version=a.fmi)
+        if not one_file:
+            owned.wrote(*paths)
     for p in paths:
         print(f"built {p}")
     return 0
@@ -286,8 +317,14 @@ def _ssp(a) -> int:
     max_mb = MAX_COPY_MB if a.max_mb is None else a.max_mb
     if not (0 < max_mb < 1e9):
         raise FmuloopError(f"--max-mb must be a positive number of MB below 1e9, got {a.max_mb}")
-    r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
-                      overwrite=a.overwrite, max_mb=max_mb, validate=a.validate)
+    target = Path(a.output)          # a diagram name the importer takes: no second import
+    lock = OutputFile(target, make_folder=False) if target.suffix in (".yaml", ".yml") \
+        and not target.is_dir() else contextlib.nullcontext()
+    with lock as owned:
+        if owned is not None:
+            _notes(owned)
+        r = import_system(a.ssp, a.output, step=a.step, stop_time=a.stop_time,
+                          overwrite=a.overwrite, max_mb=max_mb, validate=a.validate)
     for note in r.notes:
         print(f"fmuloop: note: {one_line(note)}", file=sys.stderr)
     for f in r.fmus:
@@ -340,7 +377,11 @@ def _main(argv: list[str] | None) -> int:
 
     a = _parser().parse_args(argv)
     try:
-        return COMMANDS[a.cmd](a)
+        limits = current()
+        for text in a.limits:
+            limits = parse_limit(text, limits)
+        with use(limits), stop_signals():
+            return COMMANDS[a.cmd](a)
     except Interrupted as err:
         print(f"fmuloop: {one_line(err)}", file=sys.stderr)
         return 130

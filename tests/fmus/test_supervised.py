@@ -31,7 +31,8 @@ CRASH_T = 0.25
 DELAY = 4e-3                     # wall s per step at least (ME: 4 derivative calls per RK4 step)
 INTERVAL = inspect.signature(Recorder).parameters["flush_interval"].default
 LOST = INTERVAL * H / DELAY + 2 * H     # simulated s one flush interval can hold at most
-RESULT_FILES = {"diagram.resolved.yaml", "metrics.json", "run.json", "signals.csv"}
+RESULT_FILES = {"diagram.resolved.yaml", "metrics.json", "run.json", "signals.csv",
+                ".fmuloop-manifest.json"}        # the manifest: what the run wrote
 
 
 def diagram(path, kind: str, mode: int, delay: float = DELAY, stop: float = 1.0) -> str:
@@ -191,7 +192,10 @@ def test_ctrl_c_on_a_supervised_run_keeps_complete_files(built_fmus, tmp_path):
     assert "Traceback" not in err and err.startswith("fmuloop: interrupted at t = ")
     _, data = read_rows(out / "signals.csv")
     assert data.shape[0] > 10 and np.all(np.diff(data[:, 0]) > 0)
-    assert json.loads((out / "run.json").read_text())["status"].startswith("failed: interrupted")
+    run = json.loads((out / "run.json").read_text())
+    assert run["status"] == "interrupted"
+    assert err.strip() == f"fmuloop: {run['message']} [partial results in {out}]"
+    assert f"{run['t_end']:.12g}" == f"{data[-1, 0]:.12g}" and run["steps"] == len(data) - 1
     assert set(os.listdir(out)) == RESULT_FILES
 
 
@@ -210,8 +214,9 @@ def test_wall_timeout_stops_a_slow_native_run_at_a_step(tmp_path):
     _, data = read_rows(out / "signals.csv")
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "timeout" and data.shape[0] > 10
-    # t_end: the step the loop was in when it stopped (as for Ctrl-C), at most one past the row
-    assert data[-1, 0] - 1e-12 <= run["t_end"] <= data[-1, 0] + 1e-3 + 1e-12
+    # t_end: the last step whose row was published (the signals and the metrics end there)
+    assert f"{run['t_end']:.12g}" == f"{data[-1, 0]:.12g}" and run["steps"] == len(data) - 1
+    assert run["metrics_up_to_t"] == run["t_end"]
     assert set(os.listdir(out)) == RESULT_FILES
 
 

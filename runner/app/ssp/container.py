@@ -4,64 +4,60 @@ A ``Container`` answers for the files a system description references: ``resolve
 reference (relative to the file that makes it) into a name inside the container, ``read``
 gives a small file (an XML document), ``copy`` streams a large one (an FMU) to disk under a
 size cap. In an archive every reference must stay inside it (no absolute path, no ``..``
-above its root, no URI scheme); the archive may have at most :data:`MAX_MEMBERS` members, no
-two of one name. On disk a reference is a path relative to the referencing file (``..``
-allowed, as libcosim's own examples use it); every file opened is checked to be a regular file
-first (a FIFO or ``/dev/zero`` never blocks or streams forever).
+above its root, no URI scheme); the archive is read within the limits of ``fmuloop.archives``
+(members, no two of one name, sizes, compression ratio and methods). On disk a reference is a
+path relative to the referencing file (``..`` allowed, as libcosim's own examples use it);
+every file opened is a regular file under its cap (``fmuloop.input_files``: a FIFO or
+``/dev/zero`` never blocks or streams forever).
 """
 from __future__ import annotations
 
 import os
-import stat
-import zipfile
-import zlib
 from pathlib import Path, PurePosixPath
 
-from .xmlsafe import MAX_XML_BYTES, SSPError
+from fmuloop.archives import Archive as ZipArchive
+from fmuloop.errors import InputFileError
+from fmuloop.input_files import open_input
+from fmuloop.limits import current, limit_hint
 
-#: members of an .ssp archive (a real one holds tens)
-MAX_MEMBERS = 10_000
+from .xmlsafe import SSPError
+
 #: default cap on one file copied out (an FMU), in MB; ``ssp import --max-mb`` changes it
 MAX_COPY_MB = 2048
 _CHUNK = 1 << 20
-#: what reading a damaged, encrypted or oddly compressed member raises
-_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, ValueError,
-               NotImplementedError, RuntimeError, OSError)
 
 
 def regular_file(path: Path, what: str) -> os.stat_result:
-    """``os.stat`` of ``path``, refusing anything but an existing regular file."""
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise SSPError(f"{path}: no such {what}") from None
-    except OSError as err:
-        raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise SSPError(f"{path}: is a folder, expected the {what}")
-    if not stat.S_ISREG(st.st_mode):
-        raise SSPError(f"{path}: is not a regular file (a device, FIFO or socket), expected "
-                       f"the {what}")
-    return st
+    """``os.stat`` of ``path``, refusing anything but an existing regular file under its cap
+    (``fmuloop.input_files``)."""
+    _open_regular(path, what).close()
+    return os.stat(path)
 
 
 def _open_regular(path: Path, what: str):
-    """A binary file object of the regular file ``path`` (opened without blocking, checked
-    again after opening, so a FIFO swapped in meanwhile is refused too)."""
-    regular_file(path, what)
+    """A binary file object of the regular file ``path`` (``fmuloop.input_files.open_input``:
+    opened without blocking, checked after opening, so a FIFO or a device is refused at
+    once)."""
+    what = what.removesuffix(" file")
+    article = "an" if what[:1] in "aeiouAEIOU" or what.startswith(("SSP", "OSP", "FMU")) \
+        else "a"
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except OSError as err:
-        raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
-    if not stat.S_ISREG(os.fstat(fd).st_mode):
-        os.close(fd)
-        raise SSPError(f"{path}: is not a regular file, expected the {what}")
-    return os.fdopen(fd, "rb")
+        return open_input(path, f"{article} {what}")
+    except InputFileError as err:
+        raise SSPError(str(err)) from None
 
 
-def _too_big(name: str, size: int, cap: int, what: str) -> SSPError:
+def _too_big(name: str, size: int, cap: int, what: str,
+             hint: str = "ssp import --max-mb raises it") -> SSPError:
     return SSPError(f"{name}: the {what} has {size} bytes or more, more than the cap of "
-                    f"{cap} bytes (ssp import --max-mb raises it)")
+                    f"{cap} bytes ({hint})")
+
+
+def _read_cap(cap: int | None) -> tuple[int, str]:
+    """The cap of a document read whole (default: the ``xml_mb`` limit) and how to raise it."""
+    if cap is None:
+        return current().bytes("xml_mb"), limit_hint("xml_mb")
+    return cap, "ssp import --max-mb raises it"
 
 
 class Container:
@@ -72,7 +68,7 @@ class Container:
     def resolve(self, base: str, ref: str, what: str) -> str:
         raise NotImplementedError
 
-    def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
+    def read(self, name: str, what: str, cap: int | None = None) -> bytes:
         raise NotImplementedError
 
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:
@@ -101,33 +97,19 @@ def _bad_reference(ref: str) -> str | None:
 
 
 class Archive(Container):
-    """An .ssp (zip) archive; member names are its namelist's."""
+    """An .ssp (zip) archive read within the limits of ``fmuloop.archives`` (members, their
+    names, sizes, compression ratio and methods); member names are its namelist's."""
 
     def __init__(self, path: Path):
         self.path, self.label = path, path.name
-        self._f = _open_regular(path, "SSP archive")
         try:
-            self.zf = zipfile.ZipFile(self._f)
-        except (zipfile.BadZipFile, OSError, ValueError) as err:
-            self._f.close()
-            raise SSPError(f"{path}: not an SSP archive (not a readable zip file: {err})") \
-                from None
-        infos = self.zf.infolist()
-        if len(infos) > MAX_MEMBERS:
-            self.close()
-            raise SSPError(f"{path}: the archive has {len(infos)} members, more than "
-                           f"{MAX_MEMBERS}")
-        self.members: dict[str, zipfile.ZipInfo] = {}
-        for info in infos:
-            if info.filename in self.members:
-                self.close()
-                raise SSPError(f"{path}: the archive holds two members named "
-                               f"{info.filename!r}; which one is meant is ambiguous")
-            self.members[info.filename] = info
+            self._arc = ZipArchive(path, "an SSP")
+        except InputFileError as err:
+            raise SSPError(str(err)) from None
+        self.members = dict.fromkeys(self._arc.names())
 
     def close(self) -> None:
-        self.zf.close()
-        self._f.close()
+        self._arc.close()
 
     def resolve(self, base: str, ref: str, what: str) -> str:
         """``ref`` relative to the member ``base`` (``""``: the archive root)."""
@@ -149,35 +131,29 @@ class Archive(Container):
             raise SSPError(f"{what}: {ref!r} {bad}")
         return name
 
-    def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
-        info = self.members[name]
+    def _chunks(self, name: str, cap: int, what: str, hint: str | None = None):
         where = f"{self.label}: {name}"
-        if info.file_size > cap:
-            raise _too_big(where, info.file_size, cap, what)
+        if self._arc.size(name) > cap:
+            raise _too_big(where, self._arc.size(name), cap, what, *([hint] if hint else []))
         try:
-            with self.zf.open(info) as f:
-                data = f.read(cap + 1)
-        except _ZIP_ERRORS as err:
-            raise SSPError(f"{where}: cannot read the {what} from the archive: {err}") from None
-        if len(data) > cap:
-            raise _too_big(where, len(data), cap, what)
-        return data
+            yield from self._arc.chunks(name, cap)
+        except InputFileError as err:
+            raise SSPError(str(err)) from None
+
+    def read(self, name: str, what: str, cap: int | None = None) -> bytes:
+        cap, hint = _read_cap(cap)
+        return b"".join(self._chunks(name, cap, what, hint))
 
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:
-        info = self.members[name]
-        where = f"{self.label}: {name}"
-        if info.file_size > cap:
-            raise _too_big(where, info.file_size, cap, what)
         n = 0
         try:
-            with self.zf.open(info) as src, open(dest, "xb") as out:
-                while chunk := src.read(_CHUNK):
+            with open(dest, "xb") as out:
+                for chunk in self._chunks(name, cap, what):
                     n += len(chunk)
-                    if n > cap:
-                        raise _too_big(where, n, cap, what)
                     out.write(chunk)
-        except _ZIP_ERRORS as err:
-            raise SSPError(f"{where}: cannot extract the {what}: {err}") from None
+        except OSError as err:
+            raise SSPError(f"{self.label}: {name}: cannot extract the {what}: "
+                           f"{err.strerror or err}") from None
         return n
 
 
@@ -197,15 +173,15 @@ class Folder(Container):
             raise SSPError(f"{what}: {ref!r} is not a file (looked for {path})")
         return name
 
-    def read(self, name: str, what: str, cap: int = MAX_XML_BYTES) -> bytes:
-        path = self.root / name
+    def read(self, name: str, what: str, cap: int | None = None) -> bytes:
+        path, (cap, hint) = self.root / name, _read_cap(cap)
         try:
             with _open_regular(path, what) as f:
                 data = f.read(cap + 1)
         except OSError as err:
             raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
         if len(data) > cap:
-            raise _too_big(str(path), len(data), cap, what)
+            raise _too_big(str(path), len(data), cap, what, hint)
         return data
 
     def copy(self, name: str, dest: Path, cap: int, what: str) -> int:

@@ -1,22 +1,19 @@
 """XML of SSP and OSP files read within limits, every problem one line naming the element.
 
-``parse_xml`` parses a document of at most :data:`MAX_XML_BYTES` with lxml's safe settings: no
-DTD (a document type declaration, the door to entity expansion ("billion laughs") and external
-entities (XXE), is refused before parsing), no entity resolution, no network, libxml2's own
-depth and size limits (``huge_tree=False``: 256 levels). Its errors, and every later complaint
+``parse_xml`` parses a document with lxml's safe settings, after ``fmuloop.xml_check``
+checked it: at most the ``xml_mb`` limit (``fmuloop.limits``, ``--limit xml_mb=N``), no DTD (a document type declaration, the door to
+entity expansion ("billion laughs") and external entities (XXE), is refused before parsing),
+nesting within ``xml_depth``; then no entity resolution, no network, libxml2's own limits. Its errors, and every later complaint
 about an element (``Doc.error``), are an ``SSPError`` saying the file, the line and the element,
 then what is wrong.
 """
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 
-from fmuloop.errors import FmuloopError
-
-#: bytes of one XML document (an SSD, .ssv, .ssm or OSP file; real ones are below 1 MB)
-MAX_XML_BYTES = 8 * 1024 * 1024
+from fmuloop.errors import FmuloopError, InputFileError
+from fmuloop.xml_check import check_xml
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -25,7 +22,6 @@ SSM = "http://ssp-standard.org/SSP1/SystemStructureParameterMapping"
 SSB = "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary"
 NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "ssm": SSM, "ssb": SSB}
 
-_DTD = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
 
 
 class SSPError(FmuloopError, ValueError):
@@ -101,15 +97,10 @@ def parse_xml(data: bytes, file: str) -> Doc:
     """Parse ``data`` (the bytes of ``file``) safely; see the module docstring."""
     from lxml import etree
 
-    if len(data) > MAX_XML_BYTES:
-        raise SSPError(f"{file}: {len(data)} bytes, more than the {MAX_XML_BYTES} an XML "
-                       "document of an SSP may have")
-    m = _DTD.search(data)
-    if m:
-        line = data[:m.start()].count(b"\n") + 1
-        raise SSPError(f"{file} line {line}: has a document type declaration (<!DOCTYPE or "
-                       "<!ENTITY), which SSP files do not use and fmuloop does not read "
-                       "(entity expansion)")
+    try:          # no DTD or entity, within the size and depth limits (fmuloop.xml_check)
+        check_xml([data], file, sep=" line ")
+    except InputFileError as err:
+        raise SSPError(str(err)) from None
     parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False,
                              load_dtd=False, dtd_validation=False, remove_comments=True,
                              remove_pis=True, collect_ids=False)

@@ -5,12 +5,13 @@ initial states), the ``initialize`` passes at t0, ``stop``, the names in a ``Non
 and what the loop hands back to Python through the service callback (service.py): a kernel's
 status (the block's ``kernel_status``), the methods of blocks without kernels, and the steps
 with events (``_advance_with_events``, ``_handle_event``). The loop runs in chunks of grid
-steps (of CHUNK_SECONDS of wall time at most, CHUNK steps at most); after each chunk the logged
-rows go to the recorder and the metric samples to the metrics (``record_rows``), so memory
-stays flat, a progress bar moves, a supervising parent gets the rows as from the interpreted
-loop, and Ctrl-C (seen between chunks) leaves complete files. An exception in Python during a
-chunk ends it (FAILED) and is raised here, after the rows up to that step were handed on. If
-numba cannot compile the diagram, the run continues interpreted and says why.
+steps (of CHUNK_SECONDS of wall time at most, CHUNK steps at most); after each chunk its step
+rows (logged values and metric samples) go to the recorder (``record_rows``), which feeds the
+metrics, so memory stays flat, a progress bar moves, a supervising parent gets the rows as from
+the interpreted loop, and Ctrl-C, SIGTERM and SIGHUP (seen between chunks) leave complete
+files. An exception in Python during a chunk ends it (FAILED) and is raised here, after the
+rows up to that step were handed on. If numba cannot compile the diagram, the run continues
+interpreted and says why.
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ from fmuloop.runner.engine.compiled.numba_internals import entry_point
 from fmuloop.runner.engine.compiled.support import value_offset
 from fmuloop.runner.engine.master import Master
 from fmuloop.runner.engine.solvers.registry import FIXED
+from fmuloop.runner.results.atomic import STOP_SIGNALS
 
 #: grid steps per call of the compiled loop at most (rows handed back at once)
 CHUNK = 2000
@@ -40,15 +42,14 @@ FIRST_CHUNK = 16
 
 
 class CompiledMaster(Master):
-    """``Master`` with the step loop compiled. ``recorder``/``metrics`` (set, like
-    ``on_record``, before ``run``) get the rows in chunks; ``on_record`` serves only a
-    fallback to the interpreted loop and a last row a block asked for. The machine code is
-    built or loaded at ``run`` (so ``validate``, which only starts the blocks, compiles
-    nothing)."""
+    """``Master`` with the step loop compiled. ``recorder`` (set, like ``on_record``, before
+    ``run``) gets the step rows in chunks; ``on_record`` serves only a fallback to the
+    interpreted loop and a last row a block asked for. The machine code is built or loaded at
+    ``run`` (so ``validate``, which only starts the blocks, compiles nothing)."""
 
     def __init__(self, plan, **kwargs):
         super().__init__(plan, **kwargs)
-        self.recorder = self.metrics = None
+        self.recorder = None
         self._chunk = None
         self.fallback: str | None = None
         self.info: dict = {"backend": "compiled"}
@@ -93,11 +94,10 @@ class CompiledMaster(Master):
             A[i, :len(row)] = row
         self._prog = P.build(plan, self._zn)
         self._src = codegen.generate(self._prog, plan)
-        rec_views = list(self.recorder.views) if self.recorder is not None else []
-        met_views = list(self.metrics.sample_views()) if self.metrics is not None else []
-        idx = np.array([value_offset(plan.values, v) + j for v in rec_views + met_views
+        rec = self.recorder
+        views = list(rec.views) + list(rec.samples) if rec is not None else []
+        idx = np.array([value_offset(plan.values, v) + j for v in views
                         for j in range(v.size)], dtype=np.int64)
-        self._nrec = sum(v.size for v in rec_views)
         nx = plan.X.size
         self._buf = np.zeros((CHUNK, 1 + idx.size))
         self._loops = loops_data(plan, self.loops)
@@ -194,46 +194,49 @@ class CompiledMaster(Master):
             raise err
 
     def _emit(self, first: int, rows: int) -> None:
-        """Hand rows ``first ..`` of the chunk buffer to the recorder and the metrics."""
-        buf = self._buf[:rows]
-        t = buf[:, 0]
+        """Hand rows ``first ..`` of the chunk buffer to the recorder."""
         if self.recorder is not None:
-            self.recorder.record_rows(first, t, buf[:, 1:1 + self._nrec])
-        if self.metrics is not None:
-            self.metrics.record_rows(t, buf[:, 1 + self._nrec:])
+            buf = self._buf[:rows]
+            self.recorder.record_rows(first, buf[:, 0], buf[:, 1:])
 
 
 class _CtrlC:
-    """Ctrl-C during the compiled loop takes effect at the end of a chunk, after its rows were
-    handed on (a signal handler that only notes it; ``check`` then calls the handler that was
-    installed before, which raises ``KeyboardInterrupt`` or does what a sweep worker's does).
-    Off the main thread nothing is deferred."""
+    """Ctrl-C (and SIGTERM, SIGHUP where a handler stops the run) during the compiled loop
+    takes effect at the end of a chunk, after its rows were handed on (handlers that only note
+    the signal; ``check`` then calls the handler that was installed before, which raises
+    ``KeyboardInterrupt`` or does what a sweep worker's does). Off the main thread nothing is
+    deferred."""
 
     def __init__(self):
         self.pending = None
-        self.old = None
+        self.old: dict = {}
 
     def __enter__(self) -> "_CtrlC":
         if threading.current_thread() is threading.main_thread():
-            self.old = signal.signal(signal.SIGINT, self._note)
+            for sig in STOP_SIGNALS:
+                old = signal.getsignal(sig)
+                if callable(old) or sig == signal.SIGINT:
+                    self.old[sig] = signal.signal(sig, self._note)
         return self
 
     def _note(self, signum, frame) -> None:
-        self.pending = (signum, frame)
+        if self.pending is None:
+            self.pending = (signum, frame)
 
     def check(self) -> None:
         if self.pending is None:
             return
         signum, frame = self.pending
         self.pending = None
-        old = self.old
+        old = self.old.get(signum)
         if callable(old):
             old(signum, frame)
         elif old != signal.SIG_IGN:
             raise KeyboardInterrupt
 
     def __exit__(self, *exc) -> None:
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
+        for sig, old in self.old.items():
+            signal.signal(sig, old)
+        self.old = {}
         if exc[0] is None:
             self.check()
