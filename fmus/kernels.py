@@ -141,31 +141,32 @@ def _convert_inputs(p, w):
     return 0
 
 
+def _call_groups(p, groups, which):
+    """One FMI Set or Get call per row of ``groups`` (function, then its value references,
+    count, values[, FMI 3 count of values]); the status code of the first that fails."""
+    for g in range(groups.shape[0]):
+        if p.v3:
+            st = call_ppppp(groups[g, 0], p.c, groups[g, 1], groups[g, 2], groups[g, 3],
+                            groups[g, 4])
+        else:
+            st = call_pppp(groups[g, 0], p.c, groups[g, 1], groups[g, 2], groups[g, 3])
+        if st > 1:
+            return code(which, g, st)
+    return 0
+
+
 def _set_inputs(p, w, u):
     gather_ports(w.U, u, p.in_off)
     st = _convert_inputs(p, w)
     if st != 0:
         return st
-    for g in range(p.sets.shape[0]):
-        if p.v3:
-            st = call_ppppp(p.sets[g, 0], p.c, p.sets[g, 1], p.sets[g, 2], p.sets[g, 3],
-                            p.sets[g, 4])
-        else:
-            st = call_pppp(p.sets[g, 0], p.c, p.sets[g, 1], p.sets[g, 2], p.sets[g, 3])
-        if st > 1:
-            return code(SET_INPUTS, g, st)
-    return 0
+    return _call_groups(p, p.sets, SET_INPUTS)
 
 
 def _get_outputs(p, w):
-    for g in range(p.gets.shape[0]):
-        if p.v3:
-            st = call_ppppp(p.gets[g, 0], p.c, p.gets[g, 1], p.gets[g, 2], p.gets[g, 3],
-                            p.gets[g, 4])
-        else:
-            st = call_pppp(p.gets[g, 0], p.c, p.gets[g, 1], p.gets[g, 2], p.gets[g, 3])
-        if st > 1:
-            return code(GET_OUTPUTS, g, st)
+    st = _call_groups(p, p.gets, GET_OUTPUTS)
+    if st != 0:
+        return st
     for s in range(p.cout.shape[0]):
         o, n, buf, kind = p.cout[s, 0], p.cout[s, 1], p.cout[s, 2], p.cout[s, 3]
         for j in range(n):
@@ -205,34 +206,30 @@ def fmu_me_output(t, x, u, y, p, w):
     return 0
 
 
-def fmu_me_derivative(t, x, u, dx, p, w):
-    """ModelExchangeFMU.derivative: GetDerivatives at (t, x, u) into dx."""
-    if p.nx == 0:
+def _get_at(t, x, u, p, w, fn, out, n):
+    """Set (t, x, u), then the FMU function ``fn`` (GetDerivatives or GetEventIndicators) into
+    the ``n`` numbers at address ``out``."""
+    if n == 0:
         return 0
     if w.state[FROZEN] != 0:
         return code(PYTHON, 0, 0)
     st = _set_txu(t, x, u, p, w, True)
     if st != 0:
         return st
-    st = call_ppp(p.fn[GET_DER], p.c, address0(dx), p.nx)
+    st = call_ppp(p.fn[fn], p.c, out, n)
     if st > 1:
-        return code(GET_DER, 0, st)
+        return code(fn, 0, st)
     return 0
+
+
+def fmu_me_derivative(t, x, u, dx, p, w):
+    """ModelExchangeFMU.derivative: GetDerivatives at (t, x, u) into dx."""
+    return _get_at(t, x, u, p, w, GET_DER, address0(dx), p.nx)
 
 
 def fmu_me_indicators(t, x, u, z, p, w):
     """ModelExchangeFMU.event_indicators: GetEventIndicators at (t, x, u) into z."""
-    if p.nz == 0:
-        return 0
-    if w.state[FROZEN] != 0:
-        return code(PYTHON, 0, 0)
-    st = _set_txu(t, x, u, p, w, True)
-    if st != 0:
-        return st
-    st = call_ppp(p.fn[GET_Z], p.c, z.ctypes.data, p.nz)
-    if st > 1:
-        return code(GET_Z, 0, st)
-    return 0
+    return _get_at(t, x, u, p, w, GET_Z, z.ctypes.data, p.nz)
 
 
 def fmu_me_step_completed(t, x, u, p, w):
