@@ -49,13 +49,14 @@ from fmuloop.runner.engine import step
 from fmuloop.runner.engine.compiled import program as P
 from fmuloop.runner.engine.compiled.layout import PERIOD, SLOT, import_name  # noqa: F401
 from fmuloop.runner.engine.compiled.numba_internals import LOOP_DECORATOR
+from fmuloop.runner.engine.compiled.phases import PHASES
 
 DONE, NONFINITE, MORE, RESUME, FAILED, LOOPFAIL = 0, 1, 2, 3, 4, 5
 #: at most this many runs over all phases: the loop is written out run by run
 UNROLL_RUNS = 96
-#: sites of the service callback that are no block's: a step handed to Python (an event in
-#: it), a step event after a step; and the code of a Python call (a method without a kernel)
-EVENT_STEP, STEP_EVENT, PYTHON = -1, -2, -1
+#: the code of a Python call (a method without a kernel); the service sites of the event
+#: steps (EVENT_STEP, STEP_EVENT) are the phases' (phases.py)
+PYTHON = -1
 
 #: the generated loop function's name (numba names its library after it,
 #: numba_internals.light_passes)
@@ -304,7 +305,7 @@ class _Source:
 
 def generate(prog: P.Program, plan, unroll: int | None = None) -> LoopSource:
     """The loop of ``prog`` (see the module docstring): the phases of ``step.GRID_STEP`` in
-    order, one emitter each (``_PHASES``). With at most ``unroll`` (``UNROLL_RUNS``) runs in
+    order, one emitter each (``phases.PHASES``). With at most ``unroll`` (``UNROLL_RUNS``) runs in
     all, each run is written out and a run of one member has its arguments decoded before the
     loop (as fast as a loop written for the diagram); with more, each phase is a loop over its
     runs (the schedule is data, the code independent of the number of blocks)."""
@@ -329,17 +330,17 @@ def generate(prog: P.Program, plan, unroll: int | None = None) -> LoopSource:
         w("if resume < 0:")
         w.depth = 3
         for phase in step.GRID_STEP[:resumable]:
-            _PHASES[phase](w, plan)
+            PHASES[phase](w, plan)
         w("a = 0")
         w.depth = 2
         w("else:                                    # after a Python accept: the next one")
         w("    a = resume")
         w("    resume = -1")
         for phase in step.GRID_STEP[resumable:]:
-            _PHASES[phase](w, plan)
+            PHASES[phase](w, plan)
     else:
         for phase in step.GRID_STEP:
-            _PHASES[phase](w, plan)
+            PHASES[phase](w, plan)
     w("n += 1")
     w.depth = 1
     w("return n, r, MORE, -1, t")
@@ -350,151 +351,3 @@ def generate(prog: P.Program, plan, unroll: int | None = None) -> LoopSource:
     w.lines[at:at] = ["    " + line for line in w.prologue]
     w.out.text = "\n".join(w.head + [""] + consts + ["", ""] + w.defs + w.lines) + "\n"
     return w.out
-
-
-# ------------------------------------------------------------------ the phases (step.py)
-def _outputs(w: _Source, plan) -> None:
-    w("# the outputs at t_n in visit order (sampled blocks at their hits, else held)")
-    w.phase("grid", "t", hits=True)
-
-
-def _check(w: _Source, plan) -> None:
-    w("# finite unless the exponent bits are all set (Inf, NaN): an integer reduction that")
-    w("# LLVM vectorises (a floating-point sum is one long dependency chain)")
-    w("bad = 0")
-    w("for i in range(nv):")
-    w("    bad |= (bits[i] & EXPONENT) == EXPONENT")
-    w("if bad:")
-    w("    return n, r, NONFINITE, -1, t")
-
-
-def _record(w: _Source, plan) -> None:
-    w("buf[r, 0] = t")
-    w("for i in range(ni):")
-    w("    buf[r, i + 1] = values[idx[i]]")
-    w("r += 1")
-    w("if n == N:")
-    w("    return n + 1, r, DONE, -1, t")
-
-
-def _accept(w: _Source, plan) -> None:
-    w.phase("accept", "t")
-
-
-def _updates(w: _Source, plan) -> None:
-    if not w.prog.runs["updates"]:
-        return
-    zc = bool(w.prog.zero_cross)
-    if zc:
-        w("hit = 0")
-    w.phase("updates", "t", hits=True, hit_flag="hit" if zc else None)
-    if zc:                  # the indicators after the updates (Master's UPDATES phase)
-        w("if hit:")
-        w.depth += 1
-        w.phase("stage", "t")
-        w.phase("indicators", "t", method=P.INDICATORS)
-        w.depth -= 1
-
-
-def _solve(w: _Source, plan) -> None:
-    prog = w.prog
-    if not prog.event_slots:
-        if plan.X.size:
-            _solver_step(w)
-        return
-    w("# a time event due in this step: Python takes the step (Master._advance_with_events)")
-    w("te = math.inf")
-    w("for e in range(ne):")
-    w("    if TE[e] < te:")
-    w("        te = TE[e]")
-    w("t_end = t + h")
-    w("eps = 1e-12 * max(1.0, abs(t_end))")
-    w("if te < t_end + eps:")
-    w(f"    if service(svc, {EVENT_STEP}, 0, t) != 0:")
-    w("        return n, r, FAILED, -1, t")
-    w("else:")
-    w.depth += 1
-    w("pass")
-    if plan.X.size:
-        _solver_step(w)
-    if prog.zero_cross:
-        w("# the indicators at the end of the step: a sign change hands the step to Python")
-        w.phase("stage", "t_end")
-        w.phase("indicators", "t_end", method=P.INDICATORS_NEW)
-        w("crossed = False")
-        w("for i in range(nz):")
-        w("    z0 = Z[i]")
-        w("    z1 = ZN[i]")
-        w("    if z0 * z1 < 0.0 or (z0 != 0.0 and z1 == 0.0):")
-        w("        crossed = True")
-        w("if crossed:")
-        w("    for i in range(nx):")
-        w("        X[i] = x0[i]")
-        w(f"    if service(svc, {EVENT_STEP}, 0, t) != 0:")
-        w("        return n, r, FAILED, -1, t")
-        w("else:")
-        w.depth += 1
-        w("for i in range(nz):")
-        w("    Z[i] = ZN[i]")
-        _completed(w, needs_outputs=False)
-        w.depth -= 1
-    else:
-        _completed(w, needs_outputs=True)
-    w.depth -= 1
-
-
-def _completed(w: _Source, needs_outputs: bool) -> None:
-    """``step_completed`` of the blocks with events (after the continuous outputs at the end
-    of the step, as the interpreted master has them), then a step event if one asked."""
-    if not w.prog.runs["completed"]:
-        return
-    if needs_outputs:
-        w.phase("stage", "t_end")
-    w("need = 0")
-    w.phase("completed", "t_end", on_step="need")
-    w("if need:")
-    w(f"    if service(svc, {STEP_EVENT}, 0, t_end) != 0:")
-    w("        return n, r, FAILED, -1, t_end")
-
-
-def _solver_step(w: _Source) -> None:
-    """One step of the explicit RK tableau (A, B, C) in place on X, as ExplicitRK does it:
-    stage 0 reuses the outputs at t, stage s evaluates the continuous outputs at
-    t + C[s] h on X = x0 + h sum_j A[s, j] K[j]."""
-    w("for i in range(nx):")
-    w("    x0[i] = X[i]")
-    w.phase("derivatives", "t")
-    w("for i in range(nx):")
-    w("    K[0, i] = DX[i]")
-    w("for s in range(1, S):")
-    w.depth += 1
-    w("ts = t + C[s] * h")
-    _combine(w, "A[s, j] * h", "s", skip_zero=True)
-    w.phase("stage", "ts")
-    w.phase("derivatives", "ts")
-    w("for i in range(nx):")
-    w("    K[s, i] = DX[i]")
-    w.depth -= 1
-    _combine(w, "B[j] * h", "S")
-
-
-def _combine(w: _Source, coef: str, stages: str, skip_zero: bool = False) -> None:
-    """X = (sum_j K[j] * coef_j) + x0 over j < ``stages``, the sum in stage order, as
-    whole-row passes over contiguous rows (which LLVM vectorises; per element with a loop
-    over the stages inside it does not)."""
-    w("for i in range(nx):")
-    w("    X[i] = 0.0")
-    w("for j in range(%s):" % stages)
-    w(f"    c = {coef}")
-    if skip_zero:
-        w("    if c == 0.0:")
-        w("        continue")
-    w("    Kj = K[j]")
-    w("    for i in range(nx):")
-    w("        X[i] += Kj[i] * c")
-    w("for i in range(nx):")
-    w("    X[i] += x0[i]")
-
-
-_PHASES = {step.OUTPUTS: _outputs, step.CHECK: _check, step.RECORD: _record,
-           step.ACCEPT: _accept, step.UPDATES: _updates, step.SOLVE: _solve}

@@ -7,9 +7,9 @@ The generated loop (codegen.py) calls it in place, with the GIL taken by ctypes 
   in Python: a delay line growing its history, an FMU deferring a termination);
 * a method the block has no kernel for (``code`` = ``codegen.PYTHON``): the block's Python
   method runs on its views (a block without kernels, at its sample hits or in every stage);
-* ``codegen.EVENT_STEP``: a step with an event in it, taken by the interpreted master's event
+* ``phases.EVENT_STEP``: a step with an event in it, taken by the interpreted master's event
   step (``Master._advance_with_events``: event location, the FMI event iteration);
-  ``codegen.STEP_EVENT``: a step event asked for after a step (``Master._handle_event``).
+  ``phases.STEP_EVENT``: a step event asked for after a step (``Master._handle_event``).
 
 It returns 0 to go on, 2 for a ``step_completed`` that asks for an event, 3 after an accept
 in Python replaced an array of a block whose arguments the loop decoded before it (the loop
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import ctypes
 
-from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled import codegen, phases
 from fmuloop.runner.engine.compiled import program as P
 
 _SERVICE = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_double)
@@ -49,11 +49,11 @@ class Service:
 
     def _serve(self, site: int, code: int, t: float) -> int:
         m = self.master
-        if site == codegen.EVENT_STEP:
+        if site == phases.EVENT_STEP:
             m._advance_with_events(t, m.h)
             m.next_events()
             return 0
-        if site == codegen.STEP_EVENT:
+        if site == phases.STEP_EVENT:
             m._handle_event(t, "step")
             m.next_events()
             return 0
