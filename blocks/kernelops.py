@@ -260,11 +260,12 @@ def _ports_numba(op: str):
         lines = []
         for k in range(n):
             v = f"{'b' if op == 'gather' else 'a'}[{k}]"
-            flat = f"{v}.reshape({v}.size)"
             lines.append(f"    o = offsets[{k}]")
             lines.append("    if o >= 0:")
+            # a 1-D view as it is: its reshape would call numba's C helper at every call
+            flat = v if getattr(views[k], "ndim", 1) == 1 else f"{v}.reshape({v}.size)"
             lines.append(f"        f = {flat}")
-            lines.append("        for j in range(f.size):")
+            lines.append("        for j in range(f.shape[0]):")
             if op == "gather":
                 lines.append("            a[o + j] = f[j]")
             elif op == "scatter":
