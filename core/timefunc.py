@@ -49,16 +49,16 @@ _MATH_FUNCS = {"sqrt", "exp", "log", "sin", "cos", "tan", "asin", "acos", "atan"
 def _printer(constants: list | None = None):
     """sympy's Python printer with plain-``math`` floats. With ``constants`` (a kernel's), every
     number but an integer exponent is printed as ``cst[i]`` and its value appended there: the
-    code then depends on the expression's form only, the numbers are data (see ``kernel``)."""
+    code then depends on the expression's form only, the numbers are data (see ``kernel``).
+    Integer powers are ``math.pow`` with a literal exponent (``b*b`` for a square), which
+    CPython and numba compute alike."""
     from sympy import S
     from sympy.printing.precedence import precedence
     from sympy.printing.pycode import PythonCodePrinter
 
     class _Printer(PythonCodePrinter):
-        _literal = 0                        # > 0 while an exponent is printed
-
         def _number(self, value: float, text: str) -> str:
-            if constants is None or self._literal:
+            if constants is None:
                 return text
             constants.append(value)
             return f"cst[{len(constants) - 1}]"
@@ -78,16 +78,17 @@ def _printer(constants: list | None = None):
         def _print_Pow(self, e, rational=False):
             if not (e.exp.is_Integer or e.exp in (S.Half, -S.Half)):
                 return f"math.pow({self._print(e.base)}, {self._print(e.exp)})"
-            if constants is None or rational or e.exp in (S.Half, -S.Half, S.NegativeOne):
+            if rational or e.exp in (S.Half, -S.Half, S.NegativeOne):
                 return super()._print_Pow(e, rational)
-            prec = precedence(e)               # what sympy prints, the exponent a literal
-            base = self.parenthesize(e.base, prec, strict=False)
-            self._literal += 1
-            try:
-                exp = self.parenthesize(e.exp, prec, strict=False)
-            finally:
-                self._literal -= 1
-            return f"{base}**{exp}"
+            # an integer power the same in CPython and in numba: ``b**n`` is libm's pow in
+            # CPython but repeated multiplication in numba (1 ulp apart in a quarter of the
+            # cases: the Chapter 5 reference t**3), math.pow is libm's pow in both, except
+            # that LLVM makes pow(b, 2.0) b*b (which libm's pow(b, 2) is not always)
+            base = self._print(e.base)
+            if e.exp == 2:
+                b = self.parenthesize(e.base, precedence(e), strict=False)
+                return f"({b}*{b})"
+            return f"math.pow({base}, {float(e.exp)!r})"
 
     return _Printer({"fully_qualified_modules": True, "strict": True})
 

@@ -53,8 +53,26 @@ def test_pd_robot_full_run_agrees():
     a, c = run_both(lambda ov: load_diagram(ROOT / "diagrams" / "pd_robot.yaml", ov))
     assert len(a.t) == 10001 and a.t[-1] == pytest.approx(10.0)
     assert_same(a, c)
+    # bit for bit: both add the RK4 stages up in the same order (no BLAS dot in either)
+    for k in a.signals:
+        assert np.array_equal(a.signals[k], c.signals[k]), k
     # the run is not trivial: the metrics are the known ones of the diagram
     assert a.metrics["q_final"] == pytest.approx([0.149396, 0.228748], abs=1e-6)
+
+
+def test_integer_powers_of_time_expressions_agree_bit_for_bit():
+    """``t**3`` is libm's pow in CPython but repeated multiplication in numba unless written
+    as math.pow (the Chapter 5 reference differed by an ulp at 1 in 4 steps); squares as
+    b*b, which LLVM makes of pow(b, 2) too."""
+    text = """\
+simulation: {stop_time: 2, step: 1.0e-3, solver: rk4}
+blocks:
+  ref: {type: trajectory, params: {q: ["sin(1.5*t)*(1 - exp(-0.01*t**3))", "(t + 1)**(-2) + t**2 - t**5"]}}
+log: [ref.q, ref.dq, ref.ddq]
+"""
+    a, c = run_both(lambda ov: load_text(text, "powers.yaml", ov))
+    for k in a.signals:
+        assert np.array_equal(a.signals[k], c.signals[k]), k
 
 
 def test_every_phase1_block_type_agrees(all_blocks):
