@@ -110,13 +110,13 @@ def bode_figure(systems, labels, hz: bool = False, title: str = ""):
 
     fig = Figure(figsize=(8, 6), layout="constrained")
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
-    for sys, label in zip(systems, labels):
-        resp = control.frequency_response(sys)
+    for lti, label in zip(systems, labels):
+        resp = control.frequency_response(lti)
         w = np.asarray(resp.omega) / (2 * np.pi if hz else 1.0)
-        mag = np.asarray(resp.magnitude).reshape(sys.noutputs, sys.ninputs, -1)
-        ph = np.unwrap(np.asarray(resp.phase).reshape(sys.noutputs, sys.ninputs, -1), axis=-1)
-        for i in range(sys.noutputs):
-            for j in range(sys.ninputs):
+        mag = np.asarray(resp.magnitude).reshape(lti.noutputs, lti.ninputs, -1)
+        ph = np.unwrap(np.asarray(resp.phase).reshape(lti.noutputs, lti.ninputs, -1), axis=-1)
+        for i in range(lti.noutputs):
+            for j in range(lti.ninputs):
                 name = label(i, j) if callable(label) else label
                 ax_m.loglog(w, mag[i, j], label=name, lw=1.2)
                 ax_p.semilogx(w, np.degrees(ph[i, j]), lw=1.2)

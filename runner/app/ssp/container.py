@@ -27,14 +27,7 @@ MAX_COPY_MB = 2048
 _CHUNK = 1 << 20
 
 
-def regular_file(path: Path, what: str) -> os.stat_result:
-    """``os.stat`` of ``path``, refusing anything but an existing regular file under its cap
-    (``fmuloop.input_files``)."""
-    _open_regular(path, what).close()
-    return os.stat(path)
-
-
-def _open_regular(path: Path, what: str):
+def open_regular(path: Path, what: str):
     """A binary file object of the regular file ``path`` (``fmuloop.input_files.open_input``:
     opened without blocking, checked after opening, so a FIFO or a device is refused at
     once)."""
@@ -176,7 +169,7 @@ class Folder(Container):
     def read(self, name: str, what: str, cap: int | None = None) -> bytes:
         path, (cap, hint) = self.root / name, _read_cap(cap)
         try:
-            with _open_regular(path, what) as f:
+            with open_regular(path, what) as f:
                 data = f.read(cap + 1)
         except OSError as err:
             raise SSPError(f"{path}: cannot read the {what}: {err.strerror or err}") from None
@@ -188,7 +181,7 @@ class Folder(Container):
         path = self.root / name
         n = 0
         try:
-            with _open_regular(path, what) as src, open(dest, "xb") as out:
+            with open_regular(path, what) as src, open(dest, "xb") as out:
                 while chunk := src.read(_CHUNK):
                     n += len(chunk)
                     if n > cap:

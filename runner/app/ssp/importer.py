@@ -19,7 +19,7 @@ from fmuloop.errors import FMUError
 from fmuloop.fmus.description import description_problems, read_description
 
 from . import from_ssd, osp
-from .container import MAX_COPY_MB, Archive, Container, Folder, regular_file
+from .container import MAX_COPY_MB, Archive, Container, Folder, open_regular
 from .flat import FMUComponent
 from .publish import Staging
 from .ssd import read_ssd
@@ -44,8 +44,7 @@ def open_source(source: Path) -> tuple[Container, str, str]:
             if (source / name).exists():
                 return Folder(source), kind, name
         raise SSPError(f"{source}: the folder holds neither {_SSD} nor {_OSP}")
-    regular_file(source, "SSP or OSP file")
-    with open(source, "rb") as f:
+    with open_regular(source, "SSP or OSP file") as f:   # checked once opened: no race
         magic = f.read(4)
     if magic.startswith(b"PK"):
         arc = Archive(source)
