@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from fmuloop.blocks.base import Block
-from fmuloop.errors import BlockError, DiagramError, FmuloopError
+from fmuloop.errors import BlockError, DiagramError, FMUError, FmuloopError
 from fmuloop.runner.app.backends import make_master
 from fmuloop.runner.app.construct import make_block
 from fmuloop.runner.app.locate import WarningsAtLines, plan_error
@@ -76,6 +76,11 @@ class Compiled:
                            f"{budget_text(sim.max_memory_mb)} allows "
                            f"({str(err.__cause__) or 'an allocation failed'})",
                            f"block {err.block!r}") from err
+        except FMUError as err:         # instantiate, setup, start values: at the block's line
+            path = ("blocks", err.fmu)
+            if err.fmu in self.diagram.spec.blocks and lm.line(path):
+                err.args = (f"{lm.file_of(path)}:{lm.line(path)}: {err}",)
+            raise
 
     def stop(self) -> None:
         """Stop every block (FMU instances freed); later calls do nothing. Raises the first

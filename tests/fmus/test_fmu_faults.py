@@ -211,3 +211,31 @@ def test_describe(built_fmus):
     wired = yaml.safe_load(snippet.replace("    # inputs:", "    inputs:").replace("#   u:", "  u:"))
     (spec,) = wired.values()                                    # uncommented: inputs mapped
     assert spec["inputs"] == {"u": ["tau1", "tau2", "td1", "td2"]}
+
+
+@pytest.mark.parametrize("validate", [False, True])
+def test_a_start_failure_names_the_diagram_line(built_fmus, tmp_path, validate):
+    """An FMU that fails to start (a wrong GUID: instantiate refuses it) is reported at the
+    line of its block in the diagram, by `run` and `validate` alike, in one line."""
+    from tests.cli.inproc import error_line, fmuloop
+
+    src = fmu_file(built_fmus, "two_link_robot")
+    _rezip(src, tmp_path / "guid.fmu", lambda n, b: (n, re.sub(
+        rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', b)
+        if n == "modelDescription.xml" else b))
+    d = tmp_path / "d.yaml"
+    d.write_text("simulation: {stop_time: 0.01, step: 1.0e-3}\n"
+                 "blocks:\n"
+                 "  u: {type: constant, params: {value: [0.0, 0.0]}}\n"
+                 "  plant:\n"
+                 "    type: fmu\n"
+                 "    path: guid.fmu\n"
+                 "    inputs: {u: [tau1, tau2]}\n"
+                 "    outputs: {q: [q1, q2]}\n"
+                 "connections:\n  - u.y -> plant.u\n")
+    args = ("validate", d) if validate else ("run", d, "--out", tmp_path / "out", "--no-plots")
+    rc, _, err = fmuloop(*args)
+    line = error_line(err)
+    assert rc == 1
+    assert line.startswith(f"fmuloop: error: {d}:4: FMU 'plant', instantiate: "), line
+    assert "wrong GUID {00000000-0000-0000-0000-000000000000}" in line
