@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,9 @@ def _int_type(name: str, bits: int, signed: bool) -> FMIType:
 
 
 _FLT_MAX = float(np.finfo(np.float32).max)
+#: a number with an exponent (``1e-10``, ``1.5e3``): YAML 1.2 reads it as a number, PyYAML
+#: (YAML 1.1) as a text; taken as the number, as pydantic takes it for a block parameter
+_EXPONENT_NUMBER = re.compile(r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+")
 TYPES: dict[str, dict[str, FMIType]] = {
     "2.0": {
         "Real": FMIType("Real", "Real", np.float64, ctypes.c_double),
@@ -290,6 +294,8 @@ def _one_start(v, fmi_version: str, e):
                                  f"{', '.join(items)})")
             return items[e]
     art = "an" if kind[0] in "AEIO" else "a"     # an Integer, an Enumeration, a UInt8
+    if isinstance(e, str) and _EXPONENT_NUMBER.fullmatch(e.strip()):
+        e = float(e)
     if isinstance(e, bool) or isinstance(e, str):
         raise ValueError(f"{art} {kind} takes a number, got {e!r}")
     if not t.integral:

@@ -242,3 +242,32 @@ def test_start_values_for_every_kind_of_variable(fmu_kits, tmp_path):
     with pytest.raises(ParameterError, match=r"'ext' \(Integer\) cannot take 2.5: an Integer "
                                              r"takes a whole number"):
         FMUBlock(path=str(path.with_name("kinds.fmu")), start={"ext": 2.5})
+
+
+def test_start_values_written_with_an_exponent(built_fmus, tmp_path):
+    """``--set blocks.plant.start.p1=3.3e0`` reaches the FMU as 3.3: PyYAML reads a number with
+    an exponent and no signed exponent/point as a text; a block parameter takes it (pydantic),
+    and so does a start value. Other texts stay refused."""
+    from tests.cli.inproc import error_line, fmuloop
+
+    from .robot_blocks import IO, fmu_file
+    path = str(fmu_file(built_fmus, "two_link_robot"))
+    blk = FMUBlock(path=path, kind="cs", step=1e-3, start={"p1": "33e-1", "p2": "2.1E-1",
+                                                            "p3": "+.25e0"}, **IO)
+    started(blk)
+    try:
+        assert [blk._fmu.get_value(n) for n in ("p1", "p2", "p3")] == [3.3, 0.21, 0.25]
+    finally:
+        blk.stop()
+    for text in ("3.3x", "e5", "1e", "0x1p3"):
+        with pytest.raises(ParameterError, match=rf"'p1' \(Real\) cannot take '{text}': a "
+                                                 rf"Real takes a number, got '{text}'"):
+            FMUBlock(path=path, start={"p1": text})
+    d = tmp_path / "d.yaml"
+    d.write_text("simulation: {stop_time: 0.002, step: 1.0e-3}\nblocks:\n"
+                 "  u: {type: constant, params: {value: [0.0, 0.0]}}\n"
+                 f"  plant: {{type: fmu, path: {path}, inputs: {{u: [tau1, tau2]}}, "
+                 "outputs: {q: [q1, q2]}}\nconnections:\n  - u.y -> plant.u\n")
+    assert fmuloop("validate", d, "--set", "blocks.plant.start.q1_0=5e-1")[0] == 0
+    rc, _, err = fmuloop("validate", d, "--set", "blocks.plant.start.q1_0=five")
+    assert rc == 1 and "a Real takes a number, got 'five'" in error_line(err)
