@@ -18,7 +18,9 @@ With ``interpolate_inputs`` the inputs move over the step, u(t_k) + du (t - t_k)
 (the one-step scheme) extrapolates with the backward difference du = (u(t_k) - u(t_k-1)) / step
 (zero at the first step); ``step_toward`` (iterative coupling, ``runner/engine/
 iterative_coupling.py``) interpolates to the inputs at the end of the step that the master
-iterates. ``save_state`` / ``restore_state`` let that master repeat a step.
+iterates, or (``coupling_order`` 2, 3, FMUs that take their inputs at their own times: FMI 3
+intermediate update) follows the polynomial through the past communication points too.
+``save_state`` / ``restore_state`` let that master repeat a step.
 """
 from __future__ import annotations
 
@@ -151,9 +153,16 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
         self.step_toward(t, u, u_end)
 
     # ------------------------------------------------------------------ iterative coupling
-    def step_toward(self, t, u, u_end) -> None:
+    def input_degree(self, order: int) -> int:
+        """The degree of the polynomial the interpolated inputs can follow over a step: any
+        (FMI 3: set at the FMU's own times), else 1 (FMI 2: first input derivatives)."""
+        return order if self.fmi_version == "3.0" else 1
+
+    def step_toward(self, t, u, u_end, u_past=()) -> None:
         """doStep(t, step) from the inputs ``u`` (tuple per port, at t): held, or with
-        ``interpolate_inputs`` moving linearly to ``u_end`` at t + step (None: held)."""
+        ``interpolate_inputs`` moving linearly to ``u_end`` at t + step (None: held), or
+        where the FMU takes it on the polynomial through ``u_past`` (the inputs at the
+        communication points before t, oldest first), ``u`` and ``u_end``."""
         fmu = self._running()
         if t + self._h > self._t_last:    # it would end past the stop time: nothing to see
             return
@@ -165,10 +174,20 @@ class CoSimulationFMU(FMUPortBlock, abstract=True):
                     else:
                         self._inputs(u_end)
                         np.copyto(fmu.du, fmu.u)
+                    nodes = None
+                    if u_end is not None and u_past and self.input_degree(2) > 1:
+                        nodes = np.empty((len(u_past) + 2, fmu.u.size))
+                        nodes[-1] = fmu.u
+                        for row, past in zip(nodes, u_past):
+                            self._inputs(past)
+                            row[:] = fmu.u
                     self._inputs(u)
                     if u_end is not None:
                         fmu.du -= fmu.u
                         fmu.du /= self._h
+                    if nodes is not None:
+                        nodes[-2] = fmu.u
+                    fmu.input_polynomial = nodes
                 else:
                     self._inputs(u)
                 fmu.set_inputs(t)

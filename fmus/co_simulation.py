@@ -38,6 +38,10 @@ class CoSimulation(FMUInstance):
     #: set before ``open``: the inputs move over each step (``do_step_interpolated``)
     interpolate = False
     _state_fns: tuple | None = None       # bound at the first save_state
+    #: FMI 3 (intermediate update): the inputs at the communication points t_c+2-k, ...,
+    #: t_c + h (k rows, the order of ``u``): the step follows their polynomial instead of
+    #: ``u + du (t - t_c)`` (``core/lagrange.py``); None: the line
+    input_polynomial: np.ndarray | None = None
 
     def _bind(self) -> None:
         self._f_step = self._raw("DoStep")
@@ -87,8 +91,9 @@ class CoSimulation(FMUInstance):
         """Version-specific: hand ``du`` to the FMU before the step (FMI 2.0)."""
 
     def do_step_interpolated(self, t: float, h: float) -> None:
-        """``do_step`` with the inputs ``u + du (s - t)`` at the FMU's times ``s``."""
-        self._tc = t
+        """``do_step`` with the inputs ``u + du (s - t)`` (or ``input_polynomial``) at the
+        FMU's times ``s``."""
+        self._tc, self._hc = t, h
         self._send_derivatives(t)
         self.do_step(t, h)
         err, self._callback_error = self._callback_error, None

@@ -15,6 +15,8 @@ import ctypes
 
 import numpy as np
 
+from fmuloop.lagrange import lagrange_weights
+
 from .adapter import FMUInstance
 from .co_simulation import CoSimulation
 from .model_exchange import ModelExchange
@@ -68,8 +70,13 @@ class FMI3CoSimulation(CoSimulation, FMI3):
             if not set_requested or self._callback_error is not None:
                 return
             try:                   # an exception must not cross the C frame: kept, raised
-                np.multiply(self.du, t - self._tc, out=self._u_at)     # after the doStep
-                self._u_at += self.u
+                nodes = self.input_polynomial                         # after the doStep
+                if nodes is None:
+                    np.multiply(self.du, t - self._tc, out=self._u_at)
+                    self._u_at += self.u
+                else:
+                    w = lagrange_weights((t - self._tc) / self._hc, len(nodes))
+                    np.dot(w, nodes, out=self._u_at)
                 st = self._f_set_at(*self._at_args)
                 if st > 1:
                     self._check("fmi3SetFloat64", st, t)

@@ -25,7 +25,8 @@ def make_master(plan: Plan, sim, views: list[np.ndarray], profile: bool = False
         getattr(s.blk, "co_simulation", False) for s in plan.slots)
     if iterative:
         kw.update(coupling_tolerance=sim.coupling_tolerance,
-                  coupling_max_iterations=sim.coupling_max_iterations)
+                  coupling_max_iterations=sim.coupling_max_iterations,
+                  coupling_order=sim.coupling_order)
     if profile:
         from fmuloop.runner.engine.profile import ProfiledMaster
         notes = ["--profile times the interpreted backend (per block and stage); the "

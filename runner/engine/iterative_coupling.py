@@ -13,7 +13,12 @@ each grid step t_n -> t_n+1 is repeated until what is exchanged at t_n+1 agrees:
    the step seeing the iterated FMUs' outputs interpolated linearly from y(t_n) to y_k(t_n+1):
    the outputs right after the step (for outputs with direct feedthrough, from the second
    iteration on, those of the previous iteration's t_n+1); then the outputs at t_n+1 (all
-   blocks, loops solved);
+   blocks, loops solved). With ``coupling_order`` p = 2 or 3 (``simulation.coupling_order``)
+   the line becomes the polynomial of degree p through the values at t_n+1-p, ..., t_n and
+   the iterate at t_n+1 (``core/lagrange.py``, ``fmuloop.lagrange``), for the outputs and, where the FMU takes them
+   at its own times (FMI 3 intermediate update), for the interpolated inputs; FMI 2 FMUs get
+   the line's slope (first input derivatives). The degree is lower while fewer past points
+   exist (the first steps, and after a step with an event);
 3. converged when the iterated FMUs' inputs (of those interpolating) and outputs at t_n+1
    equal the guesses to ``tolerance * max(1, |value|)``; else the guesses become those values,
    the buffer and the FMU states are restored, and k + 1. FMUs that hold their inputs and have
@@ -35,6 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmuloop.lagrange import lagrange_weights
 from fmuloop.errors import CouplingError, FmuloopError
 from fmuloop.runner.engine.master import Master, straight_line
 
@@ -55,7 +61,9 @@ class _Coupled:
         self.feedthrough = any(slot.blk.feedthrough.values())
         self.u_now = tuple(np.empty_like(v) for v in slot.u)
         self.u_end = tuple(np.empty_like(v) for v in slot.u)
-        self.u_prev: tuple | None = None
+        #: the values at the communication points before t_n, oldest first
+        self.u_past: list[tuple] = []
+        self.y_past: list[tuple] = []
         self.y_now = tuple(np.empty_like(v) for v in slot.y)
         self.y_end = tuple(np.empty_like(v) for v in slot.y)
 
@@ -84,18 +92,36 @@ class _Coupled:
 
 
 class _Interpolator:
-    """Writes the iterated FMUs' outputs at a stage time t, linear from y(t_n) to the guess
-    at t_n+1 (a call in every stage's output pass; idle outside a coupled step)."""
+    """Writes the iterated FMUs' outputs at a stage time t: linear from y(t_n) to the guess
+    at t_n+1, or the polynomial through the past points too (``start``); a call in every
+    stage's output pass, idle outside a coupled step."""
 
     def __init__(self, coupled: list[_Coupled]):
+        self.coupled = coupled
         self.triples = [(v, c.y_now[i], c.y_end[i]) for c in coupled for i, v in
                         enumerate(c.slot.y)]
+        self.nodes: list = []           # (view, values oldest first) with past points
         self.active, self.tn, self.h = False, 0.0, 1.0
+
+    def start(self, t: float, h: float) -> None:
+        """A step from t: the polynomial through the past points the coupled FMUs have."""
+        self.tn, self.h = t, h
+        k = min(len(c.y_past) for c in self.coupled)
+        self.nodes = [] if k == 0 else [
+            (v, [p[i] for p in c.y_past[-k:]] + [c.y_now[i], c.y_end[i]])
+            for c in self.coupled for i, v in enumerate(c.slot.y)]
 
     def __call__(self, t: float) -> None:
         if not self.active:
             return
         s = (t - self.tn) / self.h
+        if self.nodes:
+            w = lagrange_weights(s, len(self.nodes[0][1]))
+            for view, values in self.nodes:
+                np.multiply(values[0], w[0], out=view)
+                for wj, vj in zip(w[1:], values[1:]):
+                    view += wj * vj
+            return
         for view, y0, y1 in self.triples:
             np.subtract(y1, y0, out=view)
             view *= s
@@ -106,9 +132,11 @@ class IterativeMaster(Master):
     """``Master`` whose steps are iterated over the co-simulation FMUs (module docstring)."""
 
     def __init__(self, plan, *, coupling_tolerance: float = 1e-8,
-                 coupling_max_iterations: int = 20, **kwargs):
+                 coupling_max_iterations: int = 20, coupling_order: int = 1, **kwargs):
         super().__init__(plan, **kwargs)
         self.tol, self.max_iterations = float(coupling_tolerance), int(coupling_max_iterations)
+        #: degree of the polynomial through the step (module docstring, 2.)
+        self.order = int(coupling_order)
         cs = [s for s in plan.slots if getattr(s.blk, "co_simulation", False)]
         # period_steps is set by check_sample_periods; the step of a FMU is its period
         self._iterated_slots = [s for s in cs if s.period_steps == 1]
@@ -182,10 +210,11 @@ class IterativeMaster(Master):
             c.blk.save_state(t)
             for dst, src in zip(c.u_now + c.y_now, c.slot.u + c.slot.y):
                 np.copyto(dst, src)
-            for end, now, prev in zip(c.u_end, c.u_now, c.u_prev or c.u_now):
-                np.subtract(2.0 * now, prev, out=end)          # extrapolated guess
+            prev = c.u_past[-1] if c.u_past else c.u_now
+            for end, now, last in zip(c.u_end, c.u_now, prev):
+                np.subtract(2.0 * now, last, out=end)          # extrapolated guess
         interp = self._interp
-        interp.tn, interp.h = t, h
+        interp.start(t, h)
         best, worse, seen = np.inf, 0, []
         k = 0
         while True:
@@ -225,8 +254,10 @@ class IterativeMaster(Master):
                 c.take_new_guesses()
         self.iterations.append(k)
         self.residuals.append(r)
+        keep = self.order - 1 if len(self.events) == n_events else 0   # no polynomial over an event
         for c in self._coupled:
-            c.u_prev = tuple(v.copy() for v in c.u_now)
+            c.u_past = (c.u_past + [tuple(v.copy() for v in c.u_now)])[-max(keep, 1):]
+            c.y_past = (c.y_past + [tuple(v.copy() for v in c.y_now)])[-keep:] if keep else []
 
     def _restore(self, t: float, n_events: int) -> None:
         """Back to t_n: the value buffer and the iterated FMUs' states."""
@@ -243,7 +274,8 @@ class IterativeMaster(Master):
         """Iteration ``k`` of the step from t: the FMU steps, the continuous step, the
         outputs at t + h; the residual against the guesses."""
         for c in self._coupled:
-            c.blk.step_toward(t, c.u_now, c.u_end if c.interpolates else None)
+            c.blk.step_toward(t, c.u_now, c.u_end if c.interpolates else None,
+                              c.u_past[len(c.u_past) - len(c.y_past):] if c.y_past else ())
             if k == 1 or not c.feedthrough:     # outputs of the state reached: exact
                 c.blk.peek_outputs(t + h, c.y_end)
         interp = self._interp
@@ -268,6 +300,9 @@ class IterativeMaster(Master):
             "iterated": [s.name for s in self._iterated_slots], "held": self._held,
             "interpolated": [s.name for s in self._iterated_slots
                              if getattr(s.blk, "interpolate_inputs", False)],
+            "order": self.order,
+            "input_orders": {c.slot.name: c.blk.input_degree(self.order)
+                             for c in self._coupled if c.interpolates},
             "steps": len(self.iterations), "iterations_total": int(it.sum()),
             "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
             "iteration_counts": {str(k): int(v) for k, v in
@@ -279,12 +314,18 @@ class IterativeMaster(Master):
         return info
 
     def notes(self) -> list[str]:
-        """A line for the user when steps were kept above the tolerance."""
+        """Lines for the user: inputs kept linear under a higher ``coupling_order``, steps
+        kept above the tolerance."""
+        lines = [f"iterative coupling: coupling_order {self.order}, but the inputs of "
+                 f"{c.slot.name!r} move linearly over a step (FMI 2 takes first input "
+                 "derivatives here; FMI 3 intermediate update takes the polynomial)"
+                 for c in self._coupled if c.interpolates
+                 and c.blk.input_degree(self.order) < self.order]
         if not self.unconverged:
-            return []
+            return lines
         t, _ = self.unconverged[0]
         worst = max(r for _, r in self.unconverged)
-        return [f"iterative coupling: {len(self.unconverged)} of {len(self.iterations)} steps "
+        return lines + [f"iterative coupling: {len(self.unconverged)} of {len(self.iterations)} steps "
                 f"(the first at t = {t:.6g} s) stalled above coupling_tolerance {self.tol:g} "
                 f"(no fixed point in reach, as where a discontinuous right-hand side switches); "
                 f"their best iterate was kept, largest residual {worst:.3g}"]

@@ -94,6 +94,11 @@ class SimulationSpec(_Strict):
                                                  "iterations per communication step at most; "
                                                  "a step that stalls above the tolerance keeps "
                                                  "its best iterate (counted in run.json)")
+    coupling_order: Literal[1, 2, 3] = Field(
+        1, description="iterative coupling: degree of the polynomial in time that carries the "
+        "iterated FMUs' outputs (and interpolated inputs) through a communication step: 1 the "
+        "line from t_n to t_n+1; 2 and 3 also pass through the values at t_n-1 (and t_n-2), "
+        "for smooth signals a coupling error of order h^(p+1) instead of h^2")
 
     @field_validator("solver")
     @classmethod
