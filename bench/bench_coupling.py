@@ -1,16 +1,22 @@
 """Figure 3-2 with the CS robot FMU: one-step against iterative coupling, with and without
 input interpolation; the distance to the model-exchange run and the cost per step.
 
-    python bench/bench_coupling.py [--stop 8] [--steps 2000] [--rounds 5] [--fmu PATH]
+    python bench/bench_coupling.py [--stop 8] [--steps 2000] [--rounds 5] [--seeds 2,3,4]
+                                   [--fmu PATH] [--fmu3 PATH]
 
 Part 1 runs diagrams/ch3_identifier_rise_fmu.yaml to ``--stop`` s (and to 3 s, the horizon of
 tests/fmus/test_swap.py) with the plant as model exchange (the reference) and as
-co-simulation in four ways: one-step (inputs held), one-step with extrapolated input slopes,
-iterative (inputs held), iterative with interpolated inputs; it prints max |q - q_ME| (rad),
-the iterations per step and the steps whose iteration stalled; then the reference's own spread
-(ME at 1 and 0.5 ms, and the CS runs, against ME at 0.25 ms). Part 2 times a step of each CS variant and of the ME run
-(``Master.run`` alone over ``--steps`` steps, the FMU instantiated before), in interleaved
-rounds, best of ``--rounds``.
+co-simulation in five ways: one-step (inputs held), one-step with extrapolated input slopes,
+iterative (inputs held), iterative with interpolated inputs, the same with
+``coupling_order: 3`` (cubic through the past communication points); it prints max
+|q - q_ME| (rad), the iterations per step and the steps whose iteration stalled, for the FMI 2
+robot FMU (inputs: first derivatives) and the FMI 3 one (inputs set at its stage times).
+Then: the iterated runs (FMI 3) for the diagram's other weight seeds ``--seeds`` (how much of
+the figure past the chatter onset is the draw of the sign term); the same diagram with the
+sign term off (beta1 = 1e-12, a diagnostic: the coupling error of a smooth loop); the
+reference's own spread (ME at 1 and 0.5 ms, and the CS runs, against ME at 0.25 ms). Part 2
+times a step of each CS variant and of the ME run (``Master.run`` alone over ``--steps``
+steps, the FMU instantiated before), in interleaved rounds, best of ``--rounds``.
 """
 from __future__ import annotations
 
@@ -34,7 +40,11 @@ VARIANTS = {
     "CS iterative, held": ["blocks.plant.kind=cs", "simulation.coupling=iterative"],
     "CS iterative, interpolated": ["blocks.plant.kind=cs", "simulation.coupling=iterative",
                                    "blocks.plant.interpolate_inputs=true"],
+    "CS iterative, interp., cubic": ["blocks.plant.kind=cs", "simulation.coupling=iterative",
+                                     "blocks.plant.interpolate_inputs=true",
+                                     "simulation.coupling_order=3"],
 }
+ITERATED = ["CS iterative, interpolated", "CS iterative, interp., cubic"]
 
 
 def _run(fmu: Path, stop: float, extra: list[str]):
@@ -44,14 +54,14 @@ def _run(fmu: Path, stop: float, extra: list[str]):
     return run_diagram(d, plots=False, supervise=False)
 
 
-def accuracy(fmu: Path, stop: float) -> None:
-    print(f"max |q - q_ME| (rad) of Figure 3-2 at 1 ms, {fmu.name}")
+def accuracy(fmu: Path, stop: float, variants=tuple(VARIANTS)[1:], extra=(), title="") -> None:
+    print(f"\nmax |q - q_ME| (rad) of Figure 3-2 at 1 ms, {fmu.name}{title}")
     print(f"{'variant':28s} {'to 3 s':>10s} {f'to {stop:g} s':>10s} {'it/step':>8s} "
           f"{'max it':>6s} {'stalled':>8s} {'final residual':>15s}")
-    me = _run(fmu, stop, VARIANTS["ME (reference)"])
+    me = _run(fmu, stop, VARIANTS["ME (reference)"] + list(extra))
     three = me.t <= 3.0 + 1e-9
-    for name, extra in list(VARIANTS.items())[1:]:
-        r = _run(fmu, stop, extra)
+    for name in variants:
+        r = _run(fmu, stop, VARIANTS[name] + list(extra))
         e = np.abs(r.signals["plant.q"] - me.signals["plant.q"]).max(axis=1)
         c = r.solve.get("coupling")
         it = f"{c['iterations_mean']:8.3f} {c['iterations_max']:6d} " \
@@ -60,15 +70,30 @@ def accuracy(fmu: Path, stop: float) -> None:
         print(f"{name:28s} {e[three].max():10.3e} {e.max():10.3e} {it}")
 
 
+def seeds(fmu: Path, stop: float, which: list[int]) -> None:
+    """The iterated runs for other weight seeds of the identifier and the controller: past
+    the chatter onset (~4.5 s) the distance to ME is the draw of the sign term."""
+    for sd in which:
+        accuracy(fmu, stop, ITERATED, [f"simulation.seed={sd}"], f", simulation.seed {sd}")
+
+
+def smooth(fmu: Path, stop: float) -> None:
+    """A diagnostic, not Figure 3-2: the sign term off (beta1 = 1e-12), the loop is smooth
+    and what is left is the coupling error."""
+    accuracy(fmu, stop, ITERATED, ["blocks.ctrl.params.beta1=1.0e-12"],
+             ", sign term off (beta1 = 1e-12)")
+
+
 def spread(fmu: Path, stop: float) -> None:
     """How well a fixed step defines the reference: ME at 1 and 0.5 ms, one-step and iterated CS
     at 1 ms, each against ME at 0.25 ms (the finest run)."""
     ref = _run(fmu, stop, VARIANTS["ME (reference)"] + ["simulation.step=2.5e-4"])
-    print(f"\nmax |q - q_ME(0.25 ms)| (rad), the reference's own spread")
+    print(f"\nmax |q - q_ME(0.25 ms)| (rad), the reference's own spread, {fmu.name}")
     runs = {"ME at 1 ms": VARIANTS["ME (reference)"],
             "ME at 0.5 ms": VARIANTS["ME (reference)"] + ["simulation.step=5e-4"],
             "CS one-step, held, 1 ms": VARIANTS["CS one-step, held"],
-            "CS iterative, interp., 1 ms": VARIANTS["CS iterative, interpolated"]}
+            "CS iterative, interp., 1 ms": VARIANTS["CS iterative, interpolated"],
+            "CS it., interp., cubic, 1 ms": VARIANTS["CS iterative, interp., cubic"]}
     for name, extra in runs.items():
         r = _run(fmu, stop, extra)
         idx = np.searchsorted(ref.t, r.t - 1e-12)
@@ -105,11 +130,17 @@ def main(argv=None) -> int:
     ap.add_argument("--stop", type=float, default=8.0, help="end time of part 1 (s)")
     ap.add_argument("--steps", type=int, default=2000, help="steps of part 2's runs")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--seeds", default="2,3,4", help="other weight seeds (the diagram has 1)")
     ap.add_argument("--fmu", help="the robot FMU (default build/fmus/two_link_robot.fmu)")
+    ap.add_argument("--fmu3", help="the FMI 3 robot FMU (default "
+                                   "build/fmus/two_link_robot_fmi3.fmu)")
     a = ap.parse_args(argv)
-    fmu = _fmu(a.fmu)
+    fmu, fmu3 = _fmu(a.fmu), _fmu(a.fmu3, fmi_version="3")
     accuracy(fmu, a.stop)
-    spread(fmu, a.stop)
+    accuracy(fmu3, a.stop, ITERATED)
+    seeds(fmu3, a.stop, [int(s) for s in a.seeds.split(",") if s])
+    smooth(fmu3, a.stop)
+    spread(fmu3, a.stop)
     cost(fmu, a.steps, a.rounds)
     return 0
 

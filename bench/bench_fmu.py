@@ -36,13 +36,15 @@ from docs_report import run  # noqa: E402  (bench/docs_report.py, next to this s
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _fmu_path(arg: str | None) -> Path:
+def _fmu_path(arg: str | None, fmi_version: str = "2") -> Path:
+    """The robot FMU ``arg``, else build/fmus' (FMI 2 or 3), built if missing."""
     if arg:
         return Path(arg)
-    p = ROOT / "build" / "fmus" / "two_link_robot.fmu"
+    name = "two_link_robot" + ("_fmi3" if fmi_version == "3" else "")
+    p = ROOT / "build" / "fmus" / f"{name}.fmu"
     if not p.exists():
         from fmuloop.fmus.build import build
-        build("two_link_robot", out=p.parent, fmi_version="2")
+        build("two_link_robot", out=p.parent, fmi_version=fmi_version)
     return p
 
 
