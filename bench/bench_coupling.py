@@ -16,7 +16,8 @@ the figure past the chatter onset is the draw of the sign term); the same diagra
 sign term off (beta1 = 1e-12, a diagnostic: the coupling error of a smooth loop); the
 reference's own spread (ME at 1 and 0.5 ms, and the CS runs, against ME at 0.25 ms). Part 2
 times a step of each CS variant and of the ME run (``Master.run`` alone over ``--steps``
-steps, the FMU instantiated before), in interleaved rounds, best of ``--rounds``.
+steps, the FMU instantiated before; the iterated ones with the FMI 3 robot too), in
+interleaved rounds, best of ``--rounds``.
 """
 from __future__ import annotations
 
@@ -101,11 +102,12 @@ def spread(fmu: Path, stop: float) -> None:
         print(f"{name:28s} {e[r.t <= 3.0 + 1e-9].max():10.3e} {e.max():10.3e}")
 
 
-def cost(fmu: Path, steps: int, rounds: int) -> None:
+def cost(fmu: Path, fmu3: Path, steps: int, rounds: int) -> None:
+    """Every variant with the FMI 2 robot, the iterated ones with the FMI 3 robot too."""
     from fmuloop.runner.app.api import compile_diagram, load_diagram
 
-    def timed(extra):
-        d = load_diagram(DIAGRAM, [f"blocks.plant.path={fmu}",
+    def timed(path, extra):
+        d = load_diagram(DIAGRAM, [f"blocks.plant.path={path}",
                                    f"simulation.stop_time={steps * 1e-3:g}", *extra])
         with compile_diagram(d, plots=False) as c:   # the master's loop alone
             c.start()
@@ -113,16 +115,18 @@ def cost(fmu: Path, steps: int, rounds: int) -> None:
             c.master.run()
             return (time.perf_counter() - t0) / steps * 1e6
 
-    best = {k: math.inf for k in VARIANTS}
+    runs = {k: (fmu, extra) for k, extra in VARIANTS.items()}
+    runs.update({f"{k}, FMI 3": (fmu3, VARIANTS[k]) for k in ITERATED})
+    best = {k: math.inf for k in runs}
     for _ in range(rounds):
-        for k, extra in VARIANTS.items():
-            best[k] = min(best[k], timed(extra))
+        for k, (path, extra) in runs.items():
+            best[k] = min(best[k], timed(path, extra))
     base = best["CS one-step, held"]
     print(f"\ncost of a step (Master.run over {steps} steps, best of {rounds} interleaved "
           f"rounds; python {sys.version.split()[0]}, {os.cpu_count()} cpus, load "
           f"{os.getloadavg()[0]:.1f})")
     for k, us in best.items():
-        print(f"{k:28s} {us:9.1f} us/step  {us / base:5.2f}x one-step held")
+        print(f"{k:36s} {us:9.1f} us/step  {us / base:5.2f}x one-step held")
 
 
 def main(argv=None) -> int:
@@ -141,7 +145,7 @@ def main(argv=None) -> int:
     seeds(fmu3, a.stop, [int(s) for s in a.seeds.split(",") if s])
     smooth(fmu3, a.stop)
     spread(fmu3, a.stop)
-    cost(fmu, a.steps, a.rounds)
+    cost(fmu, fmu3, a.steps, a.rounds)
     return 0
 
 

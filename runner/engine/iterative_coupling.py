@@ -93,34 +93,43 @@ class _Coupled:
 
 class _Interpolator:
     """Writes the iterated FMUs' outputs at a stage time t: linear from y(t_n) to the guess
-    at t_n+1, or the polynomial through the past points too (``start``); a call in every
-    stage's output pass, idle outside a coupled step."""
+    at t_n+1, or the polynomial through the past points too (``start``, ``begin``); a call
+    in every stage's output pass, idle outside a coupled step."""
 
     def __init__(self, coupled: list[_Coupled]):
         self.coupled = coupled
         self.triples = [(v, c.y_now[i], c.y_end[i]) for c in coupled for i, v in
                         enumerate(c.slot.y)]
-        self.nodes: list = []           # (view, values oldest first) with past points
-        self.active, self.tn, self.h = False, 0.0, 1.0
+        #: with past points: (output view, its values at the nodes as rows, the guess)
+        self.nodes: list = []
+        self.active, self.tn, self.h, self.k = False, 0.0, 1.0, 2
 
     def start(self, t: float, h: float) -> None:
-        """A step from t: the polynomial through the past points the coupled FMUs have."""
+        """A step from t: the values at the past points and t_n the coupled FMUs have."""
         self.tn, self.h = t, h
-        k = min(len(c.y_past) for c in self.coupled)
-        self.nodes = [] if k == 0 else [
-            (v, [p[i] for p in c.y_past[-k:]] + [c.y_now[i], c.y_end[i]])
-            for c in self.coupled for i, v in enumerate(c.slot.y)]
+        past = min(len(c.y_past) for c in self.coupled)
+        self.k, self.nodes = past + 2, []
+        if past:
+            for c in self.coupled:
+                for i, v in enumerate(c.slot.y):
+                    rows = np.empty((past + 2, v.size))
+                    for row, p in zip(rows, c.y_past[-past:] + [c.y_now]):
+                        row[:] = p[i].reshape(-1)
+                    self.nodes.append((v, rows, c.y_end[i]))
+
+    def begin(self) -> None:
+        """An iteration: the guesses at t_n+1 into the last row."""
+        for _, rows, end in self.nodes:
+            rows[-1] = end.reshape(-1)
 
     def __call__(self, t: float) -> None:
         if not self.active:
             return
         s = (t - self.tn) / self.h
         if self.nodes:
-            w = lagrange_weights(s, len(self.nodes[0][1]))
-            for view, values in self.nodes:
-                np.multiply(values[0], w[0], out=view)
-                for wj, vj in zip(w[1:], values[1:]):
-                    view += wj * vj
+            w = np.array(lagrange_weights(s, self.k))
+            for view, rows, _ in self.nodes:
+                view[...] = (w @ rows).reshape(view.shape)
             return
         for view, y0, y1 in self.triples:
             np.subtract(y1, y0, out=view)
@@ -279,6 +288,7 @@ class IterativeMaster(Master):
             if k == 1 or not c.feedthrough:     # outputs of the state reached: exact
                 c.blk.peek_outputs(t + h, c.y_end)
         interp = self._interp
+        interp.begin()
         interp.active = True
         try:
             if self._events:
