@@ -7,6 +7,10 @@
 #   fmuloop run diagrams/ch3_identifier_rise_fmu.yaml --set blocks.plant.kind=cs  # CS: doStep every 1 ms
 #   ... --set blocks.plant.kind=cs --set simulation.coupling=iterative --set blocks.plant.interpolate_inputs=true
 #       (each step iterated from the saved FMU state, inputs interpolated: 5e-5 rad from ME over 3 s)
+#   ... --set blocks.plant.path=../build/fmus/two_link_robot_fmi3.fmu --set blocks.plant.kind=cs \
+#       --set simulation.coupling=iterative --set blocks.plant.interpolate_inputs=true \
+#       --set simulation.coupling_order=3
+#       (the cubic through the past communication points: 5.5e-7 rad from ME over 3 s, 4.5e-5 over 8 s)
 #   ... --set blocks.plant.path=../build/fmus/two_link_robot_fmi3.fmu           # FMI 3.0
 #   ... --set blocks.plant.path=../build/fmus/two_link_robot_pythonfmu.fmu --set blocks.plant.kind=cs
 #       (the same robot exported by PythonFMU: `fmuloop fmu build pythonfmu`)

@@ -113,6 +113,18 @@ def test_figure_3_2_iterated_and_interpolated_equals_the_me_run(built_fmus, fig3
     assert held.solve["coupling"]["iterations_max"] == 1   # held inputs: one pass is exact
 
 
+def test_figure_3_2_cubic_coupling_over_its_first_zero_crossings(built_fmus, fig32_me):
+    """coupling_order 3 with the FMI 3 robot (inputs on the cubic too) over 1 s, through the
+    sign changes of e2 at 0.59 and 0.73 s that part the linear run by 5.19e-5 rad: 2.41e-7
+    (measured; bench_coupling.py has the 8 s figure)."""
+    r = fig32(built_fmus["two_link_robot_fmi3"], "cs", 1, [
+        "simulation.coupling=iterative", "blocks.plant.interpolate_inputs=true",
+        "simulation.coupling_order=3"])
+    me = fig32_me.signals["plant.q"][:r.t.size]
+    assert np.max(np.abs(r.signals["plant.q"] - me)) < 1e-6
+    assert r.solve["coupling"]["input_orders"] == {"plant": 3}
+
+
 def test_figure_3_2_fmi3_intermediate_update_equals_fmi2_input_derivatives(built_fmus):
     runs = [fig32(built_fmus[f], "cs", 0.5, ["simulation.coupling=iterative",
                                              "blocks.plant.interpolate_inputs=true"])
