@@ -15,20 +15,21 @@ each grid step t_n -> t_n+1 is repeated until what is exchanged at t_n+1 agrees:
    iteration on, those of the previous iteration's t_n+1); then the outputs at t_n+1 (all
    blocks, loops solved). With ``coupling_order`` p = 2 or 3 (``simulation.coupling_order``)
    the line becomes the polynomial of degree p through the values at t_n+1-p, ..., t_n and
-   the iterate at t_n+1 (``core/lagrange.py``, ``fmuloop.lagrange``), for the outputs and, where the FMU takes them
-   at its own times (FMI 3 intermediate update), for the interpolated inputs; FMI 2 FMUs get
-   the line's slope (first input derivatives). The degree is lower while fewer past points
-   exist (the first steps, and after a step with an event);
+   the iterate at t_n+1 (``core/lagrange.py``), for the outputs and, where the FMU takes
+   them at its own times (FMI 3 intermediate update), for the interpolated inputs; FMI 2
+   FMUs get the line's slope (first input derivatives). The degree is lower while fewer
+   past points exist (the first steps, and after a step with an event);
 3. converged when the iterated FMUs' inputs (of those interpolating) and outputs at t_n+1
    equal the guesses to ``tolerance * max(1, |value|)``; else the guesses become those values,
    the buffer and the FMU states are restored, and k + 1. FMUs that hold their inputs and have
    no feedthrough converge at k = 1 (their step does not depend on the guesses).
 4. stalled (3 iterations without a new smallest residual, a two-cycle, or
-   ``max_iterations``): the map has no fixed point in reach, as where a discontinuous right-hand side (a sign term) switches
-   between the guesses; the step is repeated with the guesses of the smallest residual and
-   kept (counted in run.json, and noted after the run); only if even that residual is above
-   1 (the values change by more than their size: the iteration diverges) the run fails with
-   a ``CouplingError`` naming t and the residual.
+   ``max_iterations``): the map has no fixed point in reach, as where a discontinuous
+   right-hand side (a sign term) switches between the guesses; the step is repeated with
+   the guesses of the smallest residual and kept (counted in run.json, and noted after the
+   run); only if even that residual is above 1 (the values change by more than their
+   size: the iteration diverges) the run fails with a ``CouplingError`` naming t and the
+   residual.
 
 Iterated are the co-simulation FMUs whose communication step is the master's step; one with a
 longer step is stepped once at its hits as in the one-step scheme (held outputs). Every
@@ -40,8 +41,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fmuloop.lagrange import lagrange_weights
 from fmuloop.errors import CouplingError, FmuloopError
+from fmuloop.lagrange import lagrange_weights
 from fmuloop.runner.engine.master import Master, straight_line
 
 #: iterations without a new smallest residual after which a step's iteration has stalled
@@ -335,7 +336,8 @@ class IterativeMaster(Master):
             return lines
         t, _ = self.unconverged[0]
         worst = max(r for _, r in self.unconverged)
-        return lines + [f"iterative coupling: {len(self.unconverged)} of {len(self.iterations)} steps "
-                f"(the first at t = {t:.6g} s) stalled above coupling_tolerance {self.tol:g} "
-                f"(no fixed point in reach, as where a discontinuous right-hand side switches); "
-                f"their best iterate was kept, largest residual {worst:.3g}"]
+        return lines + [
+            f"iterative coupling: {len(self.unconverged)} of {len(self.iterations)} steps "
+            f"(the first at t = {t:.6g} s) stalled above coupling_tolerance {self.tol:g} "
+            f"(no fixed point in reach, as where a discontinuous right-hand side switches); "
+            f"their best iterate was kept, largest residual {worst:.3g}"]
