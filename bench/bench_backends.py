@@ -12,7 +12,9 @@ cache folder, then again. A diagram without a fused loop here shows ``-`` for it
 
 ``--fmu``: pd_robot and Chapter 4 with the two-link robot FMU as the plant (model exchange
 and co-simulation), compiled, against the same diagram with the native plant compiled (the
-marginal us per step of each, the pair in turns), and the FMU diagram interpreted.
+marginal us per step of each, the pair in turns), and the FMU diagram interpreted; then the
+floor: the constant -> robot FMU diagram compiled, and the hand-written numba loops of
+bench/fused_numba_fmu.py that make the same FMI calls (pd_robot and the constant input).
 
 ``--sweep``: the wall time of ``fmuloop sweep diagrams/ch4_observer.yaml
 diagrams/ch4_snr_sweep.yaml`` (12 runs of 10 s) end to end, interpreted, compiled with an empty
@@ -182,6 +184,16 @@ def fmu_table(repeat: int) -> None:
         ua = marginal_us(fa, 200000, 1e-3, repeat)
         print(f"{'FMU alone ' + kind:12s} {ua:10.3f}   (constant -> robot FMU, compiled: the "
               "FMI calls' floor)", flush=True)
+    hand = importlib.util.spec_from_file_location("fused_numba_fmu",
+                                                  ROOT / "bench" / "fused_numba_fmu.py")
+    fnf = importlib.util.module_from_spec(hand)
+    hand.loader.exec_module(fnf)
+    for kind in ("me", "cs"):              # bench/fused_numba_fmu.py: the same calls by hand
+        for pd in (True, False):
+            us = fnf.marginal_us(fnf.HandLoop(kind, pd), 200000, repeat)
+            what = "pd_robot" if pd else "FMU alone"
+            print(f"{'hand ' + ('pd ' if pd else 'alone ') + kind:12s} {us:10.3f}   ({what}, "
+                  "hand-written numba loop over the FMU's C functions)", flush=True)
 
 
 def main(argv=None) -> None:
