@@ -60,6 +60,61 @@ def _sigmoid_into_numba(x, out):
     return impl
 
 
+def add_into(a, b, out) -> None:
+    """out = a + b elementwise (1-D)."""
+    np.add(a, b, out)
+
+
+def sub_into(a, b, out) -> None:
+    """out = a - b elementwise (1-D)."""
+    np.subtract(a, b, out)
+
+
+def mul_into(a, b, out) -> None:
+    """out = a * b elementwise (1-D; out may be a or b)."""
+    np.multiply(a, b, out)
+
+
+def scale_into(a, c, out) -> None:
+    """out = a * c for a float c (1-D; out may be a)."""
+    np.multiply(a, c, out)
+
+
+def one_minus_into(a, out) -> None:
+    """out = 1 - a elementwise (1-D; out may be a)."""
+    np.subtract(1.0, a, out)
+
+
+def tanh_into(a, out) -> None:
+    """out = tanh(a) elementwise (1-D)."""
+    np.tanh(a, out)
+
+
+def scale_rows_into(g, a, out) -> None:
+    """out = g * a for an (r, 1) column g and an (r, c) matrix a: the rows of a scaled."""
+    np.multiply(g, a, out)
+
+
+def _elementwise_numba(expr: str, nargs: int):
+    """numba: a 1-D elementwise operation of ``nargs`` inputs ``a0, a1, ..`` into ``out``, as
+    one loop (``expr`` in the loop's ``i``)."""
+    names = ", ".join(f"a{k}" for k in range(nargs))
+    env = {"math": math}
+    exec(f"def impl({names}, out):\n    for i in range(out.shape[0]):\n"
+         f"        out[i] = {expr}\n\n\ndef form({names}, out):\n    return impl\n", env)
+    return env["form"]
+
+
+def _scale_rows_into_numba(g, a, out):
+    """numba: ``scale_rows_into`` as plain loops."""
+    def impl(g, a, out):
+        for i in range(a.shape[0]):
+            gi = g[i, 0]
+            for j in range(a.shape[1]):
+                out[i, j] = gi * a[i, j]
+    return impl
+
+
 def clip_into(x, lower, upper, out) -> None:
     """out = min(max(x, lower), upper) elementwise (1-D; a NaN passes through)."""
     np.maximum(x, lower, out=out)
@@ -281,6 +336,13 @@ def _ports_numba(op: str):
 
 NUMBA_FORMS = {
     sigmoid_into: _sigmoid_into_numba,
+    add_into: _elementwise_numba("a0[i] + a1[i]", 2),
+    sub_into: _elementwise_numba("a0[i] - a1[i]", 2),
+    mul_into: _elementwise_numba("a0[i] * a1[i]", 2),
+    scale_into: _elementwise_numba("a0[i] * a1", 2),
+    one_minus_into: _elementwise_numba("1.0 - a0[i]", 1),
+    tanh_into: _elementwise_numba("math.tanh(a0[i])", 1),
+    scale_rows_into: _scale_rows_into_numba,
     copy_into: _copy_into_numba,
     clip_into: _clip_into_numba,
     dot_into: _dot_into_numba,

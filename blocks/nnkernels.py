@@ -10,14 +10,20 @@ choice of sigmoid or tanh is data (one compiled code for both). A projection is 
 ``PROJ_FULL`` (G an (r, r) matrix). An adaptive layer is ``lp = LayerParams(kind, gw, gv,
 qw, qv)`` (gw, gv the (r, 1) row scalings of the laws) with the scratch ``lw =
 LayerWork(xi, s, sd, wrow, GW, GV)``.
+
+The functions that take these tuples only unpack them and hand the arrays on to functions of
+plain arguments (``project_into``, ``sigma_into``, ``rates_into``): numba compiles a call that
+it does not inline and that passes nested tuples of arrays into microseconds of moving the
+tuples' fields (bench/bench_kernels.py: 1.8 us for the DNN observer's derivative), a call
+with the same arrays as plain arguments into tens of ns; the small unpacking functions are
+inlined.
 """
 from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-import numpy as np
-
-from .kernelops import dot_into, inner, outer_rows_into, sigmoid_into, sub_scaled_into
+from .kernelops import (dot_into, inner, mul_into, one_minus_into, outer_rows_into, scale_rows_into,
+                        sigmoid_into, sub_scaled_into, tanh_into)
 
 ACTIVATION_KIND = {"sigmoid": 0, "tanh": 1}
 
@@ -53,7 +59,7 @@ def activation_into(kind, xi, out):
     if kind == 0:
         sigmoid_into(xi, out[1:])
     else:
-        np.tanh(xi, out[1:])
+        tanh_into(xi, out[1:])
 
 
 def activation_slope_into(kind, xi, sc, out):
@@ -62,7 +68,7 @@ def activation_slope_into(kind, xi, sc, out):
     if kind == 0:
         sigmoid_into(xi, sc)
     else:
-        np.tanh(xi, sc)
+        tanh_into(xi, sc)
     activation_slope_from(kind, sc, out)
 
 
@@ -71,11 +77,11 @@ def activation_slope_from(kind, s, out):
     (without the bias row): s (1 - s) for the sigmoid, 1 - s^2 for tanh; the same numbers,
     without computing s(xi) again."""
     if kind == 0:
-        np.subtract(1.0, s, out)
-        np.multiply(out, s, out)
+        one_minus_into(s, out)
+        mul_into(out, s, out)
     else:
-        np.multiply(s, s, out)
-        np.subtract(1.0, out, out)
+        mul_into(s, s, out)
+        one_minus_into(out, out)
 
 
 def project_rate(W, tau, q, GW):
@@ -83,6 +89,11 @@ def project_rate(W, tau, q, GW):
     tau -= min(f, 2) <W, tau> / <W, Gamma W> Gamma W when f(W) > 0 and <W, tau> > 0, with
     f = (||W||^2 - bound^2) / (eps^2 + 2 eps bound); ``GW`` is scratch of W's shape."""
     on, b2, den, mode, G = q
+    project_into(W, tau, on, b2, den, mode, G, GW)
+
+
+def project_into(W, tau, on, b2, den, mode, G, GW):
+    """``project_rate`` with the projection's tuple ``q`` as its five arguments."""
     if on == 0:
         return
     w2 = inner(W, W)
@@ -99,32 +110,43 @@ def project_rate(W, tau, q, GW):
     if mode == PROJ_FULL:
         dot_into(G, W, GW)
     else:
-        np.multiply(G, W, GW)
+        scale_rows_into(G, W, GW)
     sub_scaled_into(tau, cap * wt / inner(W, GW), GW)
 
 
 def layer_sigma(V, z, lp, lw):
     """xi = V^T z and s = sigma(xi) into the layer's scratch ``lw.xi``, ``lw.s``."""
-    xi, s = lw.xi, lw.s
+    sigma_into(lp.kind, V, z, lw.xi, lw.s)
+
+
+def sigma_into(kind, V, z, xi, s):
+    """``layer_sigma`` on the arrays: xi = V^T z, s = sigma(xi)."""
     dot_into(z, V, xi)
-    activation_into(lp.kind, xi, s)
+    activation_into(kind, xi, s)
 
 
 def layer_forward(W, V, z, out, lp, lw):
     """out = W^T sigma(V^T z) (keeps xi, s for ``layer_rates``)."""
-    layer_sigma(V, z, lp, lw)
+    sigma_into(lp.kind, V, z, lw.xi, lw.s)
     dot_into(lw.s, W, out)
 
 
 def layer_rates(W, V, z, e, dW, dV, lp, lw):
     """dW = proj[Gw s e^T], dV = proj[Gv z ((W[1:] e) * s'(xi))^T] at the xi, s of the last
     ``layer_sigma``/``layer_forward``."""
-    kind, gw, gv, qw, qv = lp.kind, lp.gw, lp.gv, lp.qw, lp.qv
-    s, sd, wrow, GW, GV = lw.s, lw.sd, lw.wrow, lw.GW, lw.GV
+    (on, b2, den, mode, G), qv = lp.qw, lp.qv
+    rates_into(lp.kind, lp.gw, lp.gv, on, b2, den, mode, G, qv[0], qv[1], qv[2], qv[3], qv[4],
+               W, V, z, e, dW, dV, lw.s, lw.sd, lw.wrow, lw.GW, lw.GV)
+
+
+def rates_into(kind, gw, gv, on, b2, den, mode, G, von, vb2, vden, vmode, VG,
+               W, V, z, e, dW, dV, s, sd, wrow, GW, GV):
+    """``layer_rates`` on the arrays: the layer's ``lp`` and ``lw`` unpacked (the projections
+    of W and V as ``project_into``'s arguments, V's prefixed ``v``)."""
     outer_rows_into(s, e, gw, dW)
-    project_rate(W, dW, qw, GW)
+    project_into(W, dW, on, b2, den, mode, G, GW)
     dot_into(W[1:], e, wrow)
     activation_slope_from(kind, s[1:], sd)
-    np.multiply(wrow, sd, wrow)
+    mul_into(wrow, sd, wrow)
     outer_rows_into(z, wrow, gv, dV)
-    project_rate(V, dV, qv, GV)
+    project_into(V, dV, von, vb2, vden, vmode, VG, GV)

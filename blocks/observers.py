@@ -7,10 +7,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .base import Block, Kernels, Port, as_array, as_gain_vector, as_int, require_positive
-from .kernelops import copy_into, dot_into, flat_into, outer_rows_into, sgn
+from .kernelops import (add_into, copy_into, dot_into, flat_into, mul_into,
+                        outer_rows_into, scale_into, sgn, sub_into)
 from .nn import ACTIVATIONS, Activation, AdaptiveLayer, SmoothProjection, require_inside
-from .nnkernels import (activation_into, activation_slope_from, layer_forward, layer_rates,
-                        project_rate)
+from .nnkernels import (activation_into, activation_slope_from, project_into, rates_into,
+                        sigma_into)
 
 
 # ------------------------------------------------------------------ kernel data (named)
@@ -70,56 +71,87 @@ def observer_xtilde(N, n, C, xh, yy, d, out):
     """xtilde_{N-1} = sum_j C[j] (x_{j+1} - xhat_{j+1}) of (4-40) (x1 - xhat1 for N = 2);
     ``d`` is scratch of the size of y."""
     if N == 2:
-        np.subtract(yy, xh[:n], out)
-        return
-    np.subtract(yy, xh[:d.shape[0]], d)
-    np.multiply(C[0], d[:n], out)
-    for j in range(1, N - 1):
-        for i in range(n):
-            out[i] += C[j, i] * d[j * n + i]
+        sub_into(yy, xh[:n], out)
+    else:
+        sub_into(yy, xh[:d.shape[0]], d)
+        mul_into(C[0], d[:n], out)
+        for j in range(1, N - 1):
+            for i in range(n):
+                out[i] += C[j, i] * d[j * n + i]
 
 
 def observer_estimates(x, yy, y, N, n, C, d):
     """The outputs common to the DNN observers: xhat, xhat1, dxhat, xtilde and the weight
     states x[1:] flattened (C order) into ``weights``."""
-    xh = x[0]
-    copy_into(y[0], xh)
-    copy_into(y[1], xh[:n])
-    copy_into(y[2], xh[n:2 * n])
-    observer_xtilde(N, n, C, xh, yy, d, y[3])
+    estimates_into(N, n, C, x[0], yy, d, y[0], y[1], y[2], y[3])
     off = 0
     for a in x[1:]:
         off = flat_into(y[4], off, a)
 
 
+def estimates_into(N, n, C, xh, yy, d, xhat, xhat1, dxhat, xtilde):
+    """xhat, xhat1, dxhat and xtilde of ``observer_estimates`` on the arrays."""
+    copy_into(xhat, xh)
+    copy_into(xhat1, xh[:n])
+    copy_into(dxhat, xh[n:2 * n])
+    observer_xtilde(N, n, C, xh, yy, d, xtilde)
+
+
+def weights_into(weights, W_f, V_f, W_g, V_g):
+    """The DNN observer's four weight matrices flattened (C order) into ``weights``."""
+    flat_into(weights, flat_into(weights, flat_into(weights, flat_into(weights, 0, W_f), V_f),
+                                 W_g), V_g)
+
+
 def dnn_observer_output(t, x, u, y, p, w):
-    """xhat, xhat1, dxhat, xtilde, weights; ``p`` has ``N``, ``n``, ``C`` and ``w`` a ``d``
+    """xhat, xhat1, dxhat, xtilde, weights (``observer_estimates`` with the tuples unpacked
+    here: see nnkernels.py on why); ``p`` has ``N``, ``n``, ``C`` and ``w`` a ``d``
     (``ObserverParams``, ``ObserverWork``; the OFB and delay observers' too)."""
-    observer_estimates(x, u[0], y, p.N, p.n, p.C, w.d)
+    xh, W_f, V_f, W_g, V_g = x
+    estimates_into(p.N, p.n, p.C, xh, u[0], w.d, y[0], y[1], y[2], y[3])
+    weights_into(y[4], W_f, V_f, W_g, V_g)
 
 
 def dnn_observer_derivative(t, x, u, dx, p, w):
-    """(4-9), (4-12), (4-18) (see ``DNNObserver``): xhat' and the projected weight laws."""
-    N, n, C, m, c_eta, c_xt, beta1 = p.N, p.n, p.C, p.m, p.c_eta, p.c_xt, p.beta1
-    adapt, fp, gp = p.adapt, p.f, p.g
-    xt, e, d, tn, fw = w.xt, w.e, w.d, w.tn, w.f
-    xi_g, sg, sgu, sd_g, wg, wgi, GWg, GVg = (w.xi_g, w.s_g, w.su_g, w.sd_g, w.w_g, w.w_gi,
-                                              w.GW_g, w.GV_g)
+    """(4-9), (4-12), (4-18) (see ``DNNObserver``): xhat' and the projected weight laws. The
+    tuples unpacked here, the arithmetic in ``observer_rates`` (see nnkernels.py on why)."""
+    fp, gp, fw = p.f, p.g, w.f
+    (fon, fb2, fden, fmode, fG), fqv = fp.qw, fp.qv
+    (gon, gb2, gden, gmode, gG), gqv = gp.qw, gp.qv
     xh, W_f, V_f, W_g, V_g = x
     yy, uu, eta, xf = u
     dxh, dW_f, dV_f, dW_g, dV_g = dx
+    observer_rates(
+        p.N, p.n, p.C, p.m, p.c_eta, p.c_xt, p.beta1, p.adapt,
+        fp.kind, fp.gw, fp.gv, fon, fb2, fden, fmode, fG, fqv[0], fqv[1], fqv[2], fqv[3], fqv[4],
+        gp.kind, gp.gw, gp.gv, gon, gb2, gden, gmode, gG, gqv[0], gqv[1], gqv[2], gqv[3], gqv[4],
+        xh, W_f, V_f, W_g, V_g, yy, uu, eta, xf, dxh, dW_f, dV_f, dW_g, dV_g,
+        w.xt, w.e, w.d, w.tn, fw.xi, fw.s, fw.sd, fw.wrow, fw.GW, fw.GV,
+        w.xi_g, w.s_g, w.su_g, w.sd_g, w.w_g, w.w_gi, w.GW_g, w.GV_g)
+
+
+def observer_rates(N, n, C, m, c_eta, c_xt, beta1, adapt,
+                   fkind, fgw, fgv, fon, fb2, fden, fmode, fG, fvon, fvb2, fvden, fvmode, fvG,
+                   kind, gwg, gvg, gon, gb2, gden, gmode, gG, gvon, gvb2, gvden, gvmode, gvG,
+                   xh, W_f, V_f, W_g, V_g, yy, uu, eta, xf, dxh, dW_f, dV_f, dW_g, dV_g,
+                   xt, e, d, tn, xi_f, s_f, sd_f, wrow_f, GW_f, GV_f,
+                   xi_g, sg, sgu, sd_g, wg, wgi, GWg, GVg):
+    """``dnn_observer_derivative`` on the arrays: ``ObserverParams`` (the f layer's
+    ``LayerParams`` prefixed ``f``, the g networks' ``GNetworks`` with their projections as
+    ``project_into``'s arguments), the views and ``ObserverWork`` (the f layer's scratch
+    suffixed ``_f``) unpacked."""
     nx = N * n
     L1 = sg.shape[1]
     observer_xtilde(N, n, C, xh, yy, d, xt)
-    np.add(xt, xf, e)
+    add_into(xt, xf, e)
     copy_into(dxh[:nx - n], xh[n:])
     acc = dxh[nx - n:]
-    layer_forward(W_f, V_f, xh, acc, fp, fw)               # W_f^T sigma(V_f^T xhat)
-    kind = gp.kind
+    sigma_into(fkind, V_f, xh, xi_f, s_f)                # W_f^T sigma(V_f^T xhat)
+    dot_into(s_f, W_f, acc)
     for i in range(m):                                     # sum_i W_gi^T sigma_gi u_i
         dot_into(xh, V_g[i * nx:(i + 1) * nx], xi_g)
         activation_into(kind, xi_g, sg[i])
-        np.multiply(sg[i], uu[i], sgu[i * L1:(i + 1) * L1])
+        scale_into(sg[i], uu[i], sgu[i * L1:(i + 1) * L1])
     dot_into(sgu, W_g, tn)
     for i in range(n):                                     # v of (4-12)
         a = acc[i] + tn[i]
@@ -132,19 +164,20 @@ def dnn_observer_derivative(t, x, u, dx, p, w):
         dW_g.fill(0.0)
         dV_g.fill(0.0)
         return
-    layer_rates(W_f, V_f, xh, e, dW_f, dV_f, fp, fw)       # W_f', V_f'
-    gwg, gvg, qwg, qvg = gp.gw, gp.gv, gp.qw, gp.qv
+    rates_into(fkind, fgw, fgv, fon, fb2, fden, fmode, fG, fvon, fvb2, fvden, fvmode, fvG,
+               W_f, V_f, xh, e, dW_f, dV_f, s_f, sd_f, wrow_f, GW_f, GV_f)     # W_f', V_f'
     outer_rows_into(sgu, e, gwg, dW_g)                     # W_gi' = proj[Gw sigma_gi u_i e^T]
     dot_into(W_g, e, wg)
     for i in range(m):                                     # V_gi' = proj[Gv xhat u_i ...]
         r0, r1 = i * nx, (i + 1) * nx
         activation_slope_from(kind, sg[i][1:], sd_g)       # at the sigma_gi of v above
-        np.multiply(wg[i * L1 + 1:(i + 1) * L1], sd_g, wgi)
-        np.multiply(wgi, uu[i], wgi)
+        mul_into(wg[i * L1 + 1:(i + 1) * L1], sd_g, wgi)
+        scale_into(wgi, uu[i], wgi)
         dVi = dV_g[r0:r1]
         outer_rows_into(xh, wgi, gvg, dVi)
-        project_rate(V_g[r0:r1], dVi, qvg, GVg)
-        project_rate(W_g[i * L1:(i + 1) * L1], dW_g[i * L1:(i + 1) * L1], qwg, GWg)
+        project_into(V_g[r0:r1], dVi, gvon, gvb2, gvden, gvmode, gvG, GVg)
+        project_into(W_g[i * L1:(i + 1) * L1], dW_g[i * L1:(i + 1) * L1], gon, gb2, gden, gmode,
+                     gG, GWg)
 
 
 def _proj_bound(block: Block, value):

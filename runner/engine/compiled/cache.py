@@ -3,9 +3,10 @@
 An entry is a folder ``<root>/compiled/<key>/`` holding the generated ``step.py``, numba's
 cache files of its ``chunk`` function (``__pycache__/``) and, written last, ``meta.json`` with
 the key and the sha256 of every file. ``key`` is a hash of everything the machine code depends
-on (``structure_key``): the generated source, the byte code of every kernel it calls, the
-numba types of the arguments, the versions and the CPU; never the parameter values, which are
-arguments. So a second run and every parameter variant of a sweep load the entry instead of
+on (``structure_key``): the generated source, the byte code of every kernel it calls (and
+the source of the modules with numba forms, ``jit.FORM_MODULES``, which the byte code does
+not show), the numba types of the arguments, the versions and the CPU; never the parameter
+values, which are arguments. So a second run and every parameter variant of a sweep load the entry instead of
 compiling.
 
 * ``root``: ``$FMULOOP_CACHE_DIR``, else ``$XDG_CACHE_HOME/fmuloop``, else
@@ -45,7 +46,8 @@ def structure_key(source: str, code_digest: str, signature: str) -> str:
     import numpy
 
     from fmuloop.runner.engine.compiled import jit
-    own = "".join(Path(m.__file__).read_text() for m in (codegen, jit, sys.modules[__name__]))
+    own = "".join(Path(m.__file__).read_text()
+                  for m in (codegen, jit, *jit.FORM_MODULES, sys.modules[__name__]))
     parts = [f"format {FORMAT}", source, code_digest, signature, own,
              f"python {platform.python_version()} {sys.implementation.cache_tag}",
              f"numba {numba.__version__} numpy {numpy.__version__} opt {jit.opt_level()}",

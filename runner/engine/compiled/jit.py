@@ -29,7 +29,7 @@ import types as pytypes
 from numba import types
 from numba.extending import overload, overload_method, register_jitable
 
-from fmuloop.blocks import kernelops, native
+from fmuloop.blocks import kernelops, native, observer_loops
 from fmuloop.runner.engine.compiled import codegen
 from fmuloop.runner.engine.compiled.numba_internals import (  # noqa: F401 (public here)
     KERNEL_OPTIONS, array_maker, memory_op, native_caller, opt_level, optimisation)
@@ -38,7 +38,11 @@ _PACKAGE = "fmuloop."
 #: package functions with a numba implementation of their own (not compiled from Python):
 #: the array operations, whose numba forms sit beside their NumPy forms in blocks/kernelops.py,
 #: and the native calls and memory accessors of blocks/native.py
-_OWN = {id(fn) for fn in (*kernelops.NUMBA_FORMS, *native.CALLS, *native.MEMORY)}
+#: the modules with numba forms (``NUMBA_FORMS``) of package functions; their source is part
+#: of the cache key (cache.py), since a kernel's byte code does not show its forms
+FORM_MODULES = (kernelops, observer_loops)
+_FORMS = {fn: form for m in FORM_MODULES for fn, form in m.NUMBA_FORMS.items()}
+_OWN = {id(fn) for fn in (*_FORMS, *native.CALLS, *native.MEMORY)}
 _registered: set[int] = set(_OWN)
 
 f64v, f64m, i64v, i64m = (array_maker(n) for n in ("f64v", "f64m", "i64v", "i64m"))
@@ -74,7 +78,7 @@ def _tolist(a):
     return lambda a: a
 
 
-for _fn, _form in kernelops.NUMBA_FORMS.items():
+for _fn, _form in _FORMS.items():
     overload(_fn, jit_options=KERNEL_OPTIONS)(_form)
 
 
@@ -139,6 +143,10 @@ def jitable(fn):
             register_jitable(**KERNEL_OPTIONS)(f)
             _registered.add(id(f))
     return fn
+
+
+# the numba forms written as Python loops call package helpers of their own module
+jitable(observer_loops.observer_rates_loops)
 
 
 def code_digest(fns) -> str:
