@@ -87,8 +87,12 @@ as *kernel functions* that both the interpreted master and the generated machine
   nothing (in compiled code it runs without reference counting, so an allocation does not
   compile) and
   calls other module-level functions of the package by their plain name (the compiled backend
-  compiles those too). Functions generated from source (time expressions) carry their text
-  as ``__fmuloop_source__``. ``bench/bench_kernels.py`` times every kernel in both forms.
+  compiles those too). A kernel that does more than a few operations unpacks its tuples and
+  hands plain arrays and numbers to the functions doing the work: a compiled call that numba
+  does not inline and that passes nested tuples of arrays costs microseconds
+  (``observers.dnn_observer_derivative``; blocks/nnkernels.py says more). Functions generated
+  from source (time expressions) carry their text as ``__fmuloop_source__``.
+  ``bench/bench_kernels.py`` times every kernel in both forms.
 * A kernel returns ``None`` (it cannot fail) or an ``int`` status: 0 when it did its work,
   non-zero when it could not, having changed nothing but its output views. The block then
   overrides the Python method concerned: it calls the kernel and, on a non-zero status,

@@ -82,11 +82,10 @@ def observer_xtilde(N, n, C, xh, yy, d, out):
 
 def observer_estimates(x, yy, y, N, n, C, d):
     """The outputs common to the DNN observers: xhat, xhat1, dxhat, xtilde and the weight
-    states x[1:] flattened (C order) into ``weights``."""
+    states x[1:] flattened (C order) into ``weights`` (the work in functions of plain arrays:
+    see nnkernels.py on why)."""
     estimates_into(N, n, C, x[0], yy, d, y[0], y[1], y[2], y[3])
-    off = 0
-    for a in x[1:]:
-        off = flat_into(y[4], off, a)
+    weights_into(y[4], x[1:])
 
 
 def estimates_into(N, n, C, xh, yy, d, xhat, xhat1, dxhat, xtilde):
@@ -97,19 +96,17 @@ def estimates_into(N, n, C, xh, yy, d, xhat, xhat1, dxhat, xtilde):
     observer_xtilde(N, n, C, xh, yy, d, xtilde)
 
 
-def weights_into(weights, W_f, V_f, W_g, V_g):
-    """The DNN observer's four weight matrices flattened (C order) into ``weights``."""
-    flat_into(weights, flat_into(weights, flat_into(weights, flat_into(weights, 0, W_f), V_f),
-                                 W_g), V_g)
+def weights_into(weights, mats):
+    """The weight matrices of the tuple ``mats`` flattened (C order) into ``weights``."""
+    off = 0
+    for a in mats:
+        off = flat_into(weights, off, a)
 
 
 def dnn_observer_output(t, x, u, y, p, w):
-    """xhat, xhat1, dxhat, xtilde, weights (``observer_estimates`` with the tuples unpacked
-    here: see nnkernels.py on why); ``p`` has ``N``, ``n``, ``C`` and ``w`` a ``d``
+    """xhat, xhat1, dxhat, xtilde, weights; ``p`` has ``N``, ``n``, ``C`` and ``w`` a ``d``
     (``ObserverParams``, ``ObserverWork``; the OFB and delay observers' too)."""
-    xh, W_f, V_f, W_g, V_g = x
-    estimates_into(p.N, p.n, p.C, xh, u[0], w.d, y[0], y[1], y[2], y[3])
-    weights_into(y[4], W_f, V_f, W_g, V_g)
+    observer_estimates(x, u[0], y, p.N, p.n, p.C, w.d)
 
 
 def dnn_observer_derivative(t, x, u, dx, p, w):
