@@ -1,10 +1,11 @@
 """Benchmark: every kernel of a diagram's blocks, called in CPython (as the interpreted master
 calls it) and from numba-compiled code (as the compiled loop calls it), in ns per call.
 
-    python bench/bench_kernels.py [DIAGRAM ...] [--calls 100000]
+    python bench/bench_kernels.py [DIAGRAM ...] [--calls 100000] [--cpu]
 
 A kernel written in a form numba compiles badly (slice assignment between views, np.dot on
-tiny arrays, unpacking ``x[0].tolist()`` instead of a name) shows up here as hundreds of ns
+tiny arrays, unpacking ``x[0].tolist()`` instead of a name, a large kernel doing its work on
+its nested tuples in a call numba does not inline) shows up here as hundreds of ns
 where a few are expected (see the kernel contract in blocks/base.py). The blocks are built and
 started as for a run; each kernel runs on the plan's own views with the block's (p, w).
 """
@@ -51,12 +52,12 @@ def compiled_loop(kernel):
     return loop, loop2
 
 
-def per_call(fn, calls: int, repeat: int = 5) -> float:
+def per_call(fn, calls: int, repeat: int = 5, clock=time.perf_counter) -> float:
     best = 1e9
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn(calls)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return 1e9 * best / calls
 
 
@@ -64,7 +65,11 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("diagrams", nargs="*", default=[str(ROOT / "diagrams" / "pd_robot.yaml")])
     ap.add_argument("--calls", type=int, default=100_000)
+    ap.add_argument("--cpu", action="store_true",
+                    help="this process's CPU time (time.process_time) instead of wall time: "
+                         "on a loaded machine the time slices other processes take drop out")
     args = ap.parse_args(argv)
+    clock = time.process_time if args.cpu else time.perf_counter
     print(f"{'block':10s} {'type':22s} {'method':10s} {'kernel':30s} {'CPython':>9s} "
           f"{'numba':>8s}   (ns/call)")
     for path in args.diagrams:
@@ -84,8 +89,9 @@ def main(argv=None) -> None:
                     jl = loop if len(views) == 3 else loop2
                     jl(1, 0.1, *views, p, w)
                     with np.errstate(all="ignore"):
-                        tp = per_call(py, max(1, args.calls // 20))
-                        tj = per_call(lambda n: jl(n, 0.1, *views, p, w), args.calls)
+                        tp = per_call(py, max(1, args.calls // 20), clock=clock)
+                        tj = per_call(lambda n: jl(n, 0.1, *views, p, w), args.calls,
+                                      clock=clock)
                     print(f"{s.name:10s} {s.blk.type_name:22s} {method:10s} "
                           f"{k.__name__[:30]:30s} {tp:9.0f} {tj:8.1f}")
         for b in blocks.values():
