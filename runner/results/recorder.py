@@ -141,7 +141,7 @@ class Recorder:
         self.step_rows = rows
         self._buf = rows.array                          # column 0 = t (the commit), NaN: free
         self._tcol = self._buf[:, 0]
-        self._nl = [0] * cap                            # step index of each row
+        self._nl = np.zeros(cap, dtype=np.int64)        # step index of each row
         self._n = 0
         self._digits = row_digits(ncol, self.precision)
         # per-row destination views, built once: record() does no slicing
@@ -230,7 +230,7 @@ class Recorder:
             n = self._n
             j = min(m, i + self._max - n)
             self._buf[n:n + j - i, 1:] = rows[i:j]
-            self._nl[n:n + j - i] = range(first + i, first + j)
+            self._nl[n:n + j - i] = np.arange(first + i, first + j)
             self._tcol[n:n + j - i] = t[i:j]
             self._n = n + j - i
             i = j
@@ -250,7 +250,7 @@ class Recorder:
         block = self._buf[:n]
         with sigint_deferred():
             steps = self._nl[:n]
-            logged = block[logged_mask(np.array(steps), self.log_interval), :1 + self._ncol]
+            logged = self._logged(block, steps)
             if self._f is not None and len(logged):
                 data = format_rows(logged, self._digits)
                 if self._dirty:                    # an earlier write broke off: drop its tail
@@ -273,11 +273,18 @@ class Recorder:
                 self.on_samples(block[:, 0], block[:, 1 + self._ncol:])
             self.rows_written += len(logged)
             self.steps += n
-            self.last_t, self.last_step = float(block[n - 1, 0]), steps[-1]
+            self.last_t, self.last_step = float(block[n - 1, 0]), int(steps[-1])
             if self.on_flush is not None:
                 self.on_flush(self)
             self.step_rows.free(n)
             self._n = 0
+
+    def _logged(self, block: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """The logged rows (time and columns, no samples) of the step rows ``block`` of steps
+        ``steps``, C-contiguous: a slice where every step is logged (no mask, no gather)."""
+        if self.log_interval == 1:
+            return np.ascontiguousarray(block[:, :1 + self._ncol])
+        return block[logged_mask(steps, self.log_interval), :1 + self._ncol]
 
     def close(self, ok: bool = True) -> None:
         """Flush the buffered rows and publish the files atomically (``.part`` -> final name).
@@ -353,9 +360,7 @@ class Recorder:
         return read_back(self.paths, self.columns)
 
     def _snapshot(self) -> np.ndarray:
-        block = self._buf[: self._n]
-        mask = logged_mask(np.array(self._nl[: self._n]), self.log_interval)
-        return block[mask, :1 + self._ncol].copy()
+        return self._logged(self._buf[: self._n], self._nl[: self._n]).copy()
 
 
 def _start_ticker(rec: Recorder, interval: float) -> threading.Event:
