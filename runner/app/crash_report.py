@@ -48,8 +48,8 @@ def publish_orphan(out_dir: str | os.PathLike, message: str) -> None:
 def publish_flushed(out: Path, c, rows: StepRows, flushed: dict | None) -> dict:
     """Publish every step that the dead child of the compiled diagram ``c`` completed into
     ``out``: the signals it flushed (complete rows) and then the logged rows still in its
-    chunk ``rows``; ``metrics.json`` from the metrics state of its last heartbeat
-    (``flushed``: ``steps``, ``last_step``, ``t``, ``rows``, ``metrics``; None before its first
+    chunk ``rows``; ``metrics.json`` from the metrics state of its last flush mark
+    (``flushed``, ``StepRows.flushed``: ``steps``, ``last_step``, ``t``, ``rows``, ``metrics``; None before its first
     flush) continued over the steps in the chunk. The signals, the metrics and the returned
     ``t_end`` / ``steps`` (for ``run.json``) end at the same step."""
     sim = c.diagram.spec.simulation

@@ -1,5 +1,6 @@
 """The pipe between a supervised run's child and its parent (supervise.py): length-prefixed
-pickles, written whole (Ctrl-C and SIGTERM wait), read back in order."""
+pickles, written whole (Ctrl-C and SIGTERM wait), read back in order: ``published``, then
+``done`` or ``failed``. What each flush wrote travels in shared memory (``Heartbeat.flushed``)."""
 from __future__ import annotations
 
 import os
@@ -58,10 +59,13 @@ class Heartbeat:
 
     def flushed(self, rec, metrics) -> None:
         """After a flush of ``rec``: what reached the file, and the state of ``metrics``
-        (from which the parent continues over the rows it finds after the child died)."""
-        send(self.fd, ("flush", {"steps": rec.steps, "last_step": rec.last_step,
-                                 "t": rec.last_t, "rows": rec.rows_written,
-                                 "metrics": metrics.state()}))
+        (from which the parent continues over the rows it finds after the child died), as
+        the flush mark in the memory shared with the parent (``StepRows.mark``), not through
+        the pipe: a pickle and a pipe write per flush took 0.5-4.6 ms a flush of 2000
+        compiled steps on a busy 2-core machine (the write wakes the parent, which takes the
+        child's core), the mark ~30 us."""
+        rec.step_rows.mark(rec.steps, rec.last_step, rec.last_t, rec.rows_written,
+                           metrics.state())
 
     def published(self, files) -> None:
         send(self.fd, ("published", [str(f) for f in files]))

@@ -6,8 +6,9 @@ shares with the child (``step_rows.StepRows.shared``) and forks. The child recor
 chunk, starts the blocks (FMU instances exist only in the child), runs whatever master the
 compiled diagram holds, stops the blocks and publishes exactly as an unsupervised run does
 (``RunSession.run_compiled``). Each completed step's row is in the shared chunk as soon as it is
-made; the child reports to the parent through a pipe: a heartbeat per flush of the chunk (the
-steps and rows that reached the file, and the state of the metrics over exactly those steps),
+made, and each flush of the chunk leaves its mark beside it (the steps and rows that reached
+the file, and the state of the metrics over exactly those steps: ``StepRows.mark``, raw
+floats, no pickle and no pipe write per flush). Through a pipe the child reports
 ``published`` when its files are written, then ``done`` (the result) or ``failed`` (the
 exception, which keeps its type). The parent
 
@@ -19,7 +20,7 @@ exception, which keeps its type). The parent
 * and when the child dies without reporting (a signal such as SIGSEGV, ``exit()`` inside an
   FMU, the out-of-memory killer, SIGKILL on a hang) publishes every step it completed: the
   flushed signals cut to complete rows followed by the rows still in the shared chunk, the
-  metrics of its last heartbeat continued over those rows, ``run.json`` with the status
+  metrics of its last flush mark continued over those rows, ``run.json`` with the status
   (``crashed`` / ``timeout``), the signal or exit code, the time of the last completed step
   (where the signals and the metrics end), the FMU blocks and the Python stack at the fault
   (faulthandler, through a second pipe). The compiled backend hands its rows on per chunk of
@@ -33,7 +34,7 @@ exception, which keeps its type). The parent
 Why fork the loop and not run the FMUs out of process: one fork per run costs tens of ms of
 start-up and nothing per step (the loop is the same code in the same kind of process, writing
 its rows where it always does, into memory that happens to be shared; it talks to the parent
-only per flush), whereas an FMU server would cost an IPC round trip per FMU call
+only at its end), whereas an FMU server would cost an IPC round trip per FMU call
 (several per step) and would not cover other native code (a compiled backend, a library).
 """
 from __future__ import annotations
@@ -112,8 +113,7 @@ class Supervisor:
         self.t0_sim, self.h = sim.start_time, sim.step
         self.timeout = session.timeout
         self.fmus = foreign_blocks(c)
-        self.t = sim.start_time
-        self.flushed: dict | None = None     # the last heartbeat: what reached the file
+        self.rows: StepRows | None = None    # the shared chunk and flush mark (run)
         self.done: dict | None = None
         self.failed: tuple | None = None
         self.published = False
@@ -135,7 +135,8 @@ class Supervisor:
         if where is not None and not uri_verbatim(where.resolve()):
             where = None                 # the system's too (see uri_verbatim)
         tmp = tempfile.mkdtemp(prefix="child-", dir=where)
-        self.rows = StepRows.shared(CHUNK_STEPS, step_width(self.c))
+        self.rows = StepRows.shared(CHUNK_STEPS, step_width(self.c),
+                                    Metrics(self.c.metric_specs).state_size())
         r, w = os.pipe()
         fr, fw = os.pipe()
         sys.stdout.flush()
@@ -219,10 +220,7 @@ class Supervisor:
     def _take(self, msg) -> bool:
         """Update what is known from one message; True for ``published``."""
         kind = msg[0]
-        if kind == "flush":
-            self.flushed = msg[1]
-            self.t = self.flushed["t"]
-        elif kind == "published":
+        if kind == "published":
             self.published = True
             return True
         elif kind == "done":
@@ -230,6 +228,17 @@ class Supervisor:
         elif kind == "failed":
             self.failed = msg[1]
         return False
+
+    @property
+    def flushed(self) -> dict | None:
+        """The child's last flush mark (``StepRows.flushed``): what reached the file."""
+        return None if self.rows is None else self.rows.flushed()
+
+    @property
+    def t(self) -> float:
+        """The time of the child's last flushed step (the start time before one)."""
+        mark = self.flushed
+        return self.t0_sim if mark is None else mark["t"]
 
     # -------------------------------------------------------------- outcomes
     def _outcome(self, code: int, fault: str):

@@ -346,25 +346,50 @@ class Metrics:
         self._any_active = bool(self._active.any())
 
     # ---------------------------------------------------------------- state
-    def state(self) -> dict:
-        """The accumulators and the window bookkeeping as plain data: ``restore`` continues
-        from there in another process (the parent of a supervised run whose child died)."""
-        return {"acc": [a.copy() for a in (self.acc_sq, self.acc_sum, self.acc_max,
-                                            self.first, self.last, self._active)],
-                "ev_i": self._ev_i, "step": self._step, "start": list(self._start),
-                "count": list(self._count), "open": list(self._open),
-                "pending": [(s.start, s.stop) for s in self._pending_first],
-                "t_last": self.t_last}
+    def state(self) -> np.ndarray:
+        """The accumulators and the window bookkeeping as one float64 vector of
+        ``state_size()`` values (counts and indices are exact below 2**53; NaN: a window not
+        opened yet): ``restore`` continues from there in another process (the parent of a
+        supervised run whose child died, which finds it in shared memory, step_rows.py)."""
+        m = len(self.specs)
+        out = np.empty(self.state_size())
+        n = self._n
+        for k, a in enumerate((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
+                               self._active)):
+            out[k * n:(k + 1) * n] = a
+        o = 6 * n
+        out[o:o + 3] = self._ev_i, self._step, self.t_last
+        o += 3
+        out[o:o + m] = [math.nan if s is None else s for s in self._start]
+        out[o + m:o + 2 * m] = self._count
+        out[o + 2 * m:o + 3 * m] = self._open
+        out[o + 3 * m:o + 4 * m] = [any(p is sl for p in self._pending_first)
+                                    for sl in self._slices]
+        return out
 
-    def restore(self, state: dict) -> None:
+    def state_size(self) -> int:
+        """Values in ``state()``."""
+        return 6 * self._n + 3 + 4 * len(self.specs)
+
+    def restore(self, state: np.ndarray) -> None:
         """Continue from ``state()`` of a ``Metrics`` of the same specs."""
-        for a, v in zip((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
-                         self._active), state["acc"]):
-            a[:] = v
-        self._ev_i, self._step, self.t_last = state["ev_i"], state["step"], state["t_last"]
-        self._start, self._count = list(state["start"]), list(state["count"])
-        self._open = list(state["open"])
-        self._pending_first = [slice(a, b) for a, b in state["pending"]]
+        n, m = self._n, len(self.specs)
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (self.state_size(),):
+            raise ValueError(f"Metrics.restore: {state.shape} values, expected "
+                             f"({self.state_size()},)")
+        for k, a in enumerate((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
+                               self._active)):
+            a[:] = state[k * n:(k + 1) * n]
+        o = 6 * n
+        self._ev_i, self._step = int(state[o]), int(state[o + 1])
+        self.t_last = float(state[o + 2])
+        o += 3
+        self._start = [None if math.isnan(v) else int(v) for v in state[o:o + m]]
+        self._count = [int(v) for v in state[o + m:o + 2 * m]]
+        self._open = [bool(v) for v in state[o + 2 * m:o + 3 * m]]
+        self._pending_first = [sl for sl, p in zip(self._slices, state[o + 3 * m:o + 4 * m])
+                               if p]
         ev = self._events
         self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
         self._refresh_ops()

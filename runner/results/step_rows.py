@@ -9,7 +9,12 @@ that was not flushed yet: the rows with a time after the last flush, in order (`
 
 ``StepRows.shared`` maps the rows into memory shared with child processes forked after it
 (an anonymous ``MAP_SHARED`` mapping): the child records into it, the parent reads it post
-mortem; nothing crosses a pipe per step.
+mortem; nothing crosses a pipe per step or per flush. Beside the rows, the same memory holds
+the *flush mark* (``mark`` / ``flushed``): what the last flush wrote (steps, index and time of
+its last step, logged rows) and the state of the metrics over exactly those steps, as raw
+floats (``Metrics.state``). It is double-buffered: a flush fills the slot not in use, then
+names it in one aligned 8-byte store, so a writer killed at any point leaves the previous mark
+whole (whose rows the chunk still holds: they are freed only after the mark).
 """
 from __future__ import annotations
 
@@ -20,25 +25,53 @@ import numpy as np
 
 __all__ = ["StepRows", "gather_index", "logged_mask", "merge_views"]
 
+_MARK = 4          #: values of a flush mark before the metrics state: steps, last step, t, rows
+
 
 class StepRows:
-    """``cap`` rows of ``width`` float64 (column 0 the time, NaN in a free row)."""
+    """``cap`` rows of ``width`` float64 (column 0 the time, NaN in a free row), and a flush
+    mark with ``state`` values of metrics state."""
 
-    def __init__(self, cap: int, width: int, *, shared: bool = False):
+    def __init__(self, cap: int, width: int, *, shared: bool = False, state: int = 0):
         self.cap, self.width = int(cap), int(width)
         self._map = None
+        rows, mark = self.cap * self.width, 2 * (_MARK + int(state))
         if shared:
-            self._map = mmap.mmap(-1, max(1, self.cap * self.width) * 8)
-            self.array = np.frombuffer(self._map, dtype=np.float64,
-                                       count=self.cap * self.width).reshape(self.cap, self.width)
+            self._map = mmap.mmap(-1, (1 + rows + mark) * 8)
+            whole = np.frombuffer(self._map, dtype=np.float64)
         else:
-            self.array = np.empty((self.cap, self.width))
+            whole = np.empty(1 + rows + mark)
+        self._which = whole[:1]                  # the slot of the last mark; -1: none yet
+        self._which[0] = -1.0
+        self._marks = whole[1 + rows:].reshape(2, -1)
+        self.array = whole[1:1 + rows].reshape(self.cap, self.width)
         self.array[:, 0] = math.nan
 
     @classmethod
-    def shared(cls, cap: int, width: int) -> "StepRows":
-        """Rows in memory shared with the children forked after this call."""
-        return cls(cap, width, shared=True)
+    def shared(cls, cap: int, width: int, state: int = 0) -> "StepRows":
+        """Rows (and a flush mark of ``state`` values of metrics state) in memory shared with
+        the children forked after this call."""
+        return cls(cap, width, shared=True, state=state)
+
+    def mark(self, steps: int, last_step: int, t: float, rows: int, state: np.ndarray) -> None:
+        """After a flush: ``steps`` step rows flushed so far, the last one step ``last_step``
+        at time ``t``, ``rows`` logged rows in the file, ``state`` (``Metrics.state()``) the
+        metrics over those steps."""
+        k = 1 if self._which[0] == 0.0 else 0
+        slot = self._marks[k]
+        slot[:_MARK] = steps, last_step, t, rows
+        slot[_MARK:] = state
+        self._which[0] = k                       # the commit: one aligned store
+
+    def flushed(self) -> dict | None:
+        """The last ``mark`` (None before the first): ``steps``, ``last_step``, ``t``,
+        ``rows`` and ``metrics`` (a copy of the state)."""
+        k = int(self._which[0])
+        if k < 0:
+            return None
+        slot = self._marks[k]
+        return {"steps": int(slot[0]), "last_step": int(slot[1]), "t": float(slot[2]),
+                "rows": int(slot[3]), "metrics": slot[_MARK:].copy()}
 
     def free(self, n: int) -> None:
         """Mark rows ``0..n-1`` free (after they were flushed)."""
@@ -61,6 +94,7 @@ class StepRows:
         """Release the shared mapping (the array is unusable afterwards)."""
         if self._map is not None:
             self.array = np.zeros((0, self.width))
+            self._which, self._marks = np.full(1, -1.0), np.zeros((2, 0))
             try:
                 self._map.close()
             except BufferError:        # a view is still alive: the mapping goes with it

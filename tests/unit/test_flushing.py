@@ -132,3 +132,28 @@ def test_step_rows_after_a_death(tmp_path):
     rows.free(5)
     assert rows.after(None).shape == (0, 3)
     rows.close()
+
+
+def test_the_flush_mark_of_a_dead_child_is_its_last_whole_one():
+    """A forked child marks two flushes in the shared memory, starts a third (its slot half
+    written) and dies: the parent reads the second mark, the metrics state exactly."""
+    import os
+
+    from fmuloop.runner.results.step_rows import StepRows
+    rows = StepRows.shared(8, 3, state=5)
+    assert rows.flushed() is None
+    state = np.array([1.5, np.nan, -2.0, 7.0, 1 / 3])
+    pid = os.fork()
+    if pid == 0:                                    # the child: never returns
+        try:
+            rows.mark(8, 7, 0.7, 8, state - 1)
+            rows.mark(16, 15, 1.5, 16, state)
+            rows._marks[0, :3] = (99, 99, 99.0)     # the next mark, cut short
+        finally:
+            os._exit(0)
+    os.waitpid(pid, 0)
+    got = rows.flushed()
+    assert {k: got[k] for k in ("steps", "last_step", "t", "rows")} == \
+        {"steps": 16, "last_step": 15, "t": 1.5, "rows": 16}
+    np.testing.assert_array_equal(got["metrics"], state)
+    rows.close()
