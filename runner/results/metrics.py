@@ -170,7 +170,7 @@ class Metrics:
             off += w
         n = self._n = off
         has_ref = any(s.reference is not None for s in self.specs)
-        from fmuloop.runner.results.step_rows import merge_views     # adjacent views -> one copy each
+        from fmuloop.runner.results.step_rows import merge_views, unique_views
         views = merge_views([self.specs[i].signal for i in order])
         if has_ref:
             self._zeros = np.zeros(n)
@@ -187,7 +187,10 @@ class Metrics:
                 if off >= n:
                     refd.extend(range(off - n, off - n + v.size))
             off += v.size
-        self._row_views = tuple(keep)
+        # each live value once in a sample (a step row); _gcol: G's column of each of the
+        # columns above (None: the same)
+        uniq, self._gcol = unique_views(keep)
+        self._row_views = tuple(uniq)
         self._refd = np.array(refd, dtype=np.intp)
         self._g = np.zeros(sum(v.size for v in self._views))
         self._e = self._g[:n] if not has_ref else np.zeros(n)
@@ -283,17 +286,28 @@ class Metrics:
     def _errors(self, G: np.ndarray, lo: int, hi: int) -> np.ndarray:
         """Columns lo:hi of the error e = signal - reference (the reference 0 where a metric
         has none) of the rows ``G``: G holds the n signal columns, then the live reference
-        columns of the e columns ``_refd``; a view where no column in lo:hi has a reference."""
+        columns of the e columns ``_refd`` (each value once: ``_columns``); a view where no
+        column in lo:hi has a reference and no value repeats."""
         n, k = self._n, self._refd
-        es = G[:, lo:hi]
+        es = self._columns(G, lo, hi)
         a, b = int(np.searchsorted(k, lo)), int(np.searchsorted(k, hi))
         if a == b:
             return es
         es = es.copy()
         cols = slice(k[a] - lo, k[b - 1] - lo + 1) if k[b - 1] - k[a] == b - a - 1 \
             else k[a:b] - lo                              # one run of columns: a slice
-        es[:, cols] -= G[:, n + a:n + b]
+        es[:, cols] -= self._columns(G, n + a, n + b)
         return es
+
+    def _columns(self, G: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """Columns lo:hi of the samples with every value repeated where it belongs (``G``
+        holds each once, ``sample_views``): a view where they are one run of ``G``."""
+        if self._gcol is None:
+            return G[:, lo:hi]
+        c = self._gcol[lo:hi]
+        if c.size and c[-1] - c[0] == c.size - 1 and bool(np.all(np.diff(c) == 1)):
+            return G[:, c[0]:c[0] + c.size]
+        return G[:, c]
 
     def _accumulate(self, G: np.ndarray) -> None:
         """``record``'s accumulation for the rows of ``G`` (the windows do not change)."""
@@ -302,10 +316,11 @@ class Metrics:
                 self.first[sl] = self._errors(G[:1], sl.start, sl.stop)[0]
             self._pending_first = []
         for pre, lo, hi, acc, where, combine in self._ops_rows:
+            if combine is None:                    # the last value: of the last row only
+                np.copyto(acc, self._errors(G[-1:], lo, hi)[0], where=where)
+                continue
             es = self._errors(G, lo, hi)
-            if combine is None:
-                np.copyto(acc, es[-1], where=where)
-            elif pre == 1:
+            if pre == 1:
                 combine(acc, np.einsum("ij,ij->j", es, es), out=acc, where=where)
             elif pre == 2:
                 combine(acc, np.abs(es).max(axis=0), out=acc, where=where)

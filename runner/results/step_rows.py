@@ -23,7 +23,7 @@ import mmap
 
 import numpy as np
 
-__all__ = ["StepRows", "gather_index", "logged_mask", "merge_views"]
+__all__ = ["StepRows", "gather_index", "logged_mask", "merge_views", "unique_views"]
 
 _MARK = 4          #: values of a flush mark before the metrics state: steps, last step, t, rows
 
@@ -156,3 +156,36 @@ def gather_index(views: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | Non
         return None
     idx = np.concatenate([np.arange(o, o + v.size) for (_, o), v in zip(fos, views)])
     return fos[0][0], idx.astype(np.intp)
+
+
+def unique_views(views) -> tuple[list[np.ndarray], np.ndarray | None]:
+    """The views with every scalar that an earlier one holds already (the same memory) left
+    out, adjacent ones merged, and for each scalar of ``concatenate(views)`` its column in
+    ``concatenate(unique)`` (None when no scalar repeats: the identity). A step row then
+    holds each live value once, e.g. a Chapter 4 study whose 18 metrics compare four
+    estimates with one velocity and whose five drift metrics cover one weight vector (336
+    samples, 148 values)."""
+    seen: dict[int, int] = {}
+    cols: list[int] = []
+    out: list[np.ndarray] = []
+    for v in views:
+        base = _addr(v)
+        step = v.strides[0] if v.ndim == 1 and v.size > 1 else v.itemsize
+        start = None                                 # the run of new scalars of v
+        for j in range(v.size):
+            a = base + j * step
+            if a in seen:
+                if start is not None:
+                    out.append(v[start:j])
+                    start = None
+                cols.append(seen[a])
+                continue
+            seen[a] = len(seen)
+            cols.append(seen[a])
+            if start is None:
+                start = j
+        if start is not None:
+            out.append(v[start:] if start else v)
+    if len(seen) == len(cols):
+        return list(views), None
+    return merge_views(out), np.asarray(cols, dtype=np.intp)

@@ -196,6 +196,7 @@ def test_record_rows_in_chunks_equals_record_per_step(chunk):
     want = _run(specs(), buf, fill, n)
     m = Metrics(specs())
     views = m.sample_views()
+    assert sum(v.size for v in views) == 5        # each live value once: q, r and s
     rows, ts = [], []
     for k in range(n):
         t = k * H
