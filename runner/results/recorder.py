@@ -239,6 +239,23 @@ class Recorder:
         if self._n and self._n >= self._cap:   # the flush ticker lowered _cap: flush now
             self._flush()
 
+    def free_rows(self) -> np.ndarray:
+        """The free rows of the chunk, from the next one on: a producer of whole step rows
+        (the compiled loop) writes them there in place, each row's time last (free rows hold
+        NaN there: the time commits the row for whoever reads a dead writer's chunk), then
+        hands them over with ``commit_rows``; no copy."""
+        return self._buf[self._n:]
+
+    def commit_rows(self, first: int, m: int) -> None:
+        """The first ``m`` rows of ``free_rows()`` hold steps ``first .. first + m - 1``."""
+        n = self._n
+        if m > self._max - n:
+            raise ValueError(f"Recorder.commit_rows: {m} rows, {self._max - n} free")
+        self._nl[n:n + m] = np.arange(first, first + m)
+        self._n = n + m
+        if self._n >= self._cap:           # full, or the flush ticker lowered _cap
+            self._flush()
+
     # ---------------------------------------------------------------- chunks
     def _flush(self) -> None:
         """Write the chunk's logged rows, then let the metrics take its samples, then free

@@ -5,9 +5,11 @@ initial states), the ``initialize`` passes at t0, ``stop``, the names in a ``Non
 and what the loop hands back to Python through the service callback (service.py): a kernel's
 status (the block's ``kernel_status``), the methods of blocks without kernels, and the steps
 with events (``_advance_with_events``, ``_handle_event``). The loop runs in chunks of grid
-steps (of CHUNK_SECONDS of wall time at most, CHUNK steps at most); after each chunk its step
-rows (logged values and metric samples) go to the recorder (``record_rows``), which feeds the
-metrics, so memory stays flat, a progress bar moves, a supervising parent gets the rows as from
+steps (of CHUNK_SECONDS of wall time at most, CHUNK steps at most); the loop writes its step
+rows (logged values and metric samples, each row's time last) into the recorder's chunk in
+place (``Recorder.free_rows``: in memory shared with a supervising parent, which so finds
+even the steps of a chunk cut short), and after each chunk commits them (``commit_rows``); the
+recorder feeds the metrics, so memory stays flat, a progress bar moves, a supervising parent gets the rows as from
 the interpreted loop, and Ctrl-C, SIGTERM and SIGHUP (seen between chunks) leave complete
 files. An exception in Python during a chunk ends it (FAILED) and is raised here, after the
 rows up to that step were handed on. If numba cannot compile the diagram, the run continues
@@ -51,6 +53,7 @@ class CompiledMaster(Master):
         super().__init__(plan, **kwargs)
         self.recorder = None
         self._chunk = None
+        self._in_place = False
         self.fallback: str | None = None
         self.info: dict = {"backend": "compiled"}
         # the event indicators of all blocks in one buffer (the slots' z are views of it),
@@ -100,6 +103,11 @@ class CompiledMaster(Master):
                         for j in range(v.size)], dtype=np.int64)
         nx = plan.X.size
         self._buf = np.zeros((CHUNK, 1 + idx.size))
+        # the recorder's chunk when its rows have the loop's layout: the loop writes its rows
+        # there in place (``Recorder.free_rows``, in memory shared with a supervising parent)
+        self._in_place = rec is not None and rec.free_rows().shape[1] == self._buf.shape[1]
+        if self._in_place:
+            self._buf = rec.free_rows()          # its type is what the entry point is for
         self._loops = loops_data(plan, self.loops)
         self._service = Service(self, self._prog, self._zn, self._src.statics)
         data = dict(values=plan.values, X=plan.X, x0=np.zeros(nx), K=np.zeros((S, nx)),
@@ -108,7 +116,8 @@ class CompiledMaster(Master):
                     ext=tuple(self._prog.ext), svc=self._service.address,
                     loops=self._loops,
                     **self._prog.tables)
-        self._args = tuple(data[a] for a in codegen.ARGUMENTS)
+        self._args = [data[a] for a in codegen.ARGUMENTS]
+        self._ibuf = codegen.ARGUMENTS.index("buf")
         sig = "|".join(str(numba.typeof(a)) for a in self._args)
         key = structure_key(self._src.text, code_digest(self._src.kernels), sig)
         with loop_options():
@@ -159,9 +168,13 @@ class CompiledMaster(Master):
         n, resume, size, clock = 0, -1, min(FIRST_CHUNK, CHUNK), time.perf_counter
         while True:
             first = n if resume < 0 else n + 1
+            last = min(first + size - 1, N)
+            if self._in_place:
+                free = self.recorder.free_rows()
+                self._args[self._ibuf] = free
+                last = min(last, first + len(free) - 1)
             began = clock()
-            n, rows, status, which, t = self._call(chunk, n, min(first + size - 1, N),
-                                                   resume)
+            n, rows, status, which, t = self._call(chunk, n, last, resume)
             took = clock() - began
             if took < CHUNK_SECONDS / 4:
                 size = min(CHUNK, 2 * size)
@@ -194,8 +207,11 @@ class CompiledMaster(Master):
             raise err
 
     def _emit(self, first: int, rows: int) -> None:
-        """Hand rows ``first ..`` of the chunk buffer to the recorder."""
-        if self.recorder is not None:
+        """Hand rows ``first ..`` of the chunk buffer to the recorder (committed where they
+        were written in place)."""
+        if self._in_place:
+            self.recorder.commit_rows(first, rows)
+        elif self.recorder is not None:
             buf = self._buf[:rows]
             self.recorder.record_rows(first, buf[:, 0], buf[:, 1:])
 

@@ -28,9 +28,9 @@ def _check(w, plan) -> None:
 
 
 def _record(w, plan) -> None:
-    w("buf[r, 0] = t")
     w("for i in range(ni):")
     w("    buf[r, i + 1] = values[idx[i]]")
+    w("buf[r, 0] = t                # last: the time commits the row (step_rows.py)")
     w("r += 1")
     w("if n == N:")
     w("    return n + 1, r, DONE, -1, t")
