@@ -23,9 +23,9 @@ exception, which keeps its type). The parent
   metrics of its last flush mark continued over those rows, ``run.json`` with the status
   (``crashed`` / ``timeout``), the signal or exit code, the time of the last completed step
   (where the signals and the metrics end), the FMU blocks and the Python stack at the fault
-  (faulthandler, through a second pipe). The compiled backend hands its rows on per chunk of
-  its loop (``compiled/loop.py``: 2000 steps, a few ms): a child killed inside a chunk loses
-  that chunk's steps. Nothing temporary is left: the child's temporary files (extracted
+  (faulthandler, through a second pipe). The compiled backend writes its rows into the
+  shared chunk in place (``compiled/loop.py``), so a child killed inside one of its loop's
+  chunks keeps that chunk's completed steps too. Nothing temporary is left: the child's temporary files (extracted
   FMUs) live in one folder the parent removes, inside the temporary folder of the output
   folder the run owns (``fmuloop.output_folder``: its manifest lists it, so whoever finds a run
   whose supervisor died too removes it: ``crash_report.publish_orphan``, the next run). The

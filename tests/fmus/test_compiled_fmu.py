@@ -236,8 +236,7 @@ def test_a_bad_value_into_a_typed_input_is_refused_alike(test_fmus, tmp_path):
                                            ("cs", 2, 3)])
 def test_a_crash_inside_compiled_code_is_supervised_as_ever(built_fmus, tmp_path, kind, mode,
                                                             how):
-    from .test_supervised import CRASH_T, DELAY, LOST, diagram, read_rows
-    from fmuloop.runner.engine.compiled.loop import CHUNK_SECONDS
+    from .test_supervised import CRASH_T, LOST, diagram, read_rows
     fmu = built_fmus["crashing_robot"]
     f = tmp_path / "d.yaml"
     f.write_text(diagram(fmu, kind, mode))
@@ -252,11 +251,12 @@ def test_a_crash_inside_compiled_code_is_supervised_as_ever(built_fmus, tmp_path
     for k in ("status", "signal", "exit_code", "fmu_blocks", "metrics_partial"):
         assert rb[k] == ra[k], k
     assert hc == ha
-    # complete rows up to within one flush interval (and one chunk) of the crash
-    lost = LOST + CHUNK_SECONDS * 1e-3 / DELAY
+    # every completed step, as from the interpreted loop (the compiled one writes its rows in
+    # place into the shared chunk: none is lost inside a chunk)
     t = dc[:, 0]
-    assert CRASH_T - lost <= t[-1] <= CRASH_T + 1e-12, (t[-1], lost)
-    assert rb["t_end"] == pytest.approx(t[-1], abs=1e-12)
+    assert CRASH_T - LOST <= t[-1] <= CRASH_T + 1e-12, (t[-1], LOST)
+    assert len(dc) == len(da) and t[-1] == da[-1, 0], (t[-1], da[-1, 0])
+    assert rb["t_end"] == ra["t_end"] == pytest.approx(t[-1], abs=1e-12)
     n = min(len(da), len(dc))
     np.testing.assert_allclose(dc[:n], da[:n], rtol=TOL, atol=TOL)
     if how == "SIGSEGV":      # the innermost Python frame: the compiled loop's, not a block's
