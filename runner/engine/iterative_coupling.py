@@ -13,17 +13,23 @@ each grid step t_n -> t_n+1 is repeated until what is exchanged at t_n+1 agrees:
    the step seeing the iterated FMUs' outputs interpolated linearly from y(t_n) to y_k(t_n+1):
    the outputs right after the step (for outputs with direct feedthrough, from the second
    iteration on, those of the previous iteration's t_n+1); then the outputs at t_n+1 (all
-   blocks, loops solved);
+   blocks, loops solved). With ``coupling_order`` p = 2 or 3 (``simulation.coupling_order``)
+   the line becomes the polynomial of degree p through the values at t_n+1-p, ..., t_n and
+   the iterate at t_n+1 (``core/lagrange.py``), for the outputs and, where the FMU takes
+   them at its own times (FMI 3 intermediate update), for the interpolated inputs; FMI 2
+   FMUs get the line's slope (first input derivatives). The degree is lower while fewer
+   past points exist (the first steps, and after a step with an event);
 3. converged when the iterated FMUs' inputs (of those interpolating) and outputs at t_n+1
    equal the guesses to ``tolerance * max(1, |value|)``; else the guesses become those values,
    the buffer and the FMU states are restored, and k + 1. FMUs that hold their inputs and have
    no feedthrough converge at k = 1 (their step does not depend on the guesses).
 4. stalled (3 iterations without a new smallest residual, a two-cycle, or
-   ``max_iterations``): the map has no fixed point in reach, as where a discontinuous right-hand side (a sign term) switches
-   between the guesses; the step is repeated with the guesses of the smallest residual and
-   kept (counted in run.json, and noted after the run); only if even that residual is above
-   1 (the values change by more than their size: the iteration diverges) the run fails with
-   a ``CouplingError`` naming t and the residual.
+   ``max_iterations``): the map has no fixed point in reach, as where a discontinuous
+   right-hand side (a sign term) switches between the guesses; the step is repeated with
+   the guesses of the smallest residual and kept (counted in run.json, and noted after the
+   run); only if even that residual is above 1 (the values change by more than their
+   size: the iteration diverges) the run fails with a ``CouplingError`` naming t and the
+   residual.
 
 Iterated are the co-simulation FMUs whose communication step is the master's step; one with a
 longer step is stepped once at its hits as in the one-step scheme (held outputs). Every
@@ -36,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from fmuloop.errors import CouplingError, FmuloopError
+from fmuloop.lagrange import lagrange_weights
 from fmuloop.runner.engine.master import Master, straight_line
 
 #: iterations without a new smallest residual after which a step's iteration has stalled
@@ -55,7 +62,9 @@ class _Coupled:
         self.feedthrough = any(slot.blk.feedthrough.values())
         self.u_now = tuple(np.empty_like(v) for v in slot.u)
         self.u_end = tuple(np.empty_like(v) for v in slot.u)
-        self.u_prev: tuple | None = None
+        #: the values at the communication points before t_n, oldest first
+        self.u_past: list[tuple] = []
+        self.y_past: list[tuple] = []
         self.y_now = tuple(np.empty_like(v) for v in slot.y)
         self.y_end = tuple(np.empty_like(v) for v in slot.y)
 
@@ -84,18 +93,45 @@ class _Coupled:
 
 
 class _Interpolator:
-    """Writes the iterated FMUs' outputs at a stage time t, linear from y(t_n) to the guess
-    at t_n+1 (a call in every stage's output pass; idle outside a coupled step)."""
+    """Writes the iterated FMUs' outputs at a stage time t: linear from y(t_n) to the guess
+    at t_n+1, or the polynomial through the past points too (``start``, ``begin``); a call
+    in every stage's output pass, idle outside a coupled step."""
 
     def __init__(self, coupled: list[_Coupled]):
+        self.coupled = coupled
         self.triples = [(v, c.y_now[i], c.y_end[i]) for c in coupled for i, v in
                         enumerate(c.slot.y)]
-        self.active, self.tn, self.h = False, 0.0, 1.0
+        #: with past points: (output view, its values at the nodes as rows, the guess)
+        self.nodes: list = []
+        self.active, self.tn, self.h, self.k = False, 0.0, 1.0, 2
+
+    def start(self, t: float, h: float) -> None:
+        """A step from t: the values at the past points and t_n the coupled FMUs have."""
+        self.tn, self.h = t, h
+        past = min(len(c.y_past) for c in self.coupled)
+        self.k, self.nodes = past + 2, []
+        if past:
+            for c in self.coupled:
+                for i, v in enumerate(c.slot.y):
+                    rows = np.empty((past + 2, v.size))
+                    for row, p in zip(rows, c.y_past[-past:] + [c.y_now]):
+                        row[:] = p[i].reshape(-1)
+                    self.nodes.append((v, rows, c.y_end[i]))
+
+    def begin(self) -> None:
+        """An iteration: the guesses at t_n+1 into the last row."""
+        for _, rows, end in self.nodes:
+            rows[-1] = end.reshape(-1)
 
     def __call__(self, t: float) -> None:
         if not self.active:
             return
         s = (t - self.tn) / self.h
+        if self.nodes:
+            w = np.array(lagrange_weights(s, self.k))
+            for view, rows, _ in self.nodes:
+                view[...] = (w @ rows).reshape(view.shape)
+            return
         for view, y0, y1 in self.triples:
             np.subtract(y1, y0, out=view)
             view *= s
@@ -106,9 +142,11 @@ class IterativeMaster(Master):
     """``Master`` whose steps are iterated over the co-simulation FMUs (module docstring)."""
 
     def __init__(self, plan, *, coupling_tolerance: float = 1e-8,
-                 coupling_max_iterations: int = 20, **kwargs):
+                 coupling_max_iterations: int = 20, coupling_order: int = 1, **kwargs):
         super().__init__(plan, **kwargs)
         self.tol, self.max_iterations = float(coupling_tolerance), int(coupling_max_iterations)
+        #: degree of the polynomial through the step (module docstring, 2.)
+        self.order = int(coupling_order)
         cs = [s for s in plan.slots if getattr(s.blk, "co_simulation", False)]
         # period_steps is set by check_sample_periods; the step of a FMU is its period
         self._iterated_slots = [s for s in cs if s.period_steps == 1]
@@ -182,10 +220,11 @@ class IterativeMaster(Master):
             c.blk.save_state(t)
             for dst, src in zip(c.u_now + c.y_now, c.slot.u + c.slot.y):
                 np.copyto(dst, src)
-            for end, now, prev in zip(c.u_end, c.u_now, c.u_prev or c.u_now):
-                np.subtract(2.0 * now, prev, out=end)          # extrapolated guess
+            prev = c.u_past[-1] if c.u_past else c.u_now
+            for end, now, last in zip(c.u_end, c.u_now, prev):
+                np.subtract(2.0 * now, last, out=end)          # extrapolated guess
         interp = self._interp
-        interp.tn, interp.h = t, h
+        interp.start(t, h)
         best, worse, seen = np.inf, 0, []
         k = 0
         while True:
@@ -225,8 +264,10 @@ class IterativeMaster(Master):
                 c.take_new_guesses()
         self.iterations.append(k)
         self.residuals.append(r)
+        keep = self.order - 1 if len(self.events) == n_events else 0   # no polynomial over an event
         for c in self._coupled:
-            c.u_prev = tuple(v.copy() for v in c.u_now)
+            c.u_past = (c.u_past + [tuple(v.copy() for v in c.u_now)])[-max(keep, 1):]
+            c.y_past = (c.y_past + [tuple(v.copy() for v in c.y_now)])[-keep:] if keep else []
 
     def _restore(self, t: float, n_events: int) -> None:
         """Back to t_n: the value buffer and the iterated FMUs' states."""
@@ -243,10 +284,12 @@ class IterativeMaster(Master):
         """Iteration ``k`` of the step from t: the FMU steps, the continuous step, the
         outputs at t + h; the residual against the guesses."""
         for c in self._coupled:
-            c.blk.step_toward(t, c.u_now, c.u_end if c.interpolates else None)
+            c.blk.step_toward(t, c.u_now, c.u_end if c.interpolates else None,
+                              c.u_past[len(c.u_past) - len(c.y_past):] if c.y_past else ())
             if k == 1 or not c.feedthrough:     # outputs of the state reached: exact
                 c.blk.peek_outputs(t + h, c.y_end)
         interp = self._interp
+        interp.begin()
         interp.active = True
         try:
             if self._events:
@@ -268,6 +311,9 @@ class IterativeMaster(Master):
             "iterated": [s.name for s in self._iterated_slots], "held": self._held,
             "interpolated": [s.name for s in self._iterated_slots
                              if getattr(s.blk, "interpolate_inputs", False)],
+            "order": self.order,
+            "input_orders": {c.slot.name: c.blk.input_degree(self.order)
+                             for c in self._coupled if c.interpolates},
             "steps": len(self.iterations), "iterations_total": int(it.sum()),
             "iterations_mean": float(it.mean()), "iterations_max": int(it.max()),
             "iteration_counts": {str(k): int(v) for k, v in
@@ -279,12 +325,19 @@ class IterativeMaster(Master):
         return info
 
     def notes(self) -> list[str]:
-        """A line for the user when steps were kept above the tolerance."""
+        """Lines for the user: inputs kept linear under a higher ``coupling_order``, steps
+        kept above the tolerance."""
+        lines = [f"iterative coupling: coupling_order {self.order}, but the inputs of "
+                 f"{c.slot.name!r} move linearly over a step (FMI 2 takes first input "
+                 "derivatives here; FMI 3 intermediate update takes the polynomial)"
+                 for c in self._coupled if c.interpolates
+                 and c.blk.input_degree(self.order) < self.order]
         if not self.unconverged:
-            return []
+            return lines
         t, _ = self.unconverged[0]
         worst = max(r for _, r in self.unconverged)
-        return [f"iterative coupling: {len(self.unconverged)} of {len(self.iterations)} steps "
-                f"(the first at t = {t:.6g} s) stalled above coupling_tolerance {self.tol:g} "
-                f"(no fixed point in reach, as where a discontinuous right-hand side switches); "
-                f"their best iterate was kept, largest residual {worst:.3g}"]
+        return lines + [
+            f"iterative coupling: {len(self.unconverged)} of {len(self.iterations)} steps "
+            f"(the first at t = {t:.6g} s) stalled above coupling_tolerance {self.tol:g} "
+            f"(no fixed point in reach, as where a discontinuous right-hand side switches); "
+            f"their best iterate was kept, largest residual {worst:.3g}"]
