@@ -170,7 +170,7 @@ class Metrics:
             off += w
         n = self._n = off
         has_ref = any(s.reference is not None for s in self.specs)
-        from fmuloop.runner.results.step_rows import merge_views     # adjacent views -> one copy each
+        from fmuloop.runner.results.step_rows import merge_views, unique_views
         views = merge_views([self.specs[i].signal for i in order])
         if has_ref:
             self._zeros = np.zeros(n)
@@ -187,7 +187,10 @@ class Metrics:
                 if off >= n:
                     refd.extend(range(off - n, off - n + v.size))
             off += v.size
-        self._row_views = tuple(keep)
+        # each live value once in a sample (a step row); _gcol: G's column of each of the
+        # columns above (None: the same)
+        uniq, self._gcol = unique_views(keep)
+        self._row_views = tuple(uniq)
         self._refd = np.array(refd, dtype=np.intp)
         self._g = np.zeros(sum(v.size for v in self._views))
         self._e = self._g[:n] if not has_ref else np.zeros(n)
@@ -283,17 +286,28 @@ class Metrics:
     def _errors(self, G: np.ndarray, lo: int, hi: int) -> np.ndarray:
         """Columns lo:hi of the error e = signal - reference (the reference 0 where a metric
         has none) of the rows ``G``: G holds the n signal columns, then the live reference
-        columns of the e columns ``_refd``; a view where no column in lo:hi has a reference."""
+        columns of the e columns ``_refd`` (each value once: ``_columns``); a view where no
+        column in lo:hi has a reference and no value repeats."""
         n, k = self._n, self._refd
-        es = G[:, lo:hi]
+        es = self._columns(G, lo, hi)
         a, b = int(np.searchsorted(k, lo)), int(np.searchsorted(k, hi))
         if a == b:
             return es
         es = es.copy()
         cols = slice(k[a] - lo, k[b - 1] - lo + 1) if k[b - 1] - k[a] == b - a - 1 \
             else k[a:b] - lo                              # one run of columns: a slice
-        es[:, cols] -= G[:, n + a:n + b]
+        es[:, cols] -= self._columns(G, n + a, n + b)
         return es
+
+    def _columns(self, G: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """Columns lo:hi of the samples with every value repeated where it belongs (``G``
+        holds each once, ``sample_views``): a view where they are one run of ``G``."""
+        if self._gcol is None:
+            return G[:, lo:hi]
+        c = self._gcol[lo:hi]
+        if c.size and c[-1] - c[0] == c.size - 1 and bool(np.all(np.diff(c) == 1)):
+            return G[:, c[0]:c[0] + c.size]
+        return G[:, c]
 
     def _accumulate(self, G: np.ndarray) -> None:
         """``record``'s accumulation for the rows of ``G`` (the windows do not change)."""
@@ -302,10 +316,11 @@ class Metrics:
                 self.first[sl] = self._errors(G[:1], sl.start, sl.stop)[0]
             self._pending_first = []
         for pre, lo, hi, acc, where, combine in self._ops_rows:
+            if combine is None:                    # the last value: of the last row only
+                np.copyto(acc, self._errors(G[-1:], lo, hi)[0], where=where)
+                continue
             es = self._errors(G, lo, hi)
-            if combine is None:
-                np.copyto(acc, es[-1], where=where)
-            elif pre == 1:
+            if pre == 1:
                 combine(acc, np.einsum("ij,ij->j", es, es), out=acc, where=where)
             elif pre == 2:
                 combine(acc, np.abs(es).max(axis=0), out=acc, where=where)
@@ -346,25 +361,50 @@ class Metrics:
         self._any_active = bool(self._active.any())
 
     # ---------------------------------------------------------------- state
-    def state(self) -> dict:
-        """The accumulators and the window bookkeeping as plain data: ``restore`` continues
-        from there in another process (the parent of a supervised run whose child died)."""
-        return {"acc": [a.copy() for a in (self.acc_sq, self.acc_sum, self.acc_max,
-                                            self.first, self.last, self._active)],
-                "ev_i": self._ev_i, "step": self._step, "start": list(self._start),
-                "count": list(self._count), "open": list(self._open),
-                "pending": [(s.start, s.stop) for s in self._pending_first],
-                "t_last": self.t_last}
+    def state(self) -> np.ndarray:
+        """The accumulators and the window bookkeeping as one float64 vector of
+        ``state_size()`` values (counts and indices are exact below 2**53; NaN: a window not
+        opened yet): ``restore`` continues from there in another process (the parent of a
+        supervised run whose child died, which finds it in shared memory, step_rows.py)."""
+        m = len(self.specs)
+        out = np.empty(self.state_size())
+        n = self._n
+        for k, a in enumerate((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
+                               self._active)):
+            out[k * n:(k + 1) * n] = a
+        o = 6 * n
+        out[o:o + 3] = self._ev_i, self._step, self.t_last
+        o += 3
+        out[o:o + m] = [math.nan if s is None else s for s in self._start]
+        out[o + m:o + 2 * m] = self._count
+        out[o + 2 * m:o + 3 * m] = self._open
+        out[o + 3 * m:o + 4 * m] = [any(p is sl for p in self._pending_first)
+                                    for sl in self._slices]
+        return out
 
-    def restore(self, state: dict) -> None:
+    def state_size(self) -> int:
+        """Values in ``state()``."""
+        return 6 * self._n + 3 + 4 * len(self.specs)
+
+    def restore(self, state: np.ndarray) -> None:
         """Continue from ``state()`` of a ``Metrics`` of the same specs."""
-        for a, v in zip((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
-                         self._active), state["acc"]):
-            a[:] = v
-        self._ev_i, self._step, self.t_last = state["ev_i"], state["step"], state["t_last"]
-        self._start, self._count = list(state["start"]), list(state["count"])
-        self._open = list(state["open"])
-        self._pending_first = [slice(a, b) for a, b in state["pending"]]
+        n, m = self._n, len(self.specs)
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (self.state_size(),):
+            raise ValueError(f"Metrics.restore: {state.shape} values, expected "
+                             f"({self.state_size()},)")
+        for k, a in enumerate((self.acc_sq, self.acc_sum, self.acc_max, self.first, self.last,
+                               self._active)):
+            a[:] = state[k * n:(k + 1) * n]
+        o = 6 * n
+        self._ev_i, self._step = int(state[o]), int(state[o + 1])
+        self.t_last = float(state[o + 2])
+        o += 3
+        self._start = [None if math.isnan(v) else int(v) for v in state[o:o + m]]
+        self._count = [int(v) for v in state[o + m:o + 2 * m]]
+        self._open = [bool(v) for v in state[o + 2 * m:o + 3 * m]]
+        self._pending_first = [sl for sl, p in zip(self._slices, state[o + 3 * m:o + 4 * m])
+                               if p]
         ev = self._events
         self._next = ev[self._ev_i][0] if self._ev_i < len(ev) else math.inf
         self._refresh_ops()
