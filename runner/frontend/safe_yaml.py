@@ -20,7 +20,7 @@ the line of its anchor.
 """
 from __future__ import annotations
 
-import unicodedata
+import re
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +42,9 @@ _INT, _FLOAT = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
 _MERGE = "tag:yaml.org,2002:merge"
 _SEQ, _MAP = "tag:yaml.org,2002:seq", "tag:yaml.org,2002:map"
 _PLAIN = (str, int, float, bool, type(None))
-_ALLOWED_CONTROL = "\t\n\r"
+#: Unicode's control characters (category Cc: C0, DEL, C1) but tab, newline and CR, which a
+#: text may hold (a search, not a loop over a 15 MB hostile text)
+_CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
 
 
 class LineMap:
@@ -84,11 +86,12 @@ class LineMap:
 def control_character(text: str) -> str | None:
     """The first control character of ``text`` other than tab/newline/CR, described as
     ``U+0000 (NUL)``; None if there is none."""
-    for ch in text:
-        if unicodedata.category(ch) == "Cc" and ch not in _ALLOWED_CONTROL:
-            name = {"\x00": "NUL", "\x1b": "ESC", "\x7f": "DEL"}.get(ch, "control character")
-            return f"U+{ord(ch):04X} ({name})"
-    return None
+    m = _CONTROL.search(text)
+    if m is None:
+        return None
+    ch = m.group()
+    name = {"\x00": "NUL", "\x1b": "ESC", "\x7f": "DEL"}.get(ch, "control character")
+    return f"U+{ord(ch):04X} ({name})"
 
 
 def node_limit(blocks: int) -> int:
