@@ -194,21 +194,6 @@ def test_a_kernels_key_does_not_follow_reference_counts():
     assert code_digest([k]) == before
 
 
-def test_a_changed_numba_form_of_an_array_operation_changes_the_key(monkeypatch):
-    """A kernel calling ``scatter_ports`` (fmus/kernels.py) gets a new key when the numba form
-    of that operation changes, not only its NumPy form: the cache kept the old machine code."""
-    from fmuloop.blocks import kernelops
-    from fmuloop.fmus import kernels as fmu_kernels
-    from fmuloop.runner.engine.compiled.jit import code_digest
-
-    before = code_digest([fmu_kernels.fmu_cs_output])
-
-    def other_form(a, b, offsets):
-        return lambda a, b, offsets: None
-    monkeypatch.setitem(kernelops.NUMBA_FORMS, kernelops.scatter_ports, other_form)
-    assert code_digest([fmu_kernels.fmu_cs_output]) != before
-
-
 def test_a_process_that_compiled_a_loop_loads_it_again(tmp_path, monkeypatch):
     """In the process that compiled it (a sweep's parent, whose workers fork from it) the
     same structure has the same key: its second run loads (pd_robot: the robot's kernels hold

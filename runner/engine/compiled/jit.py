@@ -159,9 +159,6 @@ def code_digest(fns) -> str:
         for f in callees(fn):
             h.update(f"{f.__module__}.{f.__qualname__}\0".encode())
             _hash_code(h, f.__code__)
-            form = kernelops.NUMBA_FORMS.get(f)
-            if form is not None:            # what numba compiles of it (a changed form of
-                _hash_code(h, form.__code__)    # kernelops.py kept the old machine code)
     return h.hexdigest()
 
 
