@@ -233,11 +233,14 @@ class LocalPool:
         try:
             while todo or running or suspects:
                 if suspects and not running:
-                    i, args = suspects.pop(0)
-                    running[self.ex.submit(run_variant, *args)] = (i, args)
+                    self._submit(running, suspects)
                 while not suspects and todo and len(running) < self.workers:
-                    i, args = todo.pop(0)
-                    running[self.ex.submit(run_variant, *args)] = (i, args)
+                    if not self._submit(running, todo):
+                        break
+                if not running:          # broke before anything ran: a new executor
+                    self.ex.shutdown(wait=True, cancel_futures=True)
+                    self.ex = self._executor()
+                    continue
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 if any(_worker_died(f) for f in finished):
                     self._broken(running, suspects, deaths, done)
@@ -257,6 +260,18 @@ class LocalPool:
                     done(i, _outcome("interrupted", "interrupted (not waited for)"))
             return True
         return False
+
+    def _submit(self, running: dict, queue: list) -> bool:
+        """Start the first task of ``queue``; False (the task left first in ``queue``, never
+        started) if the executor broke since the last wait: a worker died, and its future
+        says so at the next wait (``_broken``)."""
+        i, args = queue[0]
+        try:
+            running[self.ex.submit(run_variant, *args)] = (i, args)
+        except BrokenProcessPool:
+            return False
+        queue.pop(0)
+        return True
 
     def _broken(self, running: dict, suspects: list, deaths: dict, done: Callable) -> None:
         """A worker died and broke the executor, and every task in flight with it: count a
