@@ -30,42 +30,51 @@ from fmuloop.blocks.kernelops import address0, gather_ports, ports_differ, scatt
 from fmuloop.blocks.native import (CODES, call_pd, call_pddp, call_pddppppp, call_ppp,
                                    call_pppp, call_ppppp, load_number, store_number)
 
-#: the FMU's functions by role (``FMUParams.fn``)
+#: the FMU's functions by role (the ``FMUParams.f_*`` fields, in this order)
 SET_TIME, SET_X, GET_DER, GET_Z, CIS, DO_STEP = range(6)
 #: what a status code says failed: a function of the roles above, then
 SET_INPUTS, GET_OUTPUTS, TERMINATE, STEP_DISCARD, STEP_TERMINATE, STEP_EARLY, PYTHON = \
     range(6, 13)
 #: ``FMUWork.state``: outputs from the states (1) or the FMU (0), frozen after a termination
-#: request, inputs checked in Python (an enumeration with gaps), CompletedIntegratorStep needed
-MODE, FROZEN, PYCHECK, NEED_CIS = range(4)
+#: request, inputs checked in Python (an enumeration with gaps), CompletedIntegratorStep needed;
+#: then OUT: four C out-parameters (bool / int) of CompletedIntegratorStep and fmi3DoStep
+MODE, FROZEN, PYCHECK, NEED_CIS, OUT = range(5)
 #: ``FMUParams.chk``: how an input element is checked (none, within [lo, hi], also whole)
 NO_CHECK, BOUNDS, WHOLE = 0, 1, 2
+#: the sections of ``FMUParams.tab``: ``tab[s]:tab[s + 1]`` is section ``s``: the input ports'
+#: offsets in U (-1: a discrete port), in UD (-1: a continuous port), the output ports' in Y,
+#: the state index of each output (MODE 1), the set and the get calls (rows of five: function,
+#: vr, nvr, buffer, values), the typed input and output segments (rows of four: offset in U or
+#: Y, n, buffer, type code), the check of each element of U
+S_IN, S_DIN, S_OUT, S_TAKE, S_SETS, S_GETS, S_CIN, S_COUT, S_CHK, S_END = range(10)
 _F64 = 0
 
 
 class FMUParams(NamedTuple):
-    """The data of the calls (read only): the instance, the functions, the ports' places in
-    the staging buffers, the get/set call groups and the typed conversions."""
+    """The data of the calls (read only): the instance, the functions, and one table of the
+    ports' places, the call groups and the typed conversions (``tab``, sections ``S_*``),
+    with the inputs' bounds ``lim`` (lo, then hi, per element of U).
+
+    Scalars and two arrays, because a kernel's arguments are copied at every call that LLVM
+    does not inline: with a field per table (twelve arrays of seven or nine machine words
+    each), the calls of one step moved about 4000 words through the stack, more than the
+    FMU's own work (issue 23)."""
 
     c: int                  # fmi2Component / fmi3Instance
     v3: int                 # FMI 3: get/set take the number of values; doStep's flags
-    fn: np.ndarray          # int64 [6] function addresses by role (0: none)
     nx: int
     nz: int
     ft: int                 # an output reads an input: set the inputs before the outputs
-    in_off: np.ndarray      # int64 per input port: offset in U (-1: a discrete port)
-    din_off: np.ndarray     # int64 per input port: offset in UD (-1: a continuous port)
-    out_off: np.ndarray     # int64 per output port: offset in Y
-    take: np.ndarray        # int64 state index of each output (MODE 1)
-    sets: np.ndarray        # int64 [G, 5] set calls: (function, vr, nvr, buffer, values)
-    gets: np.ndarray        # int64 [H, 5] get calls
-    cin: np.ndarray         # int64 [S, 4] typed input segments: (U offset, n, buffer, code)
-    cout: np.ndarray        # int64 [S, 4] typed output segments: (Y offset, n, buffer, code)
-    chk: np.ndarray         # int64 per element of U: NO_CHECK, BOUNDS or WHOLE
-    lo: np.ndarray          # float64 per element of U
-    hi: np.ndarray
+    f_time: int             # the function addresses by role (0: none)
+    f_setx: int
+    f_der: int
+    f_z: int
+    f_cis: int
+    f_step: int
     h: float                # co-simulation: the communication step
     t_last: float           # co-simulation: no doStep that ends after it
+    tab: np.ndarray         # int64: the sections S_*
+    lim: np.ndarray         # float64 [2 * U.size]
 
 
 class FMUWork(NamedTuple):
@@ -75,9 +84,8 @@ class FMUWork(NamedTuple):
     last: np.ndarray        # float64: U when last converted (typed inputs; NaN at first)
     Y: np.ndarray           # float64 outputs (the adapter's ``y``)
     UD: np.ndarray          # float64 discrete inputs as last sent (``u_discrete``)
-    state: np.ndarray       # int64 [4]: MODE, FROZEN, PYCHECK, NEED_CIS
+    state: np.ndarray       # int64 [8]: MODE, FROZEN, PYCHECK, NEED_CIS, OUT (4)
     tset: np.ndarray        # float64 [1]: the time last set (model exchange)
-    out: np.ndarray         # int64 [4]: C out-parameters (bool / int)
     tlast: np.ndarray       # float64 [1]: fmi3DoStep's lastSuccessfulTime
 
 
@@ -93,122 +101,138 @@ def decode(c: int) -> tuple[int, int, int]:
 
 
 # ------------------------------------------------------------------ the calls
-def _set_time(p, w, t):
-    if t == w.tset[0]:
+# The helpers take the few numbers and arrays they use, never ``p`` or ``w`` whole (see
+# FMUParams), and numba inlines those of the common path (``NUMBA_INLINE``,
+# ``jit.jitable``); the rare paths (typed inputs and outputs) stay calls of their own.
+NUMBA_INLINE = ("_set_time", "_set_states", "_call_groups", "_set_inputs", "_get_outputs",
+                "_set_txu", "_get_at")
+
+
+def _set_time(f, c, tset, t):
+    if t == tset[0]:
         return 0
-    st = call_pd(p.fn[SET_TIME], p.c, t)
+    st = call_pd(f, c, t)
     if st > 1:
         return code(SET_TIME, 0, st)
-    w.tset[0] = t
+    tset[0] = t
     return 0
 
 
-def _set_states(p, x):
-    if p.nx == 0:
+def _set_states(f, c, nx, x):
+    if nx == 0:
         return 0
-    st = call_ppp(p.fn[SET_X], p.c, address0(x), p.nx)
+    st = call_ppp(f, c, address0(x), nx)
     if st > 1:
         return code(SET_X, 0, st)
     return 0
 
 
-def _convert_inputs(p, w):
+def _convert_inputs(tab, lim, U, last, state):
     """U into the typed C buffers, checked, when it changed since the last conversion."""
-    if p.cin.shape[0] == 0:
-        return 0
     changed = False
-    for i in range(w.U.size):
-        if w.U[i] != w.last[i]:
+    for i in range(U.size):
+        if U[i] != last[i]:
             changed = True
             break
     if not changed:
         return 0
-    if w.state[PYCHECK] != 0:
+    if state[PYCHECK] != 0:
         return code(PYTHON, 0, 0)
-    for s in range(p.cin.shape[0]):
-        o, n, buf, kind = p.cin[s, 0], p.cin[s, 1], p.cin[s, 2], p.cin[s, 3]
+    nu, chk = U.size, tab[S_CHK]
+    for r in range(tab[S_CIN], tab[S_CIN + 1], 4):
+        o, n, buf, kind = tab[r], tab[r + 1], tab[r + 2], tab[r + 3]
         for j in range(n):
-            v = w.U[o + j]
-            how = p.chk[o + j]
+            v = U[o + j]
+            how = tab[chk + o + j]
             if how != NO_CHECK:
-                if not (p.lo[o + j] <= v <= p.hi[o + j]):
+                if not (lim[o + j] <= v <= lim[nu + o + j]):
                     return code(PYTHON, 0, 0)
                 if how == WHOLE and v != math.floor(v):
                     return code(PYTHON, 0, 0)
             store_number(buf, kind, j, v)
-    for i in range(w.U.size):
-        w.last[i] = w.U[i]
+    for i in range(U.size):
+        last[i] = U[i]
     return 0
 
 
-def _call_groups(p, groups, which):
-    """One FMI Set or Get call per row of ``groups`` (function, then its value references,
+def _widen_outputs(tab, Y):
+    """The typed C output buffers into Y."""
+    for r in range(tab[S_COUT], tab[S_COUT + 1], 4):
+        o, n, buf, kind = tab[r], tab[r + 1], tab[r + 2], tab[r + 3]
+        for j in range(n):
+            Y[o + j] = load_number(buf, kind, j)
+
+
+def _call_groups(c, v3, tab, s, which):
+    """One FMI Set or Get call per row of section ``s`` (function, then its value references,
     count, values[, FMI 3 count of values]); the status code of the first that fails."""
-    for g in range(groups.shape[0]):
-        if p.v3:
-            st = call_ppppp(groups[g, 0], p.c, groups[g, 1], groups[g, 2], groups[g, 3],
-                            groups[g, 4])
+    g = 0
+    for r in range(tab[s], tab[s + 1], 5):
+        if v3:
+            st = call_ppppp(tab[r], c, tab[r + 1], tab[r + 2], tab[r + 3], tab[r + 4])
         else:
-            st = call_pppp(groups[g, 0], p.c, groups[g, 1], groups[g, 2], groups[g, 3])
+            st = call_pppp(tab[r], c, tab[r + 1], tab[r + 2], tab[r + 3])
         if st > 1:
             return code(which, g, st)
+        g += 1
     return 0
 
 
-def _set_inputs(p, w, u):
-    gather_ports(w.U, u, p.in_off)
-    st = _convert_inputs(p, w)
-    if st != 0:
-        return st
-    return _call_groups(p, p.sets, SET_INPUTS)
+def _set_inputs(c, v3, tab, lim, U, last, state, u):
+    gather_ports(U, u, tab[tab[S_IN]:tab[S_IN + 1]])
+    if tab[S_CIN + 1] > tab[S_CIN]:
+        st = _convert_inputs(tab, lim, U, last, state)
+        if st != 0:
+            return st
+    return _call_groups(c, v3, tab, S_SETS, SET_INPUTS)
 
 
-def _get_outputs(p, w):
-    st = _call_groups(p, p.gets, GET_OUTPUTS)
+def _get_outputs(c, v3, tab, Y):
+    st = _call_groups(c, v3, tab, S_GETS, GET_OUTPUTS)
     if st != 0:
         return st
-    for s in range(p.cout.shape[0]):
-        o, n, buf, kind = p.cout[s, 0], p.cout[s, 1], p.cout[s, 2], p.cout[s, 3]
-        for j in range(n):
-            w.Y[o + j] = load_number(buf, kind, j)
+    if tab[S_COUT + 1] > tab[S_COUT]:
+        _widen_outputs(tab, Y)
     return 0
 
 
 def _set_txu(t, x, u, p, w, inputs):
-    st = _set_time(p, w, t)
+    st = _set_time(p.f_time, p.c, w.tset, t)
     if st != 0:
         return st
-    st = _set_states(p, x)
+    st = _set_states(p.f_setx, p.c, p.nx, x)
     if st != 0:
         return st
     if inputs:
-        return _set_inputs(p, w, u)
+        return _set_inputs(p.c, p.v3, p.tab, p.lim, w.U, w.last, w.state, u)
     return 0
 
 
 # ------------------------------------------------------------------ model exchange
 def fmu_me_output(t, x, u, y, p, w):
     """ModelExchangeFMU.output: the outputs from the states, or from the FMU at (t, x, u)."""
-    if w.state[FROZEN] != 0:
+    state, tab, Y = w.state, p.tab, w.Y
+    if state[FROZEN] != 0:
         return code(PYTHON, 0, 0)
-    if w.state[MODE] != 0:
+    if state[MODE] != 0:
         xa = address0(x)
-        for i in range(p.take.size):
-            w.Y[i] = load_number(xa, _F64, p.take[i])
+        o = tab[S_TAKE]
+        for i in range(tab[S_TAKE + 1] - o):
+            Y[i] = load_number(xa, _F64, tab[o + i])
     else:
         st = _set_txu(t, x, u, p, w, p.ft != 0)
         if st != 0:
             return st
-        st = _get_outputs(p, w)
+        st = _get_outputs(p.c, p.v3, tab, Y)
         if st != 0:
             return st
-    scatter_ports(y, w.Y, p.out_off)
+    scatter_ports(y, Y, tab[tab[S_OUT]:tab[S_OUT + 1]])
     return 0
 
 
-def _get_at(t, x, u, p, w, fn, out, n):
-    """Set (t, x, u), then the FMU function ``fn`` (GetDerivatives or GetEventIndicators) into
-    the ``n`` numbers at address ``out``."""
+def _get_at(t, x, u, p, w, f, role, out, n):
+    """Set (t, x, u), then the FMU function ``f`` (GetDerivatives or GetEventIndicators,
+    ``role``) into the ``n`` numbers at address ``out``."""
     if n == 0:
         return 0
     if w.state[FROZEN] != 0:
@@ -216,41 +240,42 @@ def _get_at(t, x, u, p, w, fn, out, n):
     st = _set_txu(t, x, u, p, w, True)
     if st != 0:
         return st
-    st = call_ppp(p.fn[fn], p.c, out, n)
+    st = call_ppp(f, p.c, out, n)
     if st > 1:
-        return code(fn, 0, st)
+        return code(role, 0, st)
     return 0
 
 
 def fmu_me_derivative(t, x, u, dx, p, w):
     """ModelExchangeFMU.derivative: GetDerivatives at (t, x, u) into dx."""
-    return _get_at(t, x, u, p, w, GET_DER, address0(dx), p.nx)
+    return _get_at(t, x, u, p, w, p.f_der, GET_DER, address0(dx), p.nx)
 
 
 def fmu_me_indicators(t, x, u, z, p, w):
     """ModelExchangeFMU.event_indicators: GetEventIndicators at (t, x, u) into z."""
-    return _get_at(t, x, u, p, w, GET_Z, z.ctypes.data, p.nz)
+    return _get_at(t, x, u, p, w, p.f_z, GET_Z, z.ctypes.data, p.nz)
 
 
 def fmu_me_step_completed(t, x, u, p, w):
     """ModelExchangeFMU.step_completed: 1 when a discrete input changed or
     CompletedIntegratorStep asks for an event, else 0."""
-    if w.state[FROZEN] != 0:
+    state, tab = w.state, p.tab
+    if state[FROZEN] != 0:
         return code(PYTHON, 0, 0)
-    changed = ports_differ(u, w.UD, p.din_off)
-    if w.state[NEED_CIS] != 0:
+    changed = ports_differ(u, w.UD, tab[tab[S_DIN]:tab[S_DIN + 1]])
+    if state[NEED_CIS] != 0:
         st = _set_txu(t, x, u, p, w, True)
         if st != 0:
             return st
-        w.out[0] = 0
-        w.out[1] = 0
-        addr = w.out.ctypes.data
-        st = call_pppp(p.fn[CIS], p.c, 1, addr, addr + 8)
+        state[OUT] = 0
+        state[OUT + 1] = 0
+        addr = state.ctypes.data + 8 * OUT
+        st = call_pppp(p.f_cis, p.c, 1, addr, addr + 8)
         if st > 1:
             return code(CIS, 0, st)
-        if w.out[1] != 0:
+        if state[OUT + 1] != 0:
             return code(TERMINATE, 0, 0)
-        if w.out[0] != 0:
+        if state[OUT] != 0:
             changed = True
     return 1 if changed else 0
 
@@ -261,38 +286,39 @@ def fmu_cs_output(t, x, u, y, p, w):
     if w.state[FROZEN] != 0:
         return code(PYTHON, 0, 0)
     if p.ft != 0:
-        st = _set_inputs(p, w, u)
+        st = _set_inputs(p.c, p.v3, p.tab, p.lim, w.U, w.last, w.state, u)
         if st != 0:
             return st
-    st = _get_outputs(p, w)
+    st = _get_outputs(p.c, p.v3, p.tab, w.Y)
     if st != 0:
         return st
-    scatter_ports(y, w.Y, p.out_off)
+    scatter_ports(y, w.Y, p.tab[p.tab[S_OUT]:p.tab[S_OUT + 1]])
     return 0
 
 
 def fmu_cs_update(t, x, u, p, w):
     """CoSimulationFMU.update: the inputs at t, doStep(t, h) (none past the stop time)."""
-    if w.state[FROZEN] != 0 or t + p.h > p.t_last:
+    state = w.state
+    if state[FROZEN] != 0 or t + p.h > p.t_last:
         return 0
-    st = _set_inputs(p, w, u)
+    st = _set_inputs(p.c, p.v3, p.tab, p.lim, w.U, w.last, state, u)
     if st != 0:
         return st
     if p.v3:
         for i in range(3):
-            w.out[i] = 0
-        addr = w.out.ctypes.data
-        st = call_pddppppp(p.fn[DO_STEP], p.c, t, p.h, 1, addr, addr + 8, addr + 16,
+            state[OUT + i] = 0
+        addr = state.ctypes.data + 8 * OUT
+        st = call_pddppppp(p.f_step, p.c, t, p.h, 1, addr, addr + 8, addr + 16,
                            w.tlast.ctypes.data)
     else:
-        st = call_pddp(p.fn[DO_STEP], p.c, t, p.h, 1)
+        st = call_pddp(p.f_step, p.c, t, p.h, 1)
     if st == 2:
         return code(STEP_DISCARD, 0, st)
     if st > 1:
         return code(DO_STEP, 0, st)
-    if p.v3 and w.out[1] != 0:
+    if p.v3 and state[OUT + 1] != 0:
         return code(STEP_TERMINATE, 0, 0)
-    if p.v3 and w.out[2] != 0:
+    if p.v3 and state[OUT + 2] != 0:
         return code(STEP_EARLY, 0, 0)
     return 0
 
@@ -351,6 +377,14 @@ def _checks(tv) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     return chk, lo, hi, gaps
 
 
+def _table(sections) -> np.ndarray:
+    """The int64 table of ``FMUParams.tab``: the header of section starts, then the sections
+    (each flattened) in the order of ``S_*``."""
+    parts = [np.asarray(a, dtype=np.int64).reshape(-1) for a in sections]
+    starts = np.cumsum([S_END + 1] + [a.size for a in parts])
+    return np.concatenate([starts.astype(np.int64), *parts])
+
+
 def kernel_data(block, fmu, h: float = 0.0, t_last: float = math.inf,
                 take: np.ndarray | None = None) -> tuple[FMUParams, FMUWork]:
     """``(p, w)`` of the kernels for ``block``'s open instance ``fmu`` (its buffers are shared,
@@ -358,7 +392,7 @@ def kernel_data(block, fmu, h: float = 0.0, t_last: float = math.inf,
     states."""
     v3 = fmu.fmi_version == "3.0"
     me = fmu.kind == "me"
-    fn = np.zeros(6, dtype=np.int64)
+    fn = [0] * 6
     if me:
         fn[SET_TIME], fn[SET_X] = _address(fmu._f_time), _address(fmu._f_setx)
         fn[GET_DER], fn[GET_Z], fn[CIS] = (_address(fmu._f_der), _address(fmu._f_ind),
@@ -377,17 +411,16 @@ def kernel_data(block, fmu, h: float = 0.0, t_last: float = math.inf,
                         // 8 for v in block._y_views], dtype=np.int64)
     chk, lo, hi, gaps = _checks(fmu._iv)
     last = fmu._iv._last if not fmu._iv.direct else np.zeros(0)
-    state = np.zeros(4, dtype=np.int64)
+    state = np.zeros(OUT + 4, dtype=np.int64)
     state[PYCHECK] = int(gaps)
     state[NEED_CIS] = int(bool(getattr(block, "_need_cis", False)))
-    p = FMUParams(int(fmu.c.value or 0), int(v3), fn, int(getattr(fmu, "nx", 0)),
-                  int(getattr(fmu, "nz", 0)), int(bool(block._ft)), in_off, din_off, out_off,
-                  np.zeros(0, dtype=np.int64) if take is None else np.asarray(take, np.int64),
+    tab = _table([in_off, din_off, out_off, np.zeros(0) if take is None else take,
                   _calls(fmu._set_calls, v3), _calls(fmu._get_calls, v3),
-                  _segments(fmu._iv, fmu.u), _segments(fmu._ov, fmu.y), chk, lo, hi,
-                  float(h), float(t_last))
+                  _segments(fmu._iv, fmu.u), _segments(fmu._ov, fmu.y), chk])
+    p = FMUParams(int(fmu.c.value or 0), int(v3), int(getattr(fmu, "nx", 0)),
+                  int(getattr(fmu, "nz", 0)), int(bool(block._ft)), *fn, float(h),
+                  float(t_last), tab, np.concatenate([lo, hi]).astype(np.float64))
     tset = getattr(fmu, "time_set", None)
     w = FMUWork(fmu.u, last, fmu.y, fmu.u_discrete, state,
-                np.full(1, math.nan) if tset is None else tset, np.zeros(4, dtype=np.int64),
-                np.zeros(1))
+                np.full(1, math.nan) if tset is None else tset, np.zeros(1))
     return p, w
