@@ -104,12 +104,13 @@ def write_section(name: str, text: str, page: Path = PAGE) -> None:
     tmp.replace(page)
 
 
-def run(main, file: str):
-    """Run a bench script's ``main``; with ``--write-docs``, write its report into the page."""
+def run(main, file: str, name: str | None = None):
+    """Run a bench script's ``main``; with ``--write-docs``, write its report into the page
+    (into the section ``name``, default the script's name: a mode with a report of its own)."""
     if FLAG not in sys.argv:
         return main()
     sys.argv.remove(FLAG)
-    name = Path(file).stem
+    name = name or Path(file).stem
     command = " ".join(["python", f"bench/{Path(file).name}", *sys.argv[1:]])
     where = machine()
     tee = _Tee(sys.stdout)
