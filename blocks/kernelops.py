@@ -48,15 +48,12 @@ def sigmoid_into(x, out) -> None:
 
 
 def _sigmoid_into_numba(x, out):
-    """numba: ``sigmoid_into`` as plain loops (typed by the arguments' ranks)."""
+    """numba: ``sigmoid_into`` as one loop of expit's own formula 1 / (1 + exp(-x)) with libm's
+    exp, as scipy computes it: the same numbers bit for bit (exp(-x) = inf gives 0, no
+    overflow error in compiled code)."""
     def impl(x, out):
         for i in range(x.size):
-            v = x[i]
-            if v >= 0.0:
-                out[i] = 1.0 / (1.0 + math.exp(-v))
-            else:
-                e = math.exp(v)
-                out[i] = e / (1.0 + e)
+            out[i] = 1.0 / (1.0 + math.exp(-x[i]))
     return impl
 
 
