@@ -49,7 +49,7 @@ class EventHandling:
     def _advance_with_events(self, t: float, h: float) -> None:
         """Advance from t to t + h, stopping at time, state and step events on the way."""
         X, xs, solver = self.plan.X, self._x_save, self.solver
-        t_end = t + h
+        t_end, t_grid = t + h, t
         eps = 1e-12 * max(1.0, abs(t_end))
         valid = True
         while t < t_end - eps:
@@ -61,7 +61,9 @@ class EventHandling:
                 valid = True
                 continue
             xs[:] = X
-            solver.step(t, t_to - t, valid)
+            # a step to t_end from the grid point is h itself, as the step without events and
+            # the compiled loop take it: (t + h) - t differs from h by an ulp at most t
+            solver.step(t, h if t_to == t_end and t == t_grid else t_to - t, valid)
             znew = self._indicators_now(t_to) if self._zero_cross else []
             if znew and self._crossed(znew):
                 lo, hi = t, t_to
