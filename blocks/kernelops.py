@@ -127,46 +127,16 @@ def _clip_into_numba(x, lower, upper, out):
     return impl
 
 
-#: up to this many products, ``dot_into`` and ``inner`` sum in the numba loops' order
-SEQUENTIAL_MAX = 4096
-_accumulate = np.add.accumulate
-
-
 def dot_into(a, b, out) -> None:
-    """out = a @ b for a matrix and a vector (either order) or two matrices. Each sum
-    a_1 b_1 + a_2 b_2 + ... is taken left to right, the products and then their running sum
-    (``np.add.accumulate``), in the order of the numba form's loops: both backends get the
-    same numbers bit for bit (BLAS's ``np.dot`` fuses multiply-adds and sums in other orders,
-    an ulp away). Beyond ``SEQUENTIAL_MAX`` products ``np.dot``: BLAS's speed, the forms
-    equal to rounding only."""
-    if a.ndim == 1:                                     # (n,) (n, c): p_ij = a_i b_ij, over i
-        if 0 < b.size <= SEQUENTIAL_MAX:
-            p = a.reshape(-1, 1) * b
-            _accumulate(p, 0, None, p)
-            out[...] = p[-1]
-            return
-    elif b.ndim == 1:                                   # (r, n) (n,): p_ij = a_ij b_j, over j
-        if 0 < a.size <= SEQUENTIAL_MAX:
-            p = a * b
-            _accumulate(p, 1, None, p)
-            out[...] = p[:, -1]
-            return
-    elif 0 < a.shape[0] * b.size <= SEQUENTIAL_MAX:     # (r, n) (n, c): a_ij b_jk, over j
-        p = a[:, :, None] * b
-        _accumulate(p, 1, None, p)
-        out[...] = p[:, -1]
-        return
+    """out = a @ b for a matrix and a vector (either order) or two matrices."""
     np.dot(a, b, out)
 
-
 def _dot_into_numba(a, b, out):
-    """numba: ``dot_into`` as plain loops (typed by the arguments' ranks), each sum left to
-    right from -0.0: -0.0 + x is x for every x, so the sum starts at its first product as
-    ``np.add.accumulate`` does (a sum of -0.0 products is -0.0 in both; from 0.0 it was 0.0)."""
+    """numba: ``dot_into`` as plain loops (typed by the arguments' ranks)."""
     if a.ndim == 2 and b.ndim == 1:
         def matvec(a, b, out):
             for i in range(a.shape[0]):
-                s = -0.0
+                s = 0.0
                 for j in range(a.shape[1]):
                     s += a[i, j] * b[j]
                 out[i] = s
@@ -174,7 +144,7 @@ def _dot_into_numba(a, b, out):
     if a.ndim == 1 and b.ndim == 2:
         def vecmat(a, b, out):
             for j in range(b.shape[1]):
-                s = -0.0
+                s = 0.0
                 for i in range(b.shape[0]):
                     s += a[i] * b[i, j]
                 out[j] = s
@@ -183,7 +153,7 @@ def _dot_into_numba(a, b, out):
         def matmat(a, b, out):
             for i in range(a.shape[0]):
                 for k in range(b.shape[1]):
-                    s = -0.0
+                    s = 0.0
                     for j in range(a.shape[1]):
                         s += a[i, j] * b[j, k]
                     out[i, k] = s
@@ -191,27 +161,21 @@ def _dot_into_numba(a, b, out):
 
 
 def inner(a, b) -> float:
-    """sum(a * b) over all elements of two arrays of the same shape (1-D or 2-D): the products
-    summed left to right in C order up to ``SEQUENTIAL_MAX`` of them (``dot_into``: the numba
-    form's order), ``np.vdot`` beyond."""
-    if 0 < a.size <= SEQUENTIAL_MAX:
-        return float(_accumulate((a * b).reshape(-1))[-1])
+    """sum(a * b) over all elements of two arrays of the same shape (1-D or 2-D)."""
     return float(np.vdot(a, b))
 
-
 def _inner_numba(a, b):
-    """numba: ``inner`` as plain loops (typed by the arguments' ranks), left to right from
-    -0.0 (``_dot_into_numba``)."""
+    """numba: ``inner`` as plain loops (typed by the arguments' ranks)."""
     if a.ndim == 1:
         def inner1(a, b):
-            s = -0.0
+            s = 0.0
             for i in range(a.shape[0]):
                 s += a[i] * b[i]
             return s
         return inner1
 
     def inner2(a, b):
-        s = -0.0
+        s = 0.0
         for i in range(a.shape[0]):
             for j in range(a.shape[1]):
                 s += a[i, j] * b[i, j]
