@@ -67,6 +67,17 @@ def test_fmi2_and_fmi3_fmus_share_one_compiled_loop(built_fmus):
     assert keys["two_link_robot"] == keys["two_link_robot_fmi3"]
 
 
+def test_a_model_exchange_fmu_steps_with_h_in_both_backends_bit_for_bit(built_fmus):
+    """The interpreted master's event-aware step takes a step without an event with the grid's
+    h, as the compiled loop does: (t + h) - t is an ulp off h at many t (first at 8 ms), which
+    moved every state an ulp and a study's sgn terms grew to 3.6e-10 over 20 s."""
+    a, c = both(lambda ov: load_text(robot_fmu_diagram(
+        built_fmus["two_link_robot"], "me", stop=0.3,
+        metrics="  x: {kind: final, signal: plant.x}"), "robot.yaml", ov))
+    for k in a.signals:
+        assert np.array_equal(a.signals[k], c.signals[k]), k
+
+
 # ---------------------------------------------------------------- events
 def alone(path, outputs: str, stop: float, kind: str = "me") -> str:
     ports = [p.split(":")[0].strip() for p in outputs.strip("{}").split(",")]
