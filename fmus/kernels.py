@@ -55,10 +55,9 @@ class FMUParams(NamedTuple):
     ports' places, the call groups and the typed conversions (``tab``, sections ``S_*``),
     with the inputs' bounds ``lim`` (lo, then hi, per element of U).
 
-    Scalars and two arrays, because a kernel's arguments are copied at every call that LLVM
-    does not inline: with a field per table (twelve arrays of seven or nine machine words
-    each), the calls of one step moved about 4000 words through the stack, more than the
-    FMU's own work (issue 23)."""
+    Scalars and two arrays, because a kernel's arguments are copied through the stack at
+    every call that LLVM does not inline, and an array is seven machine words: a field per
+    table made the calls' glue cost more than the FMU's own work."""
 
     c: int                  # fmi2Component / fmi3Instance
     v3: int                 # FMI 3: get/set take the number of values; doStep's flags
