@@ -96,7 +96,7 @@ def _elementwise_numba(expr: str, nargs: int):
     """numba: a 1-D elementwise operation of ``nargs`` inputs ``a0, a1, ..`` into ``out``, as
     one loop (``expr`` in the loop's ``i``)."""
     names = ", ".join(f"a{k}" for k in range(nargs))
-    env = {"math": math}
+    env = {"math": math, "__name__": __name__}      # a package symbol (inlined in the loop)
     exec(f"def impl({names}, out):\n    for i in range(out.shape[0]):\n"
          f"        out[i] = {expr}\n\n\ndef form({names}, out):\n    return impl\n", env)
     return env["form"]
@@ -326,7 +326,7 @@ def _ports_numba(op: str):
                 lines.append("            if f[j] != b[o + j]:")
                 lines.append("                return True")
         lines.append("    return False" if op == "differ" else "    return None")
-        env = {}
+        env = {"__name__": __name__}
         exec("def impl(a, b, offsets):\n" + "\n".join(lines) + "\n", env)
         return env["impl"]
     return form

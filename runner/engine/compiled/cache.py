@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmuloop.cachedir import ENV_DIR, cache_root  # noqa: F401 (the engine's names for them)
-from fmuloop.runner.engine.compiled import codegen
+from fmuloop.runner.engine.compiled import codegen, numba_internals
 from fmuloop.runner.results.atomic import write_json_atomic, write_text_atomic
 
 SOURCE = "step.py"
@@ -47,7 +47,8 @@ def structure_key(source: str, code_digest: str, signature: str) -> str:
 
     from fmuloop.runner.engine.compiled import jit
     own = "".join(Path(m.__file__).read_text()
-                  for m in (codegen, jit, *jit.FORM_MODULES, sys.modules[__name__]))
+                  for m in (codegen, jit, numba_internals, *jit.FORM_MODULES,
+                            sys.modules[__name__]))
     parts = [f"format {FORMAT}", source, code_digest, signature, own,
              f"python {platform.python_version()} {sys.implementation.cache_tag}",
              f"numba {numba.__version__} numpy {numpy.__version__} opt {jit.opt_level()}",

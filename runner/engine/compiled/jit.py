@@ -54,7 +54,7 @@ def _native_forms() -> None:
     """Register the compiled forms of blocks/native.py's calls and memory accessors."""
     for fn, sig in native.CALLS.items():
         names = ", ".join(["fn"] + [f"a{k}" for k in range(len(sig))])
-        env = {"call": native_caller(sig)}
+        env = {"call": native_caller(sig), "__name__": __name__}   # package symbols: inlined
         exec(f"def form({names}):\n    return lambda {names}: call({names})\n", env)
         overload(fn, jit_options=KERNEL_OPTIONS)(env["form"])
     loads = tuple(memory_op("load", c) for c in range(len(native.CTYPES)))
@@ -65,7 +65,7 @@ def _native_forms() -> None:
         body = "".join(f"    {'if' if c == 0 else 'elif'} code == {c}:\n"
                        f"        return op{c}({args})\n" for c in range(len(ops)))
         ret = "    return 0.0\n" if fn is native.load_number else "    return None\n"
-        env = {f"op{c}": op for c, op in enumerate(ops)}
+        env = {f"op{c}": op for c, op in enumerate(ops)} | {"__name__": __name__}
         exec(f"def impl({names}):\n{body}{ret}\n\ndef form({names}):\n    return impl\n",
              env)
         overload(fn, jit_options=KERNEL_OPTIONS)(env["form"])

@@ -12,6 +12,8 @@ a test instead of running slower):
 * ``light_passes()``: a wrapper of ``CPUCodeLibrary._optimize_functions`` that runs the
   function passes of the loop's own library at level 0 (see its docstring), selected by the
   library's name, which numba takes from the loop function's (``codegen.FUNCTION``);
+  The wrapper also marks the other libraries' package functions ``alwaysinline``
+  (``inline_everywhere``: LLVM inlines the kernels into the loop);
 * ``entry_point(dispatcher, args)``: ``dispatcher.overloads[...].entry_point``, the machine
   code's entry for the types of ``args`` (a call through the dispatcher types every argument
   again; the entry point only unboxes them).
@@ -88,6 +90,7 @@ def light_passes(loop_name: str):
 
     def optimize_functions(self, ll_module):
         if self.name != loop_name:
+            inline_everywhere(ll_module)
             return functions(self, ll_module)
         level = config.OPT
         config.OPT = type(level)(0)
@@ -104,6 +107,32 @@ def light_passes(loop_name: str):
         else:
             delattr(lib, _OPTIMIZE)
     return undo
+
+
+#: the start of the mangled name of every function numba compiles from the package's modules
+#: (``_ZN`` + the length-prefixed ``fmuloop``; the generated loop's module, ``fmuloop_step_*``,
+#: has another length)
+PACKAGE_SYMBOLS = "_ZN7fmuloop"
+
+
+def inline_everywhere(ll_module) -> None:
+    """Mark the package's functions in ``ll_module`` (a kernel's library, before numba links it
+    into the loop's) ``alwaysinline``, so that LLVM inlines every kernel into the loop.
+
+    A call LLVM does not inline passes every array of its tuples as seven words through the
+    stack, and the kernels with many arrays or branches (an FMU's, the DNN observer's) were
+    past LLVM's size threshold: their calls cost more than their work (issue 23). Inlining at
+    the LLVM level keeps numba's typing and lowering of each kernel once (numba's own
+    ``inline="always"`` types the kernel again at every call site, and a loop took twice as long
+    to compile); the loop has one call site per group and phase (codegen.py), so its size still
+    grows with the distinct kernels, not with the blocks. Inlining changes no result: no
+    fast-math flags, so LLVM reorders no floating-point operation. A function numba marked
+    ``noinline`` stays a call."""
+    for fn in ll_module.functions:
+        if fn.is_declaration or not fn.name.startswith(PACKAGE_SYMBOLS):
+            continue
+        if not any(a.strip() == b"noinline" for a in fn.attributes):
+            fn.add_function_attribute("alwaysinline")
 
 
 def entry_point(dispatcher, args):
@@ -257,6 +286,10 @@ def problems() -> list[str]:
                    f"[{'.'.join(map(str, SUPPORTED[0]))}, {'.'.join(map(str, SUPPORTED[1]))})")
     from numba.core import codegen as numba_codegen, config
     lib = getattr(numba_codegen, "CPUCodeLibrary", None)
+    import llvmlite.binding as ll
+    if not hasattr(ll.ValueRef, "add_function_attribute"):
+        out.append("llvmlite's ValueRef.add_function_attribute is gone: the kernels are not "
+                   "inlined into the loop")
     if not callable(getattr(lib, _OPTIMIZE, None)):
         out.append(f"numba.core.codegen.CPUCodeLibrary.{_OPTIMIZE} is gone: the loop's light "
                    "passes do not apply")
