@@ -101,10 +101,8 @@ def decode(c: int) -> tuple[int, int, int]:
 
 # ------------------------------------------------------------------ the calls
 # The helpers take the few numbers and arrays they use, never ``p`` or ``w`` whole (see
-# FMUParams), and numba inlines those of the common path (``NUMBA_INLINE``,
-# ``jit.jitable``); the rare paths (typed inputs and outputs) stay calls of their own.
-NUMBA_INLINE = ("_set_time", "_set_states", "_call_groups", "_set_inputs", "_get_outputs",
-                "_set_txu", "_get_at")
+# FMUParams); LLVM inlines them and the kernels into the step loop
+# (``numba_internals.inline_everywhere``).
 
 
 def _set_time(f, c, tset, t):

@@ -83,7 +83,7 @@ def test_the_package_kernels_are_marked_for_inlining_into_the_loop():
     assert attrs["_ZN7fmuloop4fmus7kernels13fmu_me_output"] == [b"alwaysinline"]
     assert attrs["_ZN7fmuloop6blocks9kernelops4impl"] == [b"noinline"]
     assert attrs["_ZN5numba2np8arrayobj3imp"] == []
-    assert attrs["_ZN37fmuloop_step_0ad4135b201585150183b1a05chunk"] == []       # the loop itself is not inlined
+    assert attrs["_ZN37fmuloop_step_0ad4135b201585150183b1a05chunk"] == []  # the loop itself
     assert attrs["_ZN7fmuloop4fmus7kernels4code"] == []   # a declaration has no body
 
 
@@ -121,7 +121,8 @@ def test_a_kernel_compiled_for_a_loop_is_inlined_into_it():
     assert mine and all(b"alwaysinline" in marked[n] for n in mine), marked
     ir = next(iter(loop.inspect_llvm().values()))
     loop_body = next(body for name, body in _functions(ir).items()
-                     if f"{jit.LOOP_NAME}B" in name and not name.startswith(("cfunc", "_ZN7cpython")))
+                     if f"{jit.LOOP_NAME}B" in name
+                     and not name.startswith(("cfunc", "_ZN7cpython")))
     assert "_convert_inputs" not in loop_body, "the kernel is still a call in the loop"
 
 

@@ -24,7 +24,6 @@ Imported only when a diagram is compiled (numba is imported here, not by the blo
 from __future__ import annotations
 
 import hashlib
-import sys
 import types as pytypes
 
 from numba import types
@@ -137,22 +136,11 @@ def callees(fn) -> list:
     return out
 
 
-def inlined(f) -> bool:
-    """Whether numba inlines ``f`` where it is called (its module names it in
-    ``NUMBA_INLINE``): small helpers of a kernel that would otherwise be calls taking the
-    kernel's arrays as copied arguments (fmus/kernels.py)."""
-    mod = sys.modules.get(getattr(f, "__module__", None) or "")
-    return f.__name__ in getattr(mod, "NUMBA_INLINE", ())
-
-
 def jitable(fn):
     """Register ``fn`` and its package callees with numba (idempotent); return ``fn``."""
     for f in callees(fn):
         if id(f) not in _registered:
-            if inlined(f):
-                register_jitable(inline="always", **KERNEL_OPTIONS)(f)
-            else:
-                register_jitable(**KERNEL_OPTIONS)(f)
+            register_jitable(**KERNEL_OPTIONS)(f)
             _registered.add(id(f))
     return fn
 
@@ -169,8 +157,7 @@ def code_digest(fns) -> str:
     h = hashlib.sha256()
     for fn in fns:
         for f in callees(fn):
-            h.update(f"{f.__module__}.{f.__qualname__}{' inlined' if inlined(f) else ''}\0"
-                     .encode())
+            h.update(f"{f.__module__}.{f.__qualname__}\0".encode())
             _hash_code(h, f.__code__)
     return h.hexdigest()
 
