@@ -20,11 +20,13 @@ PHASE1 = ("plants", "sources", "mathops", "linear", "sinks", "estimators", "nois
           "controllers", "delays")
 
 
-def run_both(load):
-    """Run a diagram with both backends; return (interpreted, compiled) results."""
+def run_both(load, interpreted=None):
+    """Run a diagram with both backends; return (interpreted, compiled) results.
+    ``interpreted``: the interpreted run of the same diagram, already made (``shared_run``)."""
     out = []
     for backend in ("interpreted", "compiled"):
-        res = run_diagram(load([f"simulation.backend={backend}"]), out_dir=None, plots=False)
+        res = interpreted if backend == "interpreted" and interpreted is not None else \
+            run_diagram(load([f"simulation.backend={backend}"]), out_dir=None, plots=False)
         assert res.backend["backend"] == backend, res.backend
         out.append(res)
     return out

@@ -19,16 +19,20 @@ from .test_equivalence import assert_same, run_both
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_ch4_study_full_run_agrees():
-    a, c = run_both(lambda ov: load_diagram(ROOT / "diagrams" / "ch4_observer.yaml", ov))
+def test_ch4_study_full_run_agrees(shared_run):
+    path = ROOT / "diagrams" / "ch4_observer.yaml"       # the interpreted run of Table 4-1
+    a, c = run_both(lambda ov: load_diagram(path, ov),
+                    shared_run(path, ["simulation.backend=interpreted"]))
     assert len(a.t) == 10001
     assert_same(a, c)
     # the run is the study: the DNN observer's steady-state error of the diagram's comments
     assert a.metrics["rms_steady_norm.dnn"] == pytest.approx(0.0486, abs=5e-4)
 
 
-def test_figure_3_2_full_run_agrees():
-    a, c = run_both(lambda ov: load_diagram(ROOT / "diagrams" / "ch3_identifier_rise.yaml", ov))
+def test_figure_3_2_full_run_agrees(shared_run):
+    path = ROOT / "diagrams" / "ch3_identifier_rise.yaml"   # test_ch3.py's run at 1 ms
+    a, c = run_both(lambda ov: load_diagram(path, ov),
+                    shared_run(path, ["simulation.backend=interpreted"]))
     assert len(a.t) == 8001
     assert_same(a, c)
     assert a.metrics["rms_identification"][0] == pytest.approx(0.0336, abs=5e-4)

@@ -15,8 +15,8 @@ SHORT = ["simulation.stop_time=2"]
 
 
 @pytest.fixture(scope="module")
-def native():
-    return run_diagram(load_diagram(DIAGRAMS / "ch6_delay.yaml", SHORT), plots=False)
+def native(shared_run):
+    return shared_run(DIAGRAMS / "ch6_delay.yaml", SHORT)      # test_ch6.py's run
 
 
 @pytest.mark.parametrize("fmu", ["two_link_robot", "two_link_robot_fmi3"])

@@ -17,9 +17,8 @@ SHORT = ["simulation.stop_time=3"]
 
 
 @pytest.fixture(scope="module")
-def native():
-    d = load_diagram(DIAGRAMS / "ch3_identifier_rise.yaml", SHORT)
-    return run_diagram(d, plots=False)
+def native(shared_run):
+    return shared_run(DIAGRAMS / "ch3_identifier_rise.yaml", SHORT)
 
 
 def fmu_run(path: Path, kind: str, extra=()):
@@ -81,8 +80,8 @@ def test_swap_through_the_cli_with_one_set(built_fmus, tmp_path):
 
 # ------------------------------------------------------------------ chapter 4 observer study
 @pytest.fixture(scope="module")
-def ch4_native():
-    return run_diagram(load_diagram(DIAGRAMS / "ch4_observer.yaml", SHORT), plots=False)
+def ch4_native(shared_run):
+    return shared_run(DIAGRAMS / "ch4_observer.yaml", SHORT)   # test_linearize.py's run too
 
 
 @pytest.mark.parametrize("fmu", ["two_link_robot", "two_link_robot_fmi3"])
@@ -110,8 +109,8 @@ def test_observer_study_with_the_cs_fmu_plant_keeps_table_4_1(built_fmus, ch4_na
 
 # ------------------------------------------------------------------ chapter 5 OFB study
 @pytest.fixture(scope="module")
-def ch5_native():
-    return run_diagram(load_diagram(DIAGRAMS / "ch5_ofb.yaml", SHORT), plots=False)
+def ch5_native(shared_run):
+    return shared_run(DIAGRAMS / "ch5_ofb.yaml", SHORT)        # test_table51.py's "proposed"
 
 
 @pytest.mark.parametrize("fmu,kind", [("two_link_robot", "me"), ("two_link_robot_fmi3", "me"),

@@ -24,8 +24,9 @@ def _run(step: float):
 
 
 @pytest.fixture(scope="module")
-def r1():
-    return _run(1.0e-3)
+def r1(shared_run):
+    """The run at 1 ms (the diagram's step: the run the compiled equivalence test checks)."""
+    return shared_run(DIAGRAM, ["simulation.step=1.0e-3"])
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmuloop.runner.app.api import load_diagram, run_diagram
+from fmuloop.runner.app.api import load_diagram
 
 ROOT = Path(__file__).resolve().parents[2]
 DIAGRAM = ROOT / "diagrams" / "ch6_delay.yaml"
@@ -26,9 +26,9 @@ def _fused():
 
 
 @pytest.fixture(scope="module")
-def short():
-    d = load_diagram(DIAGRAM, SHORT)
-    return d, run_diagram(d, plots=False)
+def short(shared_run):
+    """The first 2 s (the run test_ch6_fmu.py compares the FMU plant with)."""
+    return load_diagram(DIAGRAM, SHORT), shared_run(DIAGRAM, SHORT)
 
 
 def test_disturbance_source_is_the_tau_d_of_6_6_and_reaches_the_robot(short):

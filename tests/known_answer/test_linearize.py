@@ -186,15 +186,13 @@ def test_reference_and_timing_errors_are_one_line_and_name_where():
         assert str(err.value) == msg
 
 
-def test_linearised_central_difference_predicts_its_noise_floor_in_the_ch4_run():
+def test_linearised_central_difference_predicts_its_noise_floor_in_the_ch4_run(shared_run):
     """The spectrum of the central difference in ch4_observer.yaml (white position noise of
     sigma = sqrt(0.125) 1e-3 rad at 1 kHz) sits on |H(e^{j w T})| 2 sigma / sqrt(N) of its
     discrete-time linearisation (the noise dominates it between 150 and 450 Hz)."""
-    from fmuloop.runner.app.api import run_diagram
     from fmuloop.runner.results.plots import amplitude_spectrum
 
-    d = load_diagram(DIAGRAMS / "ch4_observer.yaml", ["simulation.stop_time=3"])
-    res = run_diagram(d, plots=False)
+    res = shared_run(DIAGRAMS / "ch4_observer.yaml", ["simulation.stop_time=3"])
     w = res.t >= 1.0 - 1e-9
     f, amp = amplitude_spectrum(res.t[w], res.signals["cd.y"][w, 0])
     band = (f > 150) & (f < 450)

@@ -13,8 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmuloop.runner.app.api import load_diagram, run_diagram
-
 DIAGRAM = Path(__file__).resolve().parents[2] / "diagrams" / "ch4_observer.yaml"
 EST = ("central_difference", "xian", "high_gain", "dnn")
 
@@ -41,10 +39,9 @@ MEASURED_NORM = {
 
 
 @pytest.fixture(scope="module", params=[60, 50])
-def table(request):
-    snr = request.param
-    d = load_diagram(DIAGRAM, overrides=[f"blocks.noise.params.snr_db={snr}"])
-    m = run_diagram(d, out_dir=None, plots=False).metrics
+def table(request, shared_run):
+    snr = request.param          # 60 dB: the run the compiled equivalence test checks too
+    m = shared_run(DIAGRAM, [f"blocks.noise.params.snr_db={snr}"]).metrics
     return snr, {e: (np.array(m[f"rms_transient.{e}"]), np.array(m[f"rms_steady.{e}"]))
                  for e in EST}, m
 

@@ -144,7 +144,7 @@ def test_the_printed_model_cannot_give_the_papers_link_2_torque(link2):
 
 # ------------------------------------------------------------------ what the network adds
 @pytest.fixture(scope="module")
-def network():
+def network(shared_run):
     """Short (3 s) runs of the proposed loop: the mechanisms, not the table (the 20 s table is
     diagrams/ch5_network.yaml)."""
     short = ["simulation.stop_time=3"]
@@ -153,7 +153,7 @@ def network():
                          "log=[ctrl.u_nn]"],
              "fast": ["blocks.dnn.params.gamma_w=200", "blocks.dnn.params.gamma_v1=200",
                       "blocks.dnn.params.gamma_v2=200"]}
-    return {k: run_diagram(load_diagram(OFB, short + v), plots=False) for k, v in cases.items()}
+    return {k: shared_run(OFB, short + v) for k, v in cases.items()}
 
 
 def test_network_contribution_mechanisms(network):
