@@ -1,10 +1,11 @@
 """Session-wide fixtures: one cache folder of compiled step loops for the whole test session
 (FMULOOP_CACHE_DIR, inherited by the CLI subprocesses), so each diagram structure compiles
-once per session and nothing is written to the user's cache, and the runs several
-modules check, made once (``shared_run``)."""
+once per session and nothing is written to the user's cache; the runs several modules check
+(``shared_run``); the bundled FMUs, built once (``built_fmus``)."""
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -49,3 +50,26 @@ def shared_run():
         return memo[key]
     return run
 
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> dict:
+    """Build every bundled FMU (C models, FMI 2.0 and 3.0, and the PythonFMU robot) once.
+
+    Returns {name: Path}: "two_link_robot", "two_link_robot_fmi3", "bouncing_ball",
+    "bouncing_ball_fmi3", "faulty_robot", "faulty_robot_fmi3", "crashing_robot",
+    "crashing_robot_fmi3", "two_link_robot_pythonfmu" and "crashing_robot_pythonfmu" (the last
+    two only if pythonfmu is installed).  Skips the dependent tests if there is no C compiler.
+    """
+    from fmuloop.fmus.build import build, build_pythonfmu, builtin_models
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler (gcc) on PATH: cannot build the bundled FMUs")
+    out = tmp_path_factory.mktemp("fmus")
+    paths = [p for name in builtin_models() for p in build(name, out)]
+    try:
+        import pythonfmu  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        paths += [build_pythonfmu(out), build_pythonfmu(out, "crashing_robot")]
+    return {p.stem: p for p in paths}

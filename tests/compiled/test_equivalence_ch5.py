@@ -12,7 +12,6 @@ sigmoid rounds alike in both forms of kernelops.py; the sums (BLAS against the l
 differ by an ulp, 1.1e-13 over the full 20 s."""
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -34,15 +33,11 @@ def test_ofb_loop_agrees_over_2_s():
     assert_same(a, c)
 
 
-def test_ofb_loop_with_the_me_robot_fmu_agrees_to_1e_13(tmp_path_factory):
+def test_ofb_loop_with_the_me_robot_fmu_agrees_to_1e_13(built_fmus):
     """Model exchange: the master's event-aware step. (t + h) - t first differs from h at
-    t = 8 ms, so 0.3 s shows a step of another length at once."""
-    if shutil.which("gcc") is None:
-        pytest.skip("no C compiler (gcc) on PATH: cannot build the robot FMU")
-    from fmuloop.fmus.build import build
-    fmu = build("two_link_robot", tmp_path_factory.mktemp("fmu"))[0]
-    sets = [f"blocks.plant.path={fmu}", "blocks.plant.kind=me", "plots=[]",
-            "simulation.stop_time=0.3"]
+    t = 8 ms, so 0.3 s shows a step of another length at once (the session's robot FMU)."""
+    sets = [f"blocks.plant.path={built_fmus['two_link_robot']}", "blocks.plant.kind=me",
+            "plots=[]", "simulation.stop_time=0.3"]
     a, c = run_both(lambda ov: load_diagram(DIAGRAMS / "ch5_ofb_fmu.yaml", sets + ov))
     assert len(a.t) == 301
     assert_same(a, c, tol=1e-13)
