@@ -1,6 +1,8 @@
 """An FMU plant runs in compiled code from the command line (issue 23; it used to fall back to
 the interpreted backend): no fallback note, run.json says compiled, and the metrics are those
-of the interpreted run to 1e-10."""
+of the interpreted run to 1e-10. The diagram is Figure 3-2's with the robot FMU plant in
+model exchange, over test_compiled_fmu.py's 0.3 s: the loop it compiles is that test's (one
+compile per session for both)."""
 from __future__ import annotations
 
 import json
@@ -10,19 +12,18 @@ from pathlib import Path
 
 import numpy as np
 
-PD = str(Path(__file__).resolve().parents[2] / "diagrams" / "pd_robot.yaml")
+CH3 = str(Path(__file__).resolve().parents[2] / "diagrams" / "ch3_identifier_rise_fmu.yaml")
 
 
 def test_fmu_plant_runs_compiled_from_the_cli(built_fmus, tmp_path):
-    plant = (f"blocks.plant={{type: fmu, path: {built_fmus['two_link_robot']}, kind: me, "
-             "inputs: {u: [tau1, tau2]}, outputs: {q: [q1, q2], dq: [dq1, dq2], "
-             "x: [q1, q2, dq1, dq2]}}")
+    plant = f"blocks.plant.path={built_fmus['two_link_robot']}"
     runs = {}
     for backend in ("compiled", "interpreted"):
         out = tmp_path / backend
-        p = subprocess.run([sys.executable, "-m", "fmuloop.runner", "run", PD, "--no-plots",
+        p = subprocess.run([sys.executable, "-m", "fmuloop.runner", "run", CH3, "--no-plots",
                             "--backend", backend, "--out", str(out), "--set", plant,
-                            "--set", "simulation.stop_time=0.2"],
+                            "--set", "blocks.plant.kind=me", "--set", "plots=[]",
+                            "--set", "simulation.stop_time=0.3"],
                            capture_output=True, text=True, timeout=300)
         assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
         runs[backend] = (p.stderr, json.loads((out / "metrics.json").read_text()),
