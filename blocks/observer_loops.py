@@ -84,11 +84,15 @@ def _project(W, tau, on, b2, den, mode, pb, pt, kG, wb, wt, kS):
 def _sigma_rows(kind, xh, V, r0, nx, out, o0):
     """out[o0] = 1, out[o0 + 1 + j] = s(sum_k xh[k] V[r0 + k, j]) (a layer's sigma(V^T xhat))."""
     out[o0] = 1.0
-    for j in range(V.shape[1]):
-        a = 0.0
-        for k in range(nx):
-            a += xh[k] * V[r0 + k, j]
-        out[o0 + 1 + j] = _act(kind, a)
+    L = V.shape[1]
+    for j in range(L):
+        out[o0 + 1 + j] = 0.0
+    for k in range(nx):                # row by row: each sum in the order of k, as one loop
+        xk = xh[k]                     # over the neurons (not over the 2-4 states)
+        for j in range(L):
+            out[o0 + 1 + j] += xk * V[r0 + k, j]
+    for j in range(L):
+        out[o0 + 1 + j] = _act(kind, out[o0 + 1 + j])
 
 
 def observer_rates_loops(t, x, u, dx, p, w):
@@ -162,15 +166,21 @@ def observer_rates_loops(t, x, u, dx, p, w):
         dW_g.fill(0.0)
         dV_g.fill(0.0)
     else:
-        for j in range(Lf1):                                   # W_f' = Gw sigma_f e^T
-            for c in range(n):
-                dW_f[j, c] = (s_f[j] * e[c]) * fgw[j]
+        # the loops over the n = 2 outputs outside, over the neurons inside (each element,
+        # each sum in its order)
+        for c in range(n):                                     # W_f' = Gw sigma_f e^T
+            ec = e[c]
+            for j in range(Lf1):
+                dW_f[j, c] = (s_f[j] * ec) * fgw[j]
         _project(W_f, dW_f, fon, fb2, fden, fmode, pb, pt, _FG, wb, wt, _FGWS)
         for j in range(Lf1 - 1):                               # V_f' = Gv xhat ((W_f[1:] e) s')^T
-            a = 0.0
-            for c in range(n):
-                a += W_f[1 + j, c] * e[c]
-            wrow_f[j] = a * _slope(fkind, s_f[1 + j])
+            wrow_f[j] = 0.0
+        for c in range(n):
+            ec = e[c]
+            for j in range(Lf1 - 1):
+                wrow_f[j] += W_f[1 + j, c] * ec
+        for j in range(Lf1 - 1):
+            wrow_f[j] = wrow_f[j] * _slope(fkind, s_f[1 + j])
         for k in range(nx):
             for j in range(Lf1 - 1):
                 dV_f[k, j] = (xh[k] * wrow_f[j]) * fgv[k]
@@ -178,14 +188,18 @@ def observer_rates_loops(t, x, u, dx, p, w):
         for i in range(m):                                     # W_gi', V_gi'
             r0, g0 = i * nx, i * L1
             ui = uu[i]
-            for j in range(L1):
-                for c in range(n):
-                    dW_g[g0 + j, c] = (sgu[g0 + j] * e[c]) * gwg[g0 + j]
+            for c in range(n):
+                ec = e[c]
+                for j in range(L1):
+                    dW_g[g0 + j, c] = (sgu[g0 + j] * ec) * gwg[g0 + j]
             for j in range(L1 - 1):
-                a = 0.0
-                for c in range(n):
-                    a += W_g[g0 + 1 + j, c] * e[c]
-                wgi[j] = (a * _slope(kind, sg[i * L1 + 1 + j])) * ui
+                wgi[j] = 0.0
+            for c in range(n):
+                ec = e[c]
+                for j in range(L1 - 1):
+                    wgi[j] += W_g[g0 + 1 + j, c] * ec
+            for j in range(L1 - 1):
+                wgi[j] = (wgi[j] * _slope(kind, sg[i * L1 + 1 + j])) * ui
             for k in range(nx):
                 for j in range(L1 - 1):
                     dV_g[r0 + k, j] = (xh[k] * wgi[j]) * gvg[k]
