@@ -84,15 +84,11 @@ def _project(W, tau, on, b2, den, mode, pb, pt, kG, wb, wt, kS):
 def _sigma_rows(kind, xh, V, r0, nx, out, o0):
     """out[o0] = 1, out[o0 + 1 + j] = s(sum_k xh[k] V[r0 + k, j]) (a layer's sigma(V^T xhat))."""
     out[o0] = 1.0
-    L = V.shape[1]
-    for j in range(L):
-        out[o0 + 1 + j] = 0.0
-    for k in range(nx):                # row by row: each sum in the order of k, as one loop
-        xk = xh[k]                     # over the neurons (not over the 2-4 states)
-        for j in range(L):
-            out[o0 + 1 + j] += xk * V[r0 + k, j]
-    for j in range(L):
-        out[o0 + 1 + j] = _act(kind, out[o0 + 1 + j])
+    for j in range(V.shape[1]):
+        a = 0.0
+        for k in range(nx):
+            a += xh[k] * V[r0 + k, j]
+        out[o0 + 1 + j] = _act(kind, a)
 
 
 def observer_rates_loops(t, x, u, dx, p, w):
@@ -236,11 +232,11 @@ def observer_output_loops(t, x, u, y, p, w):
             for i in range(n):
                 xtilde[i] += C[j, i] * d[j * n + i]
     o = 0
-    for a in (W_f, V_f, W_g, V_g):
-        for i in range(a.shape[0]):
-            for j in range(a.shape[1]):
-                weights[o + j] = a[i, j]
-            o += a.shape[1]
+    for a in (W_f, V_f, W_g, V_g):     # each matrix as one flat loop (C order; rows of 2-7
+        v = a.reshape(a.size)          # would be a loop each)
+        for k in range(v.shape[0]):
+            weights[o + k] = v[k]
+        o += v.shape[0]
 
 
 def _form_of(impl):
