@@ -2,7 +2,6 @@
 (4-37)-(4-40). The two comparison observers of section 4.6 are in ``baseline_observers.py``."""
 from __future__ import annotations
 
-import weakref
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -13,7 +12,6 @@ from .kernelops import (add_into, copy_into, dot_into, flat_into, mul_into,
 from .nn import ACTIVATIONS, Activation, AdaptiveLayer, SmoothProjection, require_inside
 from .nnkernels import (activation_into, activation_slope_from, project_into, rates_into,
                         sigma_into)
-from .packing import pack
 
 
 # ------------------------------------------------------------------ kernel data (named)
@@ -68,87 +66,6 @@ class ObserverWork(NamedTuple):
     GV_g: Any
 
 
-class ObserverData(NamedTuple):
-    """``p`` of ``DNNObserver``'s kernels: the numbers of ``ObserverParams`` (the projections'
-    ``qw_f``, ``qv_f``, ``qw_g``, ``qv_g`` as (on, bound^2, den, mode)) and its arrays packed
-    (packing.py) in ``P_ARRAYS`` order, so that a compiled call copies two arrays, not twelve;
-    ``unpacked`` gives the named tuples (the CPython kernels read those)."""
-
-    N: int
-    n: int
-    m: int
-    adapt: int
-    fkind: int
-    gkind: int
-    qw_f: tuple
-    qv_f: tuple
-    qw_g: tuple
-    qv_g: tuple
-    buf: Any
-    tab: Any
-
-
-class WorkData(NamedTuple):
-    """``w`` of ``DNNObserver``'s kernels: ``ObserverWork``'s arrays packed in ``W_ARRAYS``
-    order."""
-
-    buf: Any
-    tab: Any
-
-
-#: the packed arrays, in order (observer_loops.py's numba forms index them so)
-P_ARRAYS = ("C", "c_eta", "c_xt", "beta1", "f.gw", "f.gv", "f.qw.G", "f.qv.G", "g.gw", "g.gv",
-            "g.qw.G", "g.qv.G")
-W_ARRAYS = ("xt", "e", "d", "tn", "f.xi", "f.s", "f.sd", "f.wrow", "f.GW", "f.GV", "xi_g",
-            "s_g", "su_g", "sd_g", "w_g", "w_gi", "GW_g", "GV_g")
-
-
-class _Named:
-    """The named tuples of one block's packed ``p``, ``w`` (held by the block)."""
-
-    __slots__ = ("p", "w", "__weakref__")
-
-    def __init__(self, p: ObserverParams, w: ObserverWork):
-        self.p, self.w = p, w
-
-
-#: id(buffer of a packed p or w) -> its block's ``_Named``, while the block lives
-_NAMED: "weakref.WeakValueDictionary[int, _Named]" = weakref.WeakValueDictionary()
-
-
-def unpacked(p: ObserverData, w: WorkData) -> tuple[ObserverParams, ObserverWork]:
-    """The named ``ObserverParams``, ``ObserverWork`` whose arrays ``p``, ``w`` pack."""
-    return _NAMED[id(p.buf)].p, _NAMED[id(w.buf)].w
-
-
-def _get(t, path: str):
-    """The item of the (nested) tuple ``t`` at the dotted ``path`` (``G``: a projection's q[4])."""
-    for name in path.split("."):
-        t = t[4] if name == "G" else getattr(t, name)
-    return t
-
-
-def pack_observer(p: ObserverParams, w: ObserverWork):
-    """(ObserverData, WorkData, _Named): ``p``, ``w`` packed; the named tuples rebuilt on views
-    of the buffers (the same memory)."""
-    pbuf, ptab, pv = pack([_get(p, k) for k in P_ARRAYS])
-    wbuf, wtab, wv = pack([_get(w, k) for k in W_ARRAYS])
-    P, W = dict(zip(P_ARRAYS, pv)), dict(zip(W_ARRAYS, wv))
-    f = p.f._replace(gw=P["f.gw"], gv=P["f.gv"], qw=(*p.f.qw[:4], P["f.qw.G"]),
-                     qv=(*p.f.qv[:4], P["f.qv.G"]))
-    g = p.g._replace(gw=P["g.gw"], gv=P["g.gv"], qw=(*p.g.qw[:4], P["g.qw.G"]),
-                     qv=(*p.g.qv[:4], P["g.qv.G"]))
-    p = p._replace(C=P["C"], c_eta=P["c_eta"], c_xt=P["c_xt"], beta1=P["beta1"], f=f, g=g)
-    w = w._replace(f=w.f._replace(**{k[2:]: W[k] for k in W_ARRAYS if k.startswith("f.")}),
-                   **{k: W[k] for k in W_ARRAYS if "." not in k})
-    q = [tuple(a[:4]) for a in (f.qw, f.qv, g.qw, g.qv)]
-    data = ObserverData(N=p.N, n=p.n, m=p.m, adapt=p.adapt, fkind=f.kind, gkind=g.kind,
-                        qw_f=q[0], qv_f=q[1], qw_g=q[2], qv_g=q[3], buf=pbuf, tab=ptab)
-    named = _Named(p, w)
-    _NAMED[id(pbuf)] = _NAMED[id(wbuf)] = named
-    return data, WorkData(wbuf, wtab), named
-
-
 # ------------------------------------------------------------------ kernels (see blocks.base)
 def observer_xtilde(N, n, C, xh, yy, d, out):
     """xtilde_{N-1} = sum_j C[j] (x_{j+1} - xhat_{j+1}) of (4-40) (x1 - xhat1 for N = 2);
@@ -192,19 +109,9 @@ def dnn_observer_output(t, x, u, y, p, w):
     observer_estimates(x, u[0], y, p.N, p.n, p.C, w.d)
 
 
-def dnn_observer_estimates(t, x, u, y, p, w):
-    """``dnn_observer_output`` of ``DNNObserver`` (``p``, ``w`` packed: ``ObserverData``,
-    ``WorkData``; the numba form is observer_loops.py's)."""
-    q, v = unpacked(p, w)
-    observer_estimates(x, u[0], y, q.N, q.n, q.C, v.d)
-
-
 def dnn_observer_derivative(t, x, u, dx, p, w):
-    """(4-9), (4-12), (4-18) (see ``DNNObserver``): xhat' and the projected weight laws, ``p``,
-    ``w`` packed (``ObserverData``, ``WorkData``). The tuples unpacked here, the arithmetic in
-    ``observer_rates`` (see nnkernels.py on why); the numba form is observer_loops.py's, one
-    flat function on the packed arrays."""
-    p, w = unpacked(p, w)
+    """(4-9), (4-12), (4-18) (see ``DNNObserver``): xhat' and the projected weight laws. The
+    tuples unpacked here, the arithmetic in ``observer_rates`` (see nnkernels.py on why)."""
     fp, gp, fw = p.f, p.g, w.f
     (fon, fb2, fden, fmode, fG), fqv = fp.qw, fp.qv
     (gon, gb2, gden, gmode, gG), gqv = gp.qw, gp.qv
@@ -423,22 +330,18 @@ class DNNObserver(Block):
         self._scratch(n)
         Lg = self.L_g
         act_g = Activation(Lg, activation)
-        named_p = ObserverParams(
+        self.kernel_params = ObserverParams(
             N=N, n=n, C=self._C, m=m, c_eta=self._c_eta, c_xt=self._c_xt, beta1=self.beta1,
             adapt=int(self.adapt), f=self._f.lp,
             g=GNetworks(kind=act_g.code, gw=self.gwg, gv=self.gvg, qw=self._proj_wg.q,
                         qv=self._proj_vg.q))
-        named_w = ObserverWork(
+        self.kernel_work = ObserverWork(
             xt=self._xt, e=self._e, d=self._d, tn=self._tn, f=self._f.lw, xi_g=np.empty(Lg),
             s_g=np.empty((m, Lg + 1)), su_g=np.empty(m * (Lg + 1)), sd_g=np.empty(Lg),
             w_g=np.empty(self.mLg1), w_gi=np.empty(Lg), GW_g=self._proj_wg.scratch,
             GV_g=self._proj_vg.scratch)
-        # packed (``ObserverData``): a compiled call copies 4 arrays of p and w, not 30
-        self.kernel_params, self.kernel_work, self._named = pack_observer(named_p, named_w)
-        w = self._named.w                       # the scratch the subclasses' kernels share
-        self._xt, self._e, self._d, self._tn = w.xt, w.e, w.d, w.tn
 
-    kernels = Kernels(output=dnn_observer_estimates, derivative=dnn_observer_derivative)
+    kernels = Kernels(output=dnn_observer_output, derivative=dnn_observer_derivative)
 
     def _scratch(self, n: int) -> None:
         """Scratch of the error terms (shared with the subclasses)."""
