@@ -8,6 +8,11 @@ weight law one loop over its matrix. Every sum is taken in the order of the NumP
 ``dot_into`` (kernelops.py), every product in its order, so the two forms agree to rounding
 (tests/compiled/test_equivalence_ch4.py runs the variants: tanh, order 3, frozen weights,
 projections active in both metrics). Nothing here imports numba.
+
+In the Chapter 4 step loop LLVM inlines the kernel, this form and its helpers into the loop
+function (callgrind: one function, 46k of its 54k Ir per step): a form that it no longer
+inlines costs more than the argument copies it saves (3e9cfd9 reverts packed forms that
+were four calls: 58k Ir per step, about twice the CPU time).
 """
 from __future__ import annotations
 
