@@ -277,27 +277,28 @@ def _address0_numba(views):
     return lambda views: views[0].ctypes.data
 
 
-def gather_ports(dst, views, offsets) -> None:
-    """dst[offsets[k]:] = views[k] (flattened) for every view k with offsets[k] >= 0."""
+def gather_ports(dst, views, offsets, at) -> None:
+    """dst[o:] = views[k] (flattened), o = offsets[at + k], for every view k with o >= 0
+    (``at``: where the views' offsets start in ``offsets``, a table of several sections)."""
     for k, v in enumerate(views):
-        o = offsets[k]
+        o = offsets[at + k]
         if o >= 0:
             dst[o:o + v.size] = v.reshape(-1)
 
 
-def scatter_ports(views, src, offsets) -> None:
-    """views[k] (flattened) = src[offsets[k]:] for every view k with offsets[k] >= 0."""
+def scatter_ports(views, src, offsets, at) -> None:
+    """views[k] (flattened) = src[o:], o = offsets[at + k], for every view k with o >= 0."""
     for k, v in enumerate(views):
-        o = offsets[k]
+        o = offsets[at + k]
         if o >= 0:
             v.reshape(-1)[:] = src[o:o + v.size]
 
 
-def ports_differ(views, ref, offsets) -> bool:
-    """Whether some view k with offsets[k] >= 0 differs from ref[offsets[k]:] (a NaN
+def ports_differ(views, ref, offsets, at) -> bool:
+    """Whether some view k with o = offsets[at + k] >= 0 differs from ref[o:] (a NaN
     differs from everything, as ``!=`` has it)."""
     for k, v in enumerate(views):
-        o = offsets[k]
+        o = offsets[at + k]
         if o >= 0 and np.any(v.reshape(-1) != ref[o:o + v.size]):
             return True
     return False
@@ -305,29 +306,31 @@ def ports_differ(views, ref, offsets) -> bool:
 
 def _ports_numba(op: str):
     """numba: the three port operations unrolled over the tuple (it may mix 1-D and 2-D
-    views, or be empty), each view by flat index."""
-    def form(a, b, offsets):
+    views, or be empty), each view by flat index; the indices as unsigned integers (they are
+    never negative), which numba does not wrap around as it does a signed one (three
+    instructions per element)."""
+    def form(a, b, offsets, at):
         views = b if op == "gather" else a
         n = len(views)
         lines = []
         for k in range(n):
             v = f"{'b' if op == 'gather' else 'a'}[{k}]"
-            lines.append(f"    o = offsets[{k}]")
+            lines.append(f"    o = offsets[_U64(at + {k})]")
             lines.append("    if o >= 0:")
             # a 1-D view as it is: its reshape would call numba's C helper at every call
             flat = v if getattr(views[k], "ndim", 1) == 1 else f"{v}.reshape({v}.size)"
             lines.append(f"        f = {flat}")
             lines.append("        for j in range(f.shape[0]):")
             if op == "gather":
-                lines.append("            a[o + j] = f[j]")
+                lines.append("            a[_U64(o + j)] = f[j]")
             elif op == "scatter":
-                lines.append("            f[j] = b[o + j]")
+                lines.append("            f[j] = b[_U64(o + j)]")
             else:
-                lines.append("            if f[j] != b[o + j]:")
+                lines.append("            if f[j] != b[_U64(o + j)]:")
                 lines.append("                return True")
         lines.append("    return False" if op == "differ" else "    return None")
-        env = {"__name__": __name__}
-        exec("def impl(a, b, offsets):\n" + "\n".join(lines) + "\n", env)
+        env = {"__name__": __name__, "_U64": np.uint64}
+        exec("def impl(a, b, offsets, at):\n" + "\n".join(lines) + "\n", env)
         return env["impl"]
     return form
 

@@ -102,7 +102,9 @@ def decode(c: int) -> tuple[int, int, int]:
 # ------------------------------------------------------------------ the calls
 # The helpers take the few numbers and arrays they use, never ``p`` or ``w`` whole (see
 # FMUParams); LLVM inlines them and the kernels into the step loop
-# (``numba_internals.inline_everywhere``).
+# (``numba_internals.inline_everywhere``). An index read from the table is used as an unsigned
+# integer (``np.uint64``) where it is never negative: numba wraps a signed index around (three
+# instructions per element), an unsigned one it does not.
 
 
 def _set_time(f, c, tset, t):
@@ -165,10 +167,11 @@ def _call_groups(c, v3, tab, s, which):
     count, values[, FMI 3 count of values]); the status code of the first that fails."""
     g = 0
     for r in range(tab[s], tab[s + 1], 5):
+        k = np.uint64(r)
         if v3:
-            st = call_ppppp(tab[r], c, tab[r + 1], tab[r + 2], tab[r + 3], tab[r + 4])
+            st = call_ppppp(tab[k], c, tab[k + 1], tab[k + 2], tab[k + 3], tab[k + 4])
         else:
-            st = call_pppp(tab[r], c, tab[r + 1], tab[r + 2], tab[r + 3])
+            st = call_pppp(tab[k], c, tab[k + 1], tab[k + 2], tab[k + 3])
         if st > 1:
             return code(which, g, st)
         g += 1
@@ -176,7 +179,7 @@ def _call_groups(c, v3, tab, s, which):
 
 
 def _set_inputs(c, v3, tab, lim, U, last, state, u):
-    gather_ports(U, u, tab[tab[S_IN]:tab[S_IN + 1]])
+    gather_ports(U, u, tab, tab[S_IN])
     if tab[S_CIN + 1] > tab[S_CIN]:
         st = _convert_inputs(tab, lim, U, last, state)
         if st != 0:
@@ -215,7 +218,7 @@ def fmu_me_output(t, x, u, y, p, w):
         xa = address0(x)
         o = tab[S_TAKE]
         for i in range(tab[S_TAKE + 1] - o):
-            Y[i] = load_number(xa, _F64, tab[o + i])
+            Y[i] = load_number(xa, _F64, tab[np.uint64(o + i)])
     else:
         st = _set_txu(t, x, u, p, w, p.ft != 0)
         if st != 0:
@@ -223,7 +226,7 @@ def fmu_me_output(t, x, u, y, p, w):
         st = _get_outputs(p.c, p.v3, tab, Y)
         if st != 0:
             return st
-    scatter_ports(y, Y, tab[tab[S_OUT]:tab[S_OUT + 1]])
+    scatter_ports(y, Y, tab, tab[S_OUT])
     return 0
 
 
@@ -259,7 +262,7 @@ def fmu_me_step_completed(t, x, u, p, w):
     state, tab = w.state, p.tab
     if state[FROZEN] != 0:
         return code(PYTHON, 0, 0)
-    changed = ports_differ(u, w.UD, tab[tab[S_DIN]:tab[S_DIN + 1]])
+    changed = ports_differ(u, w.UD, tab, tab[S_DIN])
     if state[NEED_CIS] != 0:
         st = _set_txu(t, x, u, p, w, True)
         if st != 0:
@@ -289,7 +292,7 @@ def fmu_cs_output(t, x, u, y, p, w):
     st = _get_outputs(p.c, p.v3, p.tab, w.Y)
     if st != 0:
         return st
-    scatter_ports(y, w.Y, p.tab[p.tab[S_OUT]:p.tab[S_OUT + 1]])
+    scatter_ports(y, w.Y, p.tab, p.tab[S_OUT])
     return 0
 
 
