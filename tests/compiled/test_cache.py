@@ -227,12 +227,14 @@ def test_only_the_loops_own_function_passes_run_at_level_0(monkeypatch):
         def __init__(self, name):
             self.name = name
 
+    import llvmlite.binding as ll
+    module = ll.parse_assembly("")         # the other libraries' functions are marked inlined
     assert jit.LOOP_NAME == codegen.FUNCTION
     with jit.loop_options():
         level = int(config.OPT)
         for name in (codegen.FUNCTION, "two_link_robot_output"):
-            lib._optimize_functions(Library(name), None)
-    lib._optimize_functions(Library(codegen.FUNCTION), None)
+            lib._optimize_functions(Library(name), module)
+    lib._optimize_functions(Library(codegen.FUNCTION), module)
     assert seen == [(codegen.FUNCTION, 0), ("two_link_robot_output", level),
                     (codegen.FUNCTION, int(config.OPT))]
     assert level == jit.opt_level() and lib._optimize_functions is original
