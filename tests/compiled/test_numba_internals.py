@@ -87,7 +87,7 @@ def test_the_package_kernels_are_marked_for_inlining_into_the_loop():
     assert attrs["_ZN7fmuloop4fmus7kernels4code"] == []   # a declaration has no body
 
 
-def test_a_kernel_compiled_for_a_loop_is_inlined_into_it():
+def test_a_kernel_compiled_for_a_loop_is_inlined_into_it(monkeypatch):
     """A real compile under ``loop_options``: the package function the loop calls is in its
     library marked ``alwaysinline`` and the loop's machine code calls it no more, though it
     is past LLVM's own threshold (a long chain of branches)."""
@@ -104,19 +104,15 @@ def test_a_kernel_compiled_for_a_loop_is_inlined_into_it():
             if not f.is_declaration:
                 marked[f.name] = [a.strip() for a in f.attributes]
         return real(self, ll_module)
-    old = lib._optimize_functions
-    lib._optimize_functions = spy
-    try:
-        ns: dict = {"kernel": jit.jitable(kernels._convert_inputs), "np": np}
-        exec(f"def {jit.LOOP_NAME}(tab, lim, U, last, state):\n"
-             "    return kernel(tab, lim, U, last, state)\n", ns)
-        with jit.loop_options():
-            loop = njit(**jit.KERNEL_OPTIONS)(ns[jit.LOOP_NAME])
-            args = (np.zeros(12, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros(0),
-                    np.zeros(8, dtype=np.int64))
-            assert loop(*args) == 0
-    finally:
-        lib._optimize_functions = old
+    monkeypatch.setattr(lib, "_optimize_functions", spy)
+    ns: dict = {"kernel": jit.jitable(kernels._convert_inputs), "np": np}
+    exec(f"def {jit.LOOP_NAME}(tab, lim, U, last, state):\n"
+         "    return kernel(tab, lim, U, last, state)\n", ns)
+    with jit.loop_options():
+        loop = njit(**jit.KERNEL_OPTIONS)(ns[jit.LOOP_NAME])
+        args = (np.zeros(12, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros(0),
+                np.zeros(8, dtype=np.int64))
+        assert loop(*args) == 0
     mine = [n for n in marked if "_convert_inputs" in n and not n.startswith("cfunc.")]
     assert mine and all(b"alwaysinline" in marked[n] for n in mine), marked
     ir = next(iter(loop.inspect_llvm().values()))

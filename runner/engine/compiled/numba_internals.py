@@ -11,8 +11,8 @@ a test instead of running slower):
   level 3 compiles a large loop markedly longer and runs it no faster), restored after;
 * ``light_passes()``: a wrapper of ``CPUCodeLibrary._optimize_functions`` that runs the
   function passes of the loop's own library at level 0 (see its docstring), selected by the
-  library's name, which numba takes from the loop function's (``codegen.FUNCTION``);
-  The wrapper also marks the other libraries' package functions ``alwaysinline``
+  library's name, which numba takes from the loop function's (``codegen.FUNCTION``); for
+  the other libraries it marks the package's functions ``alwaysinline``
   (``inline_everywhere``: LLVM inlines the kernels into the loop);
 * ``entry_point(dispatcher, args)``: ``dispatcher.overloads[...].entry_point``, the machine
   code's entry for the types of ``args`` (a call through the dispatcher types every argument
@@ -284,12 +284,12 @@ def problems() -> list[str]:
     if not SUPPORTED[0] <= v < SUPPORTED[1]:
         out.append(f"numba {'.'.join(map(str, v))} is outside the supported range "
                    f"[{'.'.join(map(str, SUPPORTED[0]))}, {'.'.join(map(str, SUPPORTED[1]))})")
-    from numba.core import codegen as numba_codegen, config
-    lib = getattr(numba_codegen, "CPUCodeLibrary", None)
     import llvmlite.binding as ll
     if not hasattr(ll.ValueRef, "add_function_attribute"):
         out.append("llvmlite's ValueRef.add_function_attribute is gone: the kernels are not "
                    "inlined into the loop")
+    from numba.core import codegen as numba_codegen, config
+    lib = getattr(numba_codegen, "CPUCodeLibrary", None)
     if not callable(getattr(lib, _OPTIMIZE, None)):
         out.append(f"numba.core.codegen.CPUCodeLibrary.{_OPTIMIZE} is gone: the loop's light "
                    "passes do not apply")
